@@ -1,0 +1,294 @@
+"""The `mofql` command line: train, evaluate, act, rollout.
+
+Bad arguments end with one readable line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, NoReturn
+
+from tqdm import tqdm
+
+from mofql.config import PRESETS, TrainConfig
+from mofql.policy import Policy, game_state
+from mofql.train import EpisodeMetrics, Reporter, run
+
+
+class UsageError(Exception):
+    """A mistake of the user's, reported as one line."""
+
+
+class _ArgumentError(UsageError):
+    """A malformed command line, already phrased with the command's name."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _ArgumentError(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+
+class _ProgressReporter(Reporter):
+    """A progress bar of episodes with the latest global hypervolume; it stays away when
+    the output is not a terminal."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.bar = tqdm(total=total, unit="ep", disable=None if enabled else True, leave=True)
+
+    def episode(self, metrics: EpisodeMetrics) -> None:
+        self.bar.set_postfix_str(
+            f"HV {metrics.global_hypervolume:.4f} {metrics.outcome}", refresh=False
+        )
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _config_from_args(args: argparse.Namespace) -> TrainConfig:
+    values: dict[str, Any] = {}
+    if args.config:
+        path = Path(args.config)
+        try:
+            loaded = json.loads(path.read_text())
+        except OSError as error:
+            raise UsageError(f"cannot read config file {path}: {error.strerror}") from None
+        except json.JSONDecodeError as error:
+            raise UsageError(f"config file {path} is not valid JSON: {error}") from None
+        if not isinstance(loaded, dict):
+            raise UsageError(f"config file {path} must hold a JSON object of settings")
+        values.update(loaded)
+    for item in args.set or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--set takes KEY=VALUE, got {item!r}")
+        values[key] = _parse_value(text)
+    for name in ("episodes", "n_rays", "tau", "gamma", "alpha", "seed"):
+        value = getattr(args, name)
+        if value is not None:
+            values[name] = value
+    return TrainConfig.preset(args.preset, **values)
+
+
+def _train(args: argparse.Namespace) -> int:
+    config = _config_from_args(args)
+    progress = _ProgressReporter(config.episodes, enabled=not args.quiet)
+    try:
+        result = run(config, progress)
+    finally:
+        progress.close()
+    result.policy.save(args.out)
+    if args.metrics:
+        Path(args.metrics).write_text(
+            "".join(json.dumps(m.to_dict()) + "\n" for m in result.metrics)
+        )
+    summary = {
+        "episodes": result.episodes_done,
+        "steps": result.steps,
+        "wall_time_s": round(result.wall_time, 3),
+        "microseconds_per_step": round(1e6 / result.steps_per_second, 1),
+        "outcomes": result.outcome_counts,
+        "final_global_hypervolume": result.metrics[-1].global_hypervolume,
+        "policy": str(args.out),
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"trained {summary['episodes']} episodes, {summary['steps']} steps in "
+            f"{summary['wall_time_s']:.1f} s ({summary['microseconds_per_step']:.0f} us/step)"
+        )
+        print("outcomes: " + ", ".join(f"{k} {v}" for k, v in result.outcome_counts.items()))
+        print(f"final global hypervolume: {summary['final_global_hypervolume']:.4f}")
+        print(f"policy written to {args.out}")
+    return 0
+
+
+def _load(path: str) -> Policy:
+    return Policy.load(path)
+
+
+def _preference(args: argparse.Namespace) -> list[tuple[float, float]] | None:
+    if (args.theta is None) != (args.phi is None):
+        raise UsageError("give both --theta and --phi, or neither")
+    return None if args.theta is None else [(args.theta, args.phi)]
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from mofql.evaluation import evaluate
+    from mofql.starts import evaluation_starts
+
+    policy = _load(args.policy)
+    starts = None
+    if args.starts is not None:
+        starts = evaluation_starts(policy.config.replace(eval_starts=args.starts))
+    result = evaluate(policy, _preference(args), starts)
+    if args.json:
+        print(json.dumps(result.to_dict()))
+        return 0
+    print(f"global hypervolume {result.global_hypervolume:.4f}")
+    header = (
+        f"{'theta':>6} {'phi':>6}  {'return (EP, ET, EO)':>24}  {'target':>6} {'capt':>5} "
+        f"{'coll':>5} {'out':>5} {'time':>5}  {'min d_EO':>8}"
+    )
+    print(header)
+    for p in result.preferences:
+        rates = p.outcome_rates
+        ret = ", ".join(f"{v:6.2f}" for v in p.mean_return)
+        print(
+            f"{p.theta:6.3f} {p.phi:6.3f}  {ret:>24}  {rates['target']:6.2f} "
+            f"{rates['captured']:5.2f} {rates['collision']:5.2f} {rates['out_of_bounds']:5.2f} "
+            f"{rates['timeout']:5.2f}  {p.mean_min_obstacle_distance:8.2f}"
+        )
+    print(
+        f"return front: {result.cardinality} points, hypervolume {result.front_hypervolume:.2f} "
+        f"(reference {result.front_reference[0]:.2f} per objective), "
+        f"expected utility {result.expected_utility:.3f}"
+    )
+    return 0
+
+
+def _state_or_observation(args: argparse.Namespace, policy: Policy):
+    if (args.state is None) == (args.observation is None):
+        raise UsageError("give either --state or --observation")
+    if args.observation is not None:
+        return None, args.observation
+    if len(args.state) not in (5, 6):
+        raise UsageError("--state takes EX EY EHEADING PX PY [PHEADING]")
+    state = game_state(args.state[:3], args.state[3:])
+    return state, policy.observe(state)
+
+
+def _act(args: argparse.Namespace) -> int:
+    policy = _load(args.policy)
+    _, observation = _state_or_observation(args, policy)
+    explanation = policy.explain(observation, args.theta, args.phi)
+    rules = [
+        {"rule": int(r), "strength": float(s), "action": int(a), "steering": float(v)}
+        for r, s, a, v in zip(
+            explanation.rules,
+            explanation.strengths,
+            explanation.actions,
+            explanation.action_values,
+            strict=True,
+        )
+    ]
+    if args.json:
+        print(json.dumps({"steering": explanation.steering, "rules": rules}))
+        return 0
+    print(f"steering {explanation.steering:.6f} rad")
+    for r in rules:
+        print(
+            f"  rule {r['rule']:5d}  strength {r['strength']:.4f}  action {r['action']} "
+            f"({r['steering']:+.4f} rad)"
+        )
+    return 0
+
+
+def _rollout(args: argparse.Namespace) -> int:
+    policy = _load(args.policy)
+    if args.state is None or len(args.state) not in (5, 6):
+        raise UsageError("--state takes EX EY EHEADING PX PY [PHEADING]")
+    state = game_state(args.state[:3], args.state[3:])
+    rollout = policy.rollout(state, args.theta, args.phi)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "outcome": rollout.outcome,
+                    "steps": rollout.steps,
+                    "return": rollout.episode_return.tolist(),
+                    "min_obstacle_distance": rollout.min_obstacle_distance,
+                    "trajectory": rollout.trajectory.tolist(),
+                }
+            )
+        )
+        return 0
+    ret = ", ".join(f"{v:.3f}" for v in rollout.episode_return)
+    print(
+        f"{rollout.outcome} after {rollout.steps} steps; return (EP, ET, EO) = ({ret}); "
+        f"least obstacle distance {rollout.min_obstacle_distance:.3f} m"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mofql", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    train = sub.add_parser("train", help="train a policy and write the policy file")
+    train.add_argument("--preset", choices=PRESETS, default="default")
+    train.add_argument("--config", help="JSON file of TrainConfig settings")
+    train.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="one setting (value as JSON)"
+    )
+    train.add_argument("--episodes", type=int)
+    train.add_argument("--rays", dest="n_rays", type=int, help="H, the number of rays")
+    train.add_argument("--tau", type=float)
+    train.add_argument("--gamma", type=float)
+    train.add_argument("--alpha", type=float)
+    train.add_argument("--seed", type=int)
+    train.add_argument("--out", default="policy.npz", help="policy file (default policy.npz)")
+    train.add_argument("--metrics", help="write per-episode metrics as JSON lines")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.add_argument("--json", action="store_true", help="print the summary as JSON")
+    train.set_defaults(handler=_train)
+
+    angle = "an angle in [0, pi/2] (rad)"
+    evaluate = sub.add_parser("evaluate", help="evaluate a policy on the fixed starts")
+    evaluate.add_argument("policy")
+    evaluate.add_argument("--theta", type=float, help=angle)
+    evaluate.add_argument("--phi", type=float, help=angle)
+    evaluate.add_argument("--starts", type=int, help="number of evaluation starts")
+    evaluate.add_argument("--json", action="store_true")
+    evaluate.set_defaults(handler=_evaluate)
+
+    act = sub.add_parser("act", help="the steering angle for a state and a preference")
+    act.add_argument("policy")
+    act.add_argument("--state", type=float, nargs="+", metavar="V", help="EX EY EH PX PY [PH]")
+    act.add_argument("--observation", type=float, nargs=4, metavar=("D_ET", "D_EP", "D_EO", "B_E"))
+    act.add_argument("--theta", type=float, required=True, help=angle)
+    act.add_argument("--phi", type=float, required=True, help=angle)
+    act.add_argument("--json", action="store_true")
+    act.set_defaults(handler=_act)
+
+    rollout = sub.add_parser("rollout", help="one greedy episode of a preference")
+    rollout.add_argument("policy")
+    rollout.add_argument(
+        "--state", type=float, nargs="+", metavar="V", required=True, help="EX EY EH PX PY [PH]"
+    )
+    rollout.add_argument("--theta", type=float, required=True, help=angle)
+    rollout.add_argument("--phi", type=float, required=True, help=angle)
+    rollout.add_argument("--json", action="store_true")
+    rollout.set_defaults(handler=_rollout)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return args.handler(args)
+    except _ArgumentError as error:
+        print(error, file=sys.stderr)
+        return 2
+    except (UsageError, ValueError) as error:
+        print(f"mofql: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mofql: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,343 @@
+"""`TrainConfig`: every setting of a training run, validated, serialisable to JSON.
+
+One flat, frozen dataclass (so that a sweep can vary any field by name). Each field has its
+SPEC default; `TrainConfig.preset("paper")` gives the paper's values. The project default
+differs from the paper only in the learning rate: see docs/algorithm.md for why.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mofql.fuzzy import MEMBERSHIP_KINDS, RuleGrid, make_rule_grid
+from mofql.game import OUTCOMES, PURSUERS, GameParams, max_step_reward
+from mofql.pareto import directions_of, ray_angles
+
+EXPLORATIONS = ("boltzmann", "greedy")
+BONUS_OUTCOMES = ("target", "captured", "collision", "out_of_bounds")
+PRESETS = ("default", "paper")
+
+
+def _setting(default: Any, doc: str, kind: str, low=None, high=None, **extra) -> Any:
+    """A dataclass field with its documentation and validation rule in the metadata.
+    `low`/`high` bound numbers; `extra["open_low"]` makes the lower bound exclusive."""
+    meta = {"doc": doc, "kind": kind, "low": low, "high": high, **extra}
+    if isinstance(default, list | dict):
+        return field(default_factory=lambda: default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of one MO-FQL training run (SPEC sections 1-8)."""
+
+    # --- scenario (SPEC section 1) ---
+    arena_width: float = _setting(
+        10.0, "arena width (m); x in [0, width]", "float", 0, None, open_low=True
+    )
+    arena_height: float = _setting(
+        10.0, "arena height (m); y in [0, height]", "float", 0, None, open_low=True
+    )
+    dt: float = _setting(0.1, "Euler time step (s)", "float", 0, 10, open_low=True)
+    wheelbase: float = _setting(
+        0.5, "wheelbase L of both players (m)", "float", 0, None, open_low=True
+    )
+    evader_speed: float = _setting(1.0, "evader speed v_E (m/s)", "float", 0, None, open_low=True)
+    pursuer_speed: float = _setting(1.1, "pursuer speed v_P (m/s)", "float", 0, None)
+    max_steering: float = _setting(
+        math.pi / 3,
+        "steering limit: psi in [-max, max] (rad)",
+        "float",
+        0,
+        math.pi / 2,
+        open_low=True,
+    )
+    target_x: float = _setting(10.0, "target centre x (m)", "float")
+    target_y: float = _setting(5.0, "target centre y (m)", "float")
+    target_radius: float = _setting(
+        2.0, "target reached when |E - centre| <= radius (m)", "float", 0, None
+    )
+    obstacle_x: float = _setting(5.0, "obstacle centre x (m)", "float")
+    obstacle_y: float = _setting(5.0, "obstacle centre y (m)", "float")
+    obstacle_radius: float = _setting(1.0, "obstacle disc radius (m)", "float", 0, None)
+    capture_radius: float = _setting(0.5, "captured when d_EP <= radius (m)", "float", 0, None)
+    max_steps: int = _setting(
+        400, "time limit of an episode (steps); then outcome timeout", "int", 1, 1_000_000
+    )
+    pursuer: str = _setting("pure_pursuit", "pursuer strategy", "choice", choices=tuple(PURSUERS))
+    bonus_target: tuple = _setting(
+        (0.0, 0.0, 0.0), "reward vector added on reaching the target", "vec3"
+    )
+    bonus_captured: tuple = _setting((0.0, 0.0, 0.0), "reward vector added on capture", "vec3")
+    bonus_collision: tuple = _setting((0.0, 0.0, 0.0), "reward vector added on collision", "vec3")
+    bonus_out_of_bounds: tuple = _setting(
+        (0.0, 0.0, 0.0), "reward vector added on leaving the arena", "vec3"
+    )
+    start_evader_x: float = _setting(1.0, "evader start x (m)", "float")
+    start_evader_y_min: float = _setting(1.0, "evader start y ~ U[min, max] (m)", "float")
+    start_evader_y_max: float = _setting(9.0, "evader start y ~ U[min, max] (m)", "float")
+    start_min_distance: float = _setting(
+        3.0, "least start distance pursuer-evader (m)", "float", 0, None
+    )
+
+    # --- fuzzy inference (SPEC section 2) ---
+    membership: str = _setting(
+        "triangular", "membership functions", "choice", choices=tuple(MEMBERSHIP_KINDS)
+    )
+    distance_sets: int = _setting(6, "membership functions per distance input", "int", 2, 50)
+    angle_sets: int = _setting(5, "membership functions of the heading input", "int", 2, 50)
+    distance_max: float = _setting(
+        10.0, "distance inputs are clipped to [0, max] (m)", "float", 0, None, open_low=True
+    )
+    angle_max: float = _setting(
+        math.pi / 4,
+        "heading input clipped to [-max, max] (rad)",
+        "float",
+        0,
+        math.pi,
+        open_low=True,
+    )
+
+    # --- agent (SPEC sections 3-6) ---
+    n_actions: int = _setting(7, "steering actions evenly spaced in [-max, max]", "int", 2, 101)
+    n_rays: int = _setting(10, "H: rays, and the most points a Q-set keeps", "int", 1, 1000)
+    rays: tuple | None = _setting(
+        None, "explicit (theta, phi) per ray; default: the even spread", "rays"
+    )
+    tau: float = _setting(
+        2.0, "softmax temperature of hypervolume action selection", "float", 0, 1e6
+    )
+    gamma: float = _setting(0.9, "discount factor", "float", 0, 1, open_high=True)
+    alpha: float = _setting(0.2, "learning rate (the paper: 0.01)", "float", 0, 1, open_low=True)
+    exploration: str = _setting(
+        "boltzmann",
+        "boltzmann samples Pr(a|l); greedy takes the most probable",
+        "choice",
+        choices=EXPLORATIONS,
+    )
+    reference: tuple | None = _setting(
+        None, "reference point R; default -rmax / (1 - gamma)", "vec3_or_none"
+    )
+
+    # --- training and evaluation (SPEC section 8) ---
+    episodes: int = _setting(1000, "training episodes", "int", 1, 10_000_000)
+    seed: int = _setting(0, "seed of training starts and exploration", "int", 0, 2**63 - 1)
+    eval_starts: int = _setting(10, "fixed evaluation starts", "int", 1, 100_000)
+    eval_seed: int = _setting(12345, "seed of the fixed evaluation starts", "int", 0, 2**63 - 1)
+
+    def __post_init__(self) -> None:
+        errors = []
+        for f in dataclasses.fields(self):
+            try:
+                object.__setattr__(self, f.name, _validate(f, getattr(self, f.name)))
+            except ValueError as error:
+                errors.append(str(error))
+        if not errors:
+            errors.extend(self._cross_field_errors())
+        if errors:
+            raise ValueError("invalid training config: " + "; ".join(errors))
+
+    def _cross_field_errors(self) -> list[str]:
+        errors = []
+        if self.rays is not None and len(self.rays) != self.n_rays:
+            errors.append(
+                f"n_rays ({self.n_rays}) must equal the number of rays given in rays "
+                f"({len(self.rays)})"
+            )
+        if self.start_evader_y_min > self.start_evader_y_max:
+            errors.append("start_evader_y_min must not exceed start_evader_y_max")
+        if not 0 <= self.start_evader_x <= self.arena_width:
+            errors.append("start_evader_x must lie in the arena [0, arena_width]")
+        if self.start_evader_y_min < 0 or self.start_evader_y_max > self.arena_height:
+            errors.append("the evader's start y range must lie in the arena [0, arena_height]")
+        return errors
+
+    # --- derived quantities ---
+    @property
+    def ray_angles(self) -> np.ndarray:
+        """`(H, 2)` array of each ray's `(theta, phi)`."""
+        if self.rays is not None:
+            return np.array(self.rays, dtype=np.float64).reshape(-1, 2)
+        return ray_angles(self.n_rays)
+
+    @property
+    def ray_directions(self) -> np.ndarray:
+        return directions_of(self.ray_angles)
+
+    @property
+    def actions(self) -> np.ndarray:
+        """The steering angle of each action."""
+        return np.linspace(-self.max_steering, self.max_steering, self.n_actions)
+
+    @property
+    def terminal_bonus(self) -> np.ndarray:
+        """`(len(OUTCOMES), 3)` bonus per outcome code (zero for running and timeout)."""
+        bonus = np.zeros((len(OUTCOMES), 3))
+        for name in BONUS_OUTCOMES:
+            bonus[OUTCOMES.index(name)] = getattr(self, f"bonus_{name}")
+        return bonus
+
+    @property
+    def reference_point(self) -> np.ndarray:
+        """The reference point R of all rays and hypervolumes (SPEC section 3): by default
+        `R_i = -(rmax_i + worst bonus_i) / (1 - gamma)`, dominated by every reachable Q."""
+        if self.reference is not None:
+            return np.array(self.reference, dtype=np.float64)
+        worst_bonus = np.maximum(0.0, -self.terminal_bonus.min(axis=0))
+        return -(max_step_reward(self.game_params()) + worst_bonus) / (1.0 - self.gamma)
+
+    def game_params(self) -> GameParams:
+        return GameParams(
+            arena_width=self.arena_width,
+            arena_height=self.arena_height,
+            dt=self.dt,
+            wheelbase=self.wheelbase,
+            evader_speed=self.evader_speed,
+            pursuer_speed=self.pursuer_speed,
+            max_steering=self.max_steering,
+            target_x=self.target_x,
+            target_y=self.target_y,
+            target_radius=self.target_radius,
+            obstacle_x=self.obstacle_x,
+            obstacle_y=self.obstacle_y,
+            obstacle_radius=self.obstacle_radius,
+            capture_radius=self.capture_radius,
+            max_steps=self.max_steps,
+            pursuer=PURSUERS[self.pursuer],
+            terminal_bonus=self.terminal_bonus,
+        )
+
+    def rule_grid(self) -> RuleGrid:
+        return make_rule_grid(
+            distance_range=(0.0, self.distance_max),
+            distance_sets=self.distance_sets,
+            angle_range=(-self.angle_max, self.angle_max),
+            angle_sets=self.angle_sets,
+            membership=self.membership,
+        )
+
+    # --- construction and serialisation ---
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> TrainConfig:
+        """`default` (the project's defaults) or `paper` (the paper's values: alpha 0.01)."""
+        if name not in PRESETS:
+            raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+        values: dict[str, Any] = {"alpha": 0.01} if name == "paper" else {}
+        values.update(overrides)
+        return cls.from_dict(values)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
+        """A config from a mapping of field names; unknown names are refused."""
+        if not isinstance(values, dict):
+            raise ValueError(f"a training config must be a mapping, got {type(values).__name__}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"invalid training config: unknown field(s) {', '.join(unknown)}")
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types: tuples become lists."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, tuple):
+                value = json.loads(json.dumps(value))
+            out[f.name] = value
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+    @classmethod
+    def from_json(cls, text: str) -> TrainConfig:
+        try:
+            values = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ValueError(f"training config is not valid JSON: {error}") from None
+        return cls.from_dict(values)
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        return self.from_dict({**self.to_dict(), **changes})
+
+
+def fields_documentation() -> list[tuple[str, Any, str]]:
+    """(name, default, description) of every setting, for docs and `--help`."""
+    return [(f.name, f.default, f.metadata["doc"]) for f in dataclasses.fields(TrainConfig)]
+
+
+# ---------------------------------------------------------------------------------------
+# validation of one field
+# ---------------------------------------------------------------------------------------
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def _check_range(name: str, value: float, meta: dict) -> None:
+    low, high = meta["low"], meta["high"]
+    if low is not None:
+        if meta.get("open_low") and value <= low:
+            raise ValueError(f"{name} must be greater than {low}, got {value!r}")
+        if value < low:
+            raise ValueError(f"{name} must be at least {low}, got {value!r}")
+    if high is not None:
+        if meta.get("open_high") and value >= high:
+            raise ValueError(f"{name} must be less than {high}, got {value!r}")
+        if value > high:
+            raise ValueError(f"{name} must be at most {high}, got {value!r}")
+
+
+def _vector(name: str, value: Any, length: int) -> tuple[float, ...]:
+    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != length:
+        raise ValueError(f"{name} must be a list of {length} numbers, got {value!r}")
+    return tuple(_number(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+
+def _validate(f: dataclasses.Field, value: Any) -> Any:
+    name, meta = f.name, f.metadata
+    kind = meta["kind"]
+    if kind == "float":
+        number = _number(name, value)
+        _check_range(name, number, meta)
+        return number
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        _check_range(name, int(value), meta)
+        return int(value)
+    if kind == "choice":
+        if value not in meta["choices"]:
+            raise ValueError(f"{name} must be one of {', '.join(meta['choices'])}, got {value!r}")
+        return value
+    if kind == "vec3":
+        return _vector(name, value, 3)
+    if kind == "vec3_or_none":
+        return None if value is None else _vector(name, value, 3)
+    if kind == "rays":
+        if value is None:
+            return None
+        if isinstance(value, str) or not hasattr(value, "__len__") or len(value) == 0:
+            raise ValueError(f"{name} must be a non-empty list of [theta, phi] pairs or null")
+        pairs = []
+        for i, pair in enumerate(value):
+            theta, phi = _vector(f"{name}[{i}]", pair, 2)
+            for label, angle in (("theta", theta), ("phi", phi)):
+                if not 0 <= angle <= math.pi / 2:
+                    raise ValueError(f"{name}[{i}] {label} must be in [0, pi/2], got {angle!r}")
+            pairs.append((theta, phi))
+        return tuple(pairs)
+    raise AssertionError(f"unknown setting kind {kind}")

@@ -1,0 +1,131 @@
+"""The pursuit-evasion game as a Gymnasium environment with a vector reward.
+
+`PursuitEvasionEnv` (registered as `mofql/PursuitEvasion-v0`) follows the Gymnasium API the
+way MO-Gymnasium environments do: `step` returns the 3-vector reward
+`[r_EP, r_ET, r_EO]`, and `reward_space` bounds it. The observation is the fuzzy input
+`[d_ET, d_EP, d_EO, b_E]`; the action is the evader's steering angle. `info` carries the
+three distances, the game state and `outcome` (`None` while the game goes on, else one of
+target, captured, collision, out_of_bounds, timeout; timeout is a truncation).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from mofql.config import TrainConfig
+from mofql.game import (
+    OUTCOMES,
+    PURSUERS,
+    RUNNING,
+    TIMEOUT,
+    GameParams,
+    _distances,
+    _observation,
+    _outcome,
+    _pursuer_steering,
+    _reward,
+    _step,
+    max_step_reward,
+)
+from mofql.policy import game_state
+from mofql.starts import _start
+
+PursuerStrategy = Callable[[np.ndarray, GameParams], float]
+
+
+class PursuitEvasionEnv(gym.Env):
+    """The game of SPEC section 1. Every constant comes from `config` (a `TrainConfig`,
+    default the SPEC values). `pursuer` is a strategy name (`pure_pursuit`, `straight`) or
+    a callable `(state, params) -> steering` deciding the pursuer's steering each step."""
+
+    metadata: ClassVar[dict] = {"render_modes": []}
+
+    def __init__(
+        self,
+        config: TrainConfig | None = None,
+        pursuer: str | PursuerStrategy | None = None,
+    ) -> None:
+        self.config = config or TrainConfig()
+        self._custom_pursuer: PursuerStrategy | None = None
+        params = self.config.game_params()
+        if callable(pursuer):
+            self._custom_pursuer = pursuer
+        elif pursuer is not None:
+            if pursuer not in PURSUERS:
+                raise ValueError(f"pursuer must be one of {', '.join(PURSUERS)} or a callable")
+            params = params._replace(pursuer=PURSUERS[pursuer])
+        self.params = params
+        c = self.config
+        diagonal = math.hypot(c.arena_width, c.arena_height)
+        self.action_space = gym.spaces.Box(
+            low=-c.max_steering, high=c.max_steering, shape=(1,), dtype=np.float64
+        )
+        self.observation_space = gym.spaces.Box(
+            low=np.array([0.0, 0.0, -c.obstacle_radius, -math.pi]),
+            high=np.array([diagonal, diagonal, diagonal, math.pi]),
+            dtype=np.float64,
+        )
+        rmax = max_step_reward(params)
+        bonus = params.terminal_bonus
+        self.reward_space = gym.spaces.Box(
+            low=-rmax + np.minimum(bonus.min(axis=0), 0.0),
+            high=rmax + np.maximum(bonus.max(axis=0), 0.0),
+            dtype=np.float64,
+        )
+        self.reward_dim = 3
+        self.state = np.zeros(6)
+        self.steps = 0
+        self._next = np.empty(6)
+
+    def _info(self, outcome: int) -> dict[str, Any]:
+        d_et, d_ep, d_eo = _distances(self.state, self.params)
+        return {
+            "d_ET": d_et,
+            "d_EP": d_ep,
+            "d_EO": d_eo,
+            "state": self.state.copy(),
+            "steps": self.steps,
+            "outcome": None if outcome == RUNNING else OUTCOMES[outcome],
+        }
+
+    def _observe(self) -> np.ndarray:
+        x = np.empty(4)
+        _observation(self.state, self.params, x)
+        return x
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """A seeded random start (SPEC section 1), or `options["state"]`: a game state of
+        6 numbers, or `{"evader": (x, y, heading), "pursuer": (x, y[, heading])}`."""
+        super().reset(seed=seed)
+        state = (options or {}).get("state")
+        if state is None:
+            self.state = _start(self.config, self.np_random)
+        elif isinstance(state, dict):
+            self.state = game_state(state["evader"], state["pursuer"])
+        else:
+            self.state = np.array(state, dtype=np.float64).reshape(6)
+        self.steps = 0
+        return self._observe(), self._info(RUNNING)
+
+    def step(self, action):
+        steering = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        if not math.isfinite(steering):
+            raise ValueError(f"the steering action must be finite, got {steering!r}")
+        if self._custom_pursuer is not None:
+            pursuer_steering = float(self._custom_pursuer(self.state.copy(), self.params))
+        else:
+            pursuer_steering = _pursuer_steering(self.state, self.params)
+        _step(self.state, steering, pursuer_steering, self.params, self._next)
+        self.steps += 1
+        outcome = _outcome(self._next, self.steps, self.params)
+        reward = np.empty(3)
+        _reward(self.state, self._next, outcome, self.params, reward)
+        self.state, self._next = self._next, self.state
+        terminated = outcome not in (RUNNING, TIMEOUT)
+        truncated = outcome == TIMEOUT
+        return self._observe(), reward, terminated, truncated, self._info(outcome)

@@ -1,0 +1,119 @@
+"""Evaluation of a policy (SPEC section 8).
+
+- Global hypervolume: the hypervolume w.r.t. `R` of `{Q*_i(x0)}` over the training rays,
+  averaged over the fixed evaluation starts.
+- Per preference (by default the training rays): greedy rollouts from every evaluation
+  start; the mean vector return, the outcome rates, the mean of each episode's least
+  obstacle distance.
+- Return front: the non-dominated mean returns, their hypervolume w.r.t. the return
+  reference (every return dominates it: a return is a change of distance, so at least
+  minus the arena diagonal, less the worst terminal bonus), cardinality, and the expected
+  utility: the mean, over evenly spread weight vectors (the simplex lattice with
+  `UTILITY_DIVISIONS` steps, 66 weights), of the best weighted mean return.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from mofql.agent import _mean_global_hypervolume
+from mofql.game import TERMINAL_OUTCOMES
+from mofql.pareto import _hypervolume, non_dominated
+from mofql.policy import Policy
+from mofql.starts import evaluation_firing, evaluation_starts
+
+UTILITY_DIVISIONS = 10
+
+
+def simplex_weights(divisions: int = UTILITY_DIVISIONS) -> np.ndarray:
+    """Every weight vector `(i, j, k) / divisions` with `i + j + k = divisions`."""
+    return np.array(
+        [
+            (i / divisions, j / divisions, (divisions - i - j) / divisions)
+            for i in range(divisions + 1)
+            for j in range(divisions + 1 - i)
+        ]
+    )
+
+
+def return_reference(policy: Policy) -> np.ndarray:
+    c = policy.config
+    worst_bonus = np.maximum(0.0, -c.terminal_bonus.min(axis=0))
+    return -(math.hypot(c.arena_width, c.arena_height) + worst_bonus)
+
+
+def global_hypervolume(policy: Policy) -> float:
+    """The global hypervolume at the evaluation starts (what training records)."""
+    rules, strengths, counts = evaluation_firing(policy.config)
+    return float(_mean_global_hypervolume(policy.tables, policy._agent, rules, strengths, counts))
+
+
+@dataclass(frozen=True)
+class PreferenceEvaluation:
+    """Greedy rollouts of one preference from every evaluation start."""
+
+    theta: float
+    phi: float
+    mean_return: tuple[float, float, float]
+    outcome_rates: dict[str, float]
+    mean_min_obstacle_distance: float
+    min_obstacle_distance: float
+    mean_steps: float
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    global_hypervolume: float
+    preferences: list[PreferenceEvaluation]
+    front: list[tuple[float, float, float]]
+    front_hypervolume: float
+    front_reference: tuple[float, float, float]
+    cardinality: int
+    expected_utility: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def evaluate_preference(policy: Policy, theta: float, phi: float, starts) -> PreferenceEvaluation:
+    rollouts = [policy.rollout(start, theta, phi) for start in starts]
+    returns = np.array([r.episode_return for r in rollouts])
+    least = np.array([r.min_obstacle_distance for r in rollouts])
+    outcomes = [r.outcome for r in rollouts]
+    return PreferenceEvaluation(
+        theta=float(theta),
+        phi=float(phi),
+        mean_return=tuple(float(v) for v in returns.mean(axis=0)),
+        outcome_rates={o: outcomes.count(o) / len(outcomes) for o in TERMINAL_OUTCOMES}
+        | {"timeout": outcomes.count("timeout") / len(outcomes)},
+        mean_min_obstacle_distance=float(least.mean()),
+        min_obstacle_distance=float(least.min()),
+        mean_steps=float(np.mean([r.steps for r in rollouts])),
+    )
+
+
+def evaluate(policy: Policy, preferences=None, starts=None) -> Evaluation:
+    """Evaluate `policy` for `preferences` (`(theta, phi)` pairs; default its training
+    rays) from `starts` (game states; default the config's fixed evaluation starts)."""
+    angles = policy.ray_angles if preferences is None else np.asarray(preferences, dtype=float)
+    angles = angles.reshape(-1, 2)
+    if angles.shape[0] == 0:
+        raise ValueError("give at least one preference (theta, phi)")
+    starts = evaluation_starts(policy.config) if starts is None else np.asarray(starts, float)
+    per_preference = [evaluate_preference(policy, t, p, starts) for t, p in angles]
+    returns = np.array([e.mean_return for e in per_preference])
+    front = non_dominated(returns)
+    reference = return_reference(policy)
+    weights = simplex_weights()
+    return Evaluation(
+        global_hypervolume=global_hypervolume(policy),
+        preferences=per_preference,
+        front=[tuple(float(v) for v in row) for row in front],
+        front_hypervolume=float(_hypervolume(front, front.shape[0], reference)),
+        front_reference=tuple(float(v) for v in reference),
+        cardinality=int(front.shape[0]),
+        expected_utility=float((weights @ front.T).max(axis=1).mean()),
+    )

@@ -1,0 +1,164 @@
+"""The pursuit-evasion game of SPEC section 1, as compiled kernels.
+
+A game state is six numbers `[evader x, y, heading, pursuer x, y, heading]`. Both players
+follow the paper's kinematic model (eq. model-MOFQL) `x' = v cos b`, `y' = v sin b`,
+`b' = v psi / L`, integrated by explicit Euler with step `dt`. The Gymnasium environment
+(`mofql.env`), training and rollouts all step the game through `_step`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+# outcomes; RUNNING means the episode goes on
+RUNNING, TARGET, CAPTURED, COLLISION, OUT_OF_BOUNDS, TIMEOUT = range(6)
+OUTCOMES = ("running", "target", "captured", "collision", "out_of_bounds", "timeout")
+TERMINAL_OUTCOMES = OUTCOMES[TARGET:TIMEOUT]
+
+# pursuer strategies
+PURE_PURSUIT = 0
+STRAIGHT = 1
+PURSUERS = {"pure_pursuit": PURE_PURSUIT, "straight": STRAIGHT}
+
+
+class GameParams(NamedTuple):
+    """Every constant of the scenario, in the form the kernels read."""
+
+    arena_width: float
+    arena_height: float
+    dt: float
+    wheelbase: float
+    evader_speed: float
+    pursuer_speed: float
+    max_steering: float
+    target_x: float
+    target_y: float
+    target_radius: float
+    obstacle_x: float
+    obstacle_y: float
+    obstacle_radius: float
+    capture_radius: float
+    max_steps: int
+    pursuer: int
+    terminal_bonus: np.ndarray  # (len(OUTCOMES), 3): bonus added to the reward on each outcome
+
+
+@njit(cache=True)
+def _wrap_angle(angle: float) -> float:
+    """`angle` wrapped to (-pi, pi]."""
+    return angle - 2.0 * math.pi * math.ceil((angle - math.pi) / (2.0 * math.pi))
+
+
+@njit(cache=True)
+def _distances(state, p: GameParams):
+    """`(d_ET, d_EP, d_EO)`: evader to target centre, to pursuer, to obstacle boundary."""
+    d_et = math.hypot(state[0] - p.target_x, state[1] - p.target_y)
+    d_ep = math.hypot(state[0] - state[3], state[1] - state[4])
+    d_eo = math.hypot(state[0] - p.obstacle_x, state[1] - p.obstacle_y) - p.obstacle_radius
+    return d_et, d_ep, d_eo
+
+
+@njit(cache=True)
+def _observation(state, p: GameParams, out) -> None:
+    """The fuzzy inputs `[d_ET, d_EP, d_EO, b_E]` of `state`, into `out`."""
+    d_et, d_ep, d_eo = _distances(state, p)
+    out[0] = d_et
+    out[1] = d_ep
+    out[2] = d_eo
+    out[3] = _wrap_angle(state[2])
+
+
+@njit(cache=True)
+def _clip(value: float, bound: float) -> float:
+    return min(max(value, -bound), bound)
+
+
+@njit(cache=True)
+def _pursuer_steering(state, p: GameParams) -> float:
+    """Pure pursuit: the steering that turns the pursuer's heading onto the line of sight
+    to the evader within one step, clipped to the steering limit."""
+    if p.pursuer == STRAIGHT:
+        return 0.0
+    line_of_sight = math.atan2(state[1] - state[4], state[0] - state[3])
+    error = _wrap_angle(line_of_sight - state[5])
+    return _clip(error * p.wheelbase / (p.pursuer_speed * p.dt), p.max_steering)
+
+
+@njit(cache=True)
+def _step(state, evader_steering: float, pursuer_steering: float, p: GameParams, out) -> None:
+    """One Euler step of both players from `state` into `out`; both steering angles are
+    clipped to the limit (the pursuer's strategy decides from the same `state`)."""
+    psi_e = _clip(evader_steering, p.max_steering)
+    psi_p = _clip(pursuer_steering, p.max_steering)
+    out[0] = state[0] + p.dt * p.evader_speed * math.cos(state[2])
+    out[1] = state[1] + p.dt * p.evader_speed * math.sin(state[2])
+    out[2] = state[2] + p.dt * p.evader_speed * psi_e / p.wheelbase
+    out[3] = state[3] + p.dt * p.pursuer_speed * math.cos(state[5])
+    out[4] = state[4] + p.dt * p.pursuer_speed * math.sin(state[5])
+    out[5] = state[5] + p.dt * p.pursuer_speed * psi_p / p.wheelbase
+
+
+@njit(cache=True)
+def _outcome(state, steps: int, p: GameParams) -> int:
+    """The outcome after `steps` steps; when several hold at once the first of
+    captured, collision, target, out_of_bounds, timeout wins."""
+    d_et, d_ep, d_eo = _distances(state, p)
+    if d_ep <= p.capture_radius:
+        return CAPTURED
+    if d_eo <= 0.0:
+        return COLLISION
+    if d_et <= p.target_radius:
+        return TARGET
+    if state[0] < 0.0 or state[0] > p.arena_width or state[1] < 0.0 or state[1] > p.arena_height:
+        return OUT_OF_BOUNDS
+    if steps >= p.max_steps:
+        return TIMEOUT
+    return RUNNING
+
+
+@njit(cache=True)
+def _reward(before, after, outcome: int, p: GameParams, out) -> None:
+    """The vector reward of eq. (mo-reward) plus the outcome's terminal bonus."""
+    et0, ep0, eo0 = _distances(before, p)
+    et1, ep1, eo1 = _distances(after, p)
+    out[0] = ep1 - ep0 + p.terminal_bonus[outcome, 0]
+    out[1] = et0 - et1 + p.terminal_bonus[outcome, 1]
+    out[2] = eo1 - eo0 + p.terminal_bonus[outcome, 2]
+
+
+def max_step_reward(p: GameParams) -> np.ndarray:
+    """The largest magnitude of each per-step reward (before terminal bonuses): the
+    distance to the pursuer changes by at most `(v_E + v_P) dt`, the others by `v_E dt`."""
+    return np.array(
+        [(p.evader_speed + p.pursuer_speed) * p.dt, p.evader_speed * p.dt, p.evader_speed * p.dt]
+    )
+
+
+def heading_toward(from_x: float, from_y: float, to_x: float, to_y: float) -> float:
+    """The heading that points from one position to another."""
+    return math.atan2(to_y - from_y, to_x - from_x)
+
+
+def random_start(
+    rng: np.random.Generator,
+    p: GameParams,
+    evader_x: float,
+    evader_y_range: tuple[float, float],
+    min_distance: float,
+) -> np.ndarray:
+    """A start of SPEC section 1: the evader at `x = evader_x`, `y` uniform in
+    `evader_y_range`, heading 0; the pursuer uniform in the left half of the arena at least
+    `min_distance` from the evader, heading toward it."""
+    ey = rng.uniform(*evader_y_range)
+    for _ in range(10_000):
+        px = rng.uniform(0.0, p.arena_width / 2)
+        py = rng.uniform(0.0, p.arena_height)
+        if math.hypot(px - evader_x, py - ey) >= min_distance:
+            return np.array([evader_x, ey, 0.0, px, py, heading_toward(px, py, evader_x, ey)])
+    raise ValueError(
+        f"no pursuer start in the left half of the arena is {min_distance} m from the evader"
+    )

@@ -1,0 +1,316 @@
+"""A learned MO-FQL policy: steering for any preference (SPEC section 7), rollouts, and the
+policy file.
+
+For a preference `(theta, phi)` and an input `x`, each fired rule takes the action of the
+point of its front `Q*_l` closest to the ray `(theta, phi)`, and the steering is
+`psi = sum_l Phi^l(x) a^l`.
+
+Policy file (format version 1): a NumPy `.npz` archive (no pickles) holding
+- `header`: UTF-8 JSON `{"format": "mofql-policy", "version": 1, "config": {...}}` where
+  `config` is the `TrainConfig` (which fixes the rule grid, actions, rays and reference);
+- `grid_lows`, `grid_highs`, `grid_n_sets`: the rule grid, per input;
+- `ray_angles` `(H, 2)`, `reference` `(3,)`, `actions` `(m,)`;
+- the Q-sets `points` `(rules, m, H, 3)` with `counts` `(rules, m)`;
+- the fronts `front_points` `(rules, m*H, 3)`, `front_actions`, `front_counts`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from mofql.agent import (
+    AgentParams,
+    GridParams,
+    QTables,
+    _global_q,
+    agent_params,
+    grid_params,
+    new_tables,
+    refresh_all,
+)
+from mofql.config import TrainConfig
+from mofql.fuzzy import _fire, fire
+from mofql.game import (
+    OUTCOMES,
+    RUNNING,
+    GameParams,
+    _distances,
+    _observation,
+    _outcome,
+    _pursuer_steering,
+    _reward,
+    _step,
+    heading_toward,
+)
+from mofql.pareto import _closest_to_ray, ray_direction
+
+FORMAT = "mofql-policy"
+FORMAT_VERSION = 1
+_ARRAYS = ("points", "counts", "front_points", "front_actions", "front_counts")
+
+
+@njit(cache=True)
+def _preferred_actions(q: QTables, agent: AgentParams, direction, rules, strengths, n, chosen):
+    """Each fired rule's action for the ray `direction`, into `chosen`; returns psi."""
+    steering = 0.0
+    for c in range(n):
+        rule = rules[c]
+        j = _closest_to_ray(q.front_points[rule], q.front_counts[rule], agent.reference, direction)
+        chosen[c] = q.front_actions[rule, j]
+        steering += strengths[c] * agent.action_values[chosen[c]]
+    return steering
+
+
+@njit(cache=True)
+def _rollout(
+    q: QTables, agent: AgentParams, game: GameParams, grid: GridParams, direction, start, trajectory
+):
+    """A greedy rollout of the preference `direction` from `start`, recording states into
+    `trajectory[: steps + 1]`. Returns `(steps, outcome, return, least d_EO)`."""
+    state = start.copy()
+    next_state = np.empty(6)
+    x = np.empty(4)
+    rules = np.empty(grid.max_fired, dtype=np.int64)
+    strengths = np.empty(grid.max_fired)
+    chosen = np.empty(grid.max_fired, dtype=np.int64)
+    reward = np.empty(3)
+    episode_return = np.zeros(3)
+    trajectory[0] = state
+    least_obstacle_distance = _distances(state, game)[2]
+    steps = 0
+    outcome = RUNNING
+    while outcome == RUNNING:
+        _observation(state, game, x)
+        n = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+        steering = _preferred_actions(q, agent, direction, rules, strengths, n, chosen)
+        _step(state, steering, _pursuer_steering(state, game), game, next_state)
+        steps += 1
+        outcome = _outcome(next_state, steps, game)
+        _reward(state, next_state, outcome, game, reward)
+        episode_return += reward
+        least_obstacle_distance = min(least_obstacle_distance, _distances(next_state, game)[2])
+        trajectory[steps] = next_state
+        state, next_state = next_state, state
+    return steps, outcome, episode_return, least_obstacle_distance
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One greedy episode of a preference."""
+
+    trajectory: np.ndarray  # (steps + 1, 6) game states
+    outcome: str
+    steps: int
+    episode_return: np.ndarray  # (3,) sum of the vector rewards
+    min_obstacle_distance: float
+
+
+@dataclass(frozen=True)
+class Explanation:
+    """The steering for one input and preference, with the rules behind it."""
+
+    steering: float
+    rules: np.ndarray
+    strengths: np.ndarray
+    actions: np.ndarray  # action index per fired rule
+    action_values: np.ndarray  # steering angle per fired rule
+
+
+def game_state(
+    evader: tuple[float, float, float],
+    pursuer: tuple[float, float] | tuple[float, float, float],
+) -> np.ndarray:
+    """A game state from `(x, y, heading)` of the evader and `(x, y[, heading])` of the
+    pursuer; without a heading the pursuer faces the evader."""
+    ex, ey, eh = (float(v) for v in evader)
+    if len(pursuer) == 2:
+        px, py = (float(v) for v in pursuer)
+        ph = heading_toward(px, py, ex, ey)
+    else:
+        px, py, ph = (float(v) for v in pursuer)
+    state = np.array([ex, ey, eh, px, py, ph])
+    if not np.all(np.isfinite(state)):
+        raise ValueError("a game state must be finite: found NaN or infinite values")
+    return state
+
+
+class Policy:
+    """A trained MO-FQL policy for every preference `(theta, phi)` in `[0, pi/2]^2`."""
+
+    def __init__(self, config: TrainConfig, tables: QTables) -> None:
+        self.config = config
+        self.tables = tables
+        self.grid = config.rule_grid()
+        self._agent = agent_params(config)
+        self._grid = grid_params(config)
+        self._game = config.game_params()
+
+    # --- queries ---
+    @property
+    def n_rules(self) -> int:
+        return self.grid.n_rules
+
+    @property
+    def reference(self) -> np.ndarray:
+        return self._agent.reference
+
+    @property
+    def ray_angles(self) -> np.ndarray:
+        return self.config.ray_angles
+
+    def observe(self, state) -> np.ndarray:
+        """The fuzzy input `[d_ET, d_EP, d_EO, b_E]` of a game state."""
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (6,) or not np.all(np.isfinite(state)):
+            raise ValueError(
+                "a game state must be 6 finite numbers (evader x y heading, pursuer x y heading)"
+            )
+        x = np.empty(4)
+        _observation(state, self._game, x)
+        return x
+
+    def explain(self, observation, theta: float, phi: float) -> Explanation:
+        """The steering for `observation` and preference `(theta, phi)`, with the fired
+        rules, their strengths and chosen actions."""
+        direction = ray_direction(theta, phi)
+        rules, strengths = fire(self.grid, observation)
+        chosen = np.empty(rules.shape[0], dtype=np.int64)
+        steering = _preferred_actions(
+            self.tables, self._agent, direction, rules, strengths, rules.shape[0], chosen
+        )
+        return Explanation(
+            float(steering), rules, strengths, chosen, self._agent.action_values[chosen]
+        )
+
+    def act(self, observation, theta: float, phi: float) -> float:
+        """The steering angle for `observation` (`[d_ET, d_EP, d_EO, b_E]`) and the
+        preference `(theta, phi)`, both angles in [0, pi/2]."""
+        return self.explain(observation, theta, phi).steering
+
+    def global_q(self, observation) -> np.ndarray:
+        """`Q*_i(x)` for every training ray: an `(H, 3)` array (paper eq. quanju-Q)."""
+        rules, strengths = fire(self.grid, observation)
+        out = np.empty((self._agent.directions.shape[0], 3))
+        _global_q(self.tables, rules, strengths, rules.shape[0], out)
+        return out
+
+    def q_sets(self, rule: int) -> list[np.ndarray]:
+        """The Q-set of each action of `rule`."""
+        self.grid.rule_sets(rule)
+        return [
+            self.tables.points[rule, a, : self.tables.counts[rule, a]].copy()
+            for a in range(self.config.n_actions)
+        ]
+
+    def front(self, rule: int) -> tuple[np.ndarray, np.ndarray]:
+        """The front `Q*_l` of `rule` and the action of each of its points."""
+        self.grid.rule_sets(rule)
+        n = self.tables.front_counts[rule]
+        return self.tables.front_points[rule, :n].copy(), self.tables.front_actions[rule, :n].copy()
+
+    def rollout(self, start, theta: float, phi: float, max_steps: int | None = None) -> Rollout:
+        """A greedy episode of the preference `(theta, phi)` from the game state `start`."""
+        direction = ray_direction(theta, phi)
+        start = np.asarray(start, dtype=np.float64)
+        self.observe(start)
+        game = self._game
+        if max_steps is not None:
+            if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+                raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+            game = game._replace(max_steps=max_steps)
+        trajectory = np.empty((game.max_steps + 1, 6))
+        steps, outcome, episode_return, least = _rollout(
+            self.tables, self._agent, game, self._grid, direction, start, trajectory
+        )
+        return Rollout(
+            trajectory[: steps + 1].copy(),
+            OUTCOMES[outcome],
+            int(steps),
+            episode_return,
+            float(least),
+        )
+
+    # --- the policy file ---
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the policy file (format version 1, see the module docstring)."""
+        Path(path).write_bytes(self.to_bytes())
+
+    def to_bytes(self) -> bytes:
+        """The policy file's content."""
+        header = {"format": FORMAT, "version": FORMAT_VERSION, "config": self.config.to_dict()}
+        arrays = {name: getattr(self.tables, name) for name in _ARRAYS}
+        buffer = io.BytesIO()
+        np.savez_compressed(
+            buffer,
+            header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
+            grid_lows=self.grid.lows,
+            grid_highs=self.grid.highs,
+            grid_n_sets=self.grid.n_sets,
+            ray_angles=self.ray_angles,
+            reference=self.reference,
+            actions=self._agent.action_values,
+            **arrays,
+        )
+        return buffer.getvalue()
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Policy:
+        """Read a policy file; a file of another or newer format, or a damaged one, is
+        refused with a `ValueError` that says why."""
+        path = Path(path)
+        try:
+            data = path.read_bytes()
+        except OSError as error:
+            raise ValueError(f"cannot read policy file {path}: {error.strerror}") from None
+        return cls.from_bytes(data, source=str(path))
+
+    @classmethod
+    def from_bytes(cls, data: bytes, source: str = "policy") -> Policy:
+        try:
+            archive = np.load(io.BytesIO(data), allow_pickle=False)
+            header = json.loads(bytes(archive["header"]).decode())
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile, UnicodeDecodeError) as error:
+            raise ValueError(f"{source} is not a mofql policy file ({error})") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise ValueError(f"{source} is not a mofql policy file (no mofql-policy header)")
+        version = header.get("version")
+        if not isinstance(version, int) or version > FORMAT_VERSION or version < 1:
+            raise ValueError(
+                f"{source} has policy format version {version!r}; this mofql reads version "
+                f"{FORMAT_VERSION} and older: upgrade mofql to read it"
+            )
+        try:
+            config = TrainConfig.from_dict(header["config"])
+        except (KeyError, ValueError) as error:
+            raise ValueError(f"{source} holds an invalid training config: {error}") from None
+        n_rules = config.rule_grid().n_rules
+        expected = new_tables(n_rules, config.n_actions, config.n_rays)
+        arrays = {}
+        for name in _ARRAYS:
+            try:
+                array = archive[name]
+            except (KeyError, ValueError, zipfile.BadZipFile, OSError) as error:
+                raise ValueError(f"{source} is damaged: array {name} ({error})") from None
+            reference = getattr(expected, name)
+            if array.shape != reference.shape or array.dtype != reference.dtype:
+                raise ValueError(
+                    f"{source} is damaged: {name} has shape {array.shape} {array.dtype}, "
+                    f"expected {reference.shape} {reference.dtype}"
+                )
+            arrays[name] = np.ascontiguousarray(array)
+        counts, front_counts = arrays["counts"], arrays["front_counts"]
+        if counts.min() < 1 or counts.max() > config.n_rays or front_counts.min() < 1:
+            raise ValueError(f"{source} is damaged: Q-set sizes out of range")
+        if not np.all(np.isfinite(arrays["points"])):
+            raise ValueError(f"{source} is damaged: Q-sets hold NaN or infinite values")
+        tables = expected._replace(**arrays)
+        refresh_all(tables, agent_params(config))
+        return cls(config, tables)

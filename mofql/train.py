@@ -1,0 +1,179 @@
+"""`run(config, reporter)`: the one entry point of training (DESIGN.md).
+
+Each episode runs in compiled code; between episodes Python records the metrics, tells the
+reporter, offers it a checkpoint, and asks whether to stop. A run resumed from a
+checkpoint ends with the same Q-sets as an uninterrupted one (see `mofql.starts`).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from mofql.agent import (
+    QTables,
+    _mean_global_hypervolume,
+    _run_episode,
+    agent_params,
+    grid_params,
+    initial_tables,
+    refresh_all,
+)
+from mofql.config import TrainConfig
+from mofql.game import OUTCOMES
+from mofql.policy import Policy
+from mofql.starts import evaluation_firing, training_episode
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    """What one training episode produced."""
+
+    episode: int
+    steps: int
+    global_hypervolume: float
+    outcome: str
+    episode_return: tuple[float, float, float]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Checkpoint:
+    """Everything needed to continue a run: the config, the episodes done, the Q-sets."""
+
+    config: TrainConfig
+    episodes_done: int
+    total_steps: int
+    tables: QTables
+
+    def to_bytes(self) -> bytes:
+        buffer = io.BytesIO()
+        header = {
+            "config": self.config.to_dict(),
+            "episodes_done": self.episodes_done,
+            "total_steps": self.total_steps,
+        }
+        np.savez_compressed(
+            buffer,
+            header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
+            points=self.tables.points,
+            counts=self.tables.counts,
+        )
+        return buffer.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> Checkpoint:
+        try:
+            archive = np.load(io.BytesIO(data), allow_pickle=False)
+            header = json.loads(bytes(archive["header"]).decode())
+            config = TrainConfig.from_dict(header["config"])
+            tables = initial_tables(config)
+            points, counts = archive["points"], archive["counts"]
+        except Exception as error:  # any damage reads as one clear error
+            raise ValueError(f"not a mofql checkpoint ({error})") from None
+        if points.shape != tables.points.shape or counts.shape != tables.counts.shape:
+            raise ValueError("checkpoint arrays do not match its config")
+        tables.points[...] = points
+        tables.counts[...] = counts
+        refresh_all(tables, agent_params(config))
+        return cls(config, int(header["episodes_done"]), int(header["total_steps"]), tables)
+
+
+class Reporter:
+    """The channel from a training run back to its caller. Override what you need.
+
+    `checkpoint_every` > 0 makes the run call `checkpoint` every that many episodes."""
+
+    checkpoint_every: int = 0
+
+    def episode(self, metrics: EpisodeMetrics) -> None:
+        """Called once after every episode."""
+
+    def checkpoint(self, checkpoint: Checkpoint) -> None:
+        """Called every `checkpoint_every` episodes with the state after them."""
+
+    def should_stop(self) -> bool:
+        """Asked after every episode; True ends the run there."""
+        return False
+
+
+@dataclass
+class TrainResult:
+    policy: Policy
+    metrics: list[EpisodeMetrics]
+    steps: int  # environment steps of the episodes run here
+    wall_time: float  # seconds
+    episodes_done: int
+    stopped: bool = False  # the reporter asked to stop before the last episode
+    outcome_counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.steps / self.wall_time if self.wall_time > 0 else 0.0
+
+
+def run(
+    config: TrainConfig,
+    reporter: Reporter | None = None,
+    resume: Checkpoint | None = None,
+) -> TrainResult:
+    """Train an MO-FQL policy with `config`; deterministic for a config (and its seed)."""
+    if not isinstance(config, TrainConfig):
+        raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
+    reporter = reporter or Reporter()
+    agent = agent_params(config)
+    grid = grid_params(config)
+    game = config.game_params()
+    if resume is not None:
+        if resume.config != config:
+            raise ValueError("the checkpoint was made with another training config")
+        tables, first = resume.tables, resume.episodes_done
+        total_steps = resume.total_steps
+    else:
+        tables, first, total_steps = initial_tables(config), 0, 0
+    eval_rules, eval_strengths, eval_counts = evaluation_firing(config)
+
+    metrics: list[EpisodeMetrics] = []
+    outcome_counts = dict.fromkeys(OUTCOMES[1:], 0)
+    steps_here = 0
+    stopped = False
+    began = time.perf_counter()
+    episode = first
+    while episode < config.episodes:
+        start, uniforms = training_episode(config, episode, grid.max_fired)
+        steps, outcome, episode_return = _run_episode(tables, agent, game, grid, start, uniforms)
+        hv = _mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)
+        record = EpisodeMetrics(
+            episode=episode,
+            steps=int(steps),
+            global_hypervolume=float(hv),
+            outcome=OUTCOMES[outcome],
+            episode_return=tuple(float(v) for v in episode_return),
+        )
+        metrics.append(record)
+        outcome_counts[record.outcome] += 1
+        steps_here += record.steps
+        total_steps += record.steps
+        episode += 1
+        reporter.episode(record)
+        if reporter.checkpoint_every > 0 and episode % reporter.checkpoint_every == 0:
+            reporter.checkpoint(Checkpoint(config, episode, total_steps, tables))
+        if episode < config.episodes and reporter.should_stop():
+            stopped = True
+            break
+    wall_time = time.perf_counter() - began
+    return TrainResult(
+        policy=Policy(config, tables),
+        metrics=metrics,
+        steps=steps_here,
+        wall_time=wall_time,
+        episodes_done=episode,
+        stopped=stopped,
+        outcome_counts=outcome_counts,
+    )
