@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-import gymnasium
+from mofql._kernel_cache import drop_stale_kernels
 
-from mofql.config import TrainConfig
-from mofql.policy import Policy
-from mofql.train import EpisodeMetrics, Reporter, TrainResult, run
+drop_stale_kernels()
+
+import gymnasium  # noqa: E402
+
+from mofql.config import TrainConfig  # noqa: E402
+from mofql.policy import Policy  # noqa: E402
+from mofql.train import EpisodeMetrics, Reporter, TrainResult, run  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["EpisodeMetrics", "Policy", "Reporter", "TrainConfig", "TrainResult", "run"]

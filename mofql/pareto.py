@@ -136,9 +136,12 @@ def _closest_to_ray(points, n, reference, direction) -> int:
         v1 = points[j, 1] - reference[1]
         v2 = points[j, 2] - reference[2]
         projection = v0 * direction[0] + v1 * direction[1] + v2 * direction[2]
-        distance = v0 * v0 + v1 * v1 + v2 * v2 - projection * projection
-        if distance < 0.0:
-            distance = 0.0
+        # squared norm of the component of v across the ray (|v|^2 sin^2 eta), computed
+        # from the component itself: |v|^2 - (v.d)^2 cancels badly far along the ray
+        w0 = v0 - projection * direction[0]
+        w1 = v1 - projection * direction[1]
+        w2 = v2 - projection * direction[2]
+        distance = w0 * w0 + w1 * w1 + w2 * w2
         if distance < best_distance or (distance == best_distance and projection > best_projection):
             best = j
             best_distance = distance

@@ -1,0 +1,179 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mofql.cli import main
+
+
+@pytest.fixture(scope="module")
+def policy_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli") / "policy.npz"
+    code = main(
+        [
+            "train",
+            "--episodes",
+            "5",
+            "--rays",
+            "3",
+            "--set",
+            "eval_starts=2",
+            "--quiet",
+            "--out",
+            str(path),
+            "--metrics",
+            str(path.with_suffix(".jsonl")),
+        ]
+    )
+    assert code == 0
+    return path
+
+
+def test_train_writes_the_policy_and_metrics(policy_file, capsys):
+    assert policy_file.exists()
+    lines = policy_file.with_suffix(".jsonl").read_text().splitlines()
+    assert [json.loads(line)["episode"] for line in lines] == list(range(5))
+
+
+def test_train_prints_its_outcome_as_json(tmp_path, capsys):
+    out = tmp_path / "p.npz"
+    assert (
+        main(
+            [
+                "train",
+                "--preset",
+                "paper",
+                "--episodes",
+                "2",
+                "--rays",
+                "2",
+                "--quiet",
+                "--json",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["episodes"] == 2 and summary["policy"] == str(out)
+    assert sum(summary["outcomes"].values()) == 2
+
+
+def test_evaluate_json_and_table(policy_file, capsys):
+    assert main(["evaluate", str(policy_file), "--json", "--starts", "3"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert len(result["preferences"]) == 3  # one per training ray
+    assert result["cardinality"] == len(result["front"]) >= 1
+    assert main(["evaluate", str(policy_file), "--theta", "0.5", "--phi", "0.5"]) == 0
+    table = capsys.readouterr().out
+    assert "global hypervolume" in table and "0.500  0.500" in table
+
+
+def test_act_from_a_state_and_from_an_observation(policy_file, capsys):
+    assert (
+        main(
+            [
+                "act",
+                str(policy_file),
+                "--state",
+                "1",
+                "5",
+                "0",
+                "3",
+                "1",
+                "--theta",
+                "0.3",
+                "--phi",
+                "1.2",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    answer = json.loads(capsys.readouterr().out)
+    assert abs(answer["steering"]) <= 1.0472 and answer["rules"]
+    assert (
+        main(
+            [
+                "act",
+                str(policy_file),
+                "--observation",
+                "9",
+                "4",
+                "3",
+                "0",
+                "--theta",
+                "0.3",
+                "--phi",
+                "1.2",
+            ]
+        )
+        == 0
+    )
+    assert capsys.readouterr().out.startswith("steering ")
+
+
+def test_rollout_prints_the_outcome(policy_file, capsys):
+    assert (
+        main(
+            [
+                "rollout",
+                str(policy_file),
+                "--state",
+                "1",
+                "5",
+                "0",
+                "3",
+                "1",
+                "--theta",
+                "0.7",
+                "--phi",
+                "0.7",
+            ]
+        )
+        == 0
+    )
+    assert " after " in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["train", "--episodes", "many"], "invalid int value"),
+        (["train", "--alpha", "2"], "alpha must be at most 1"),
+        (["train", "--set", "colour=red"], "unknown field(s) colour"),
+        (["train", "--set", "novalue"], "KEY=VALUE"),
+        (["train", "--config", "/no/such.json"], "cannot read config file"),
+        (["evaluate", "/no/such.npz"], "cannot read policy file"),
+        (["evaluate", "POLICY", "--theta", "0.3"], "both --theta and --phi"),
+        (
+            ["act", "POLICY", "--theta", "3", "--phi", "0", "--observation", "1", "2", "3", "0"],
+            "theta must be an angle",
+        ),
+        (["act", "POLICY", "--theta", "0.1", "--phi", "0"], "either --state or --observation"),
+        (["act", "POLICY", "--theta", "0.1", "--phi", "0", "--state", "1", "2"], "--state takes"),
+        (["fly"], "invalid choice"),
+        ([], "required"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_2(argv, message, policy_file, capsys):
+    argv = [str(policy_file) if a == "POLICY" else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+
+
+def test_console_script_runs_without_a_traceback(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "mofql.cli", "evaluate", str(tmp_path / "none.npz")],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip().startswith("mofql: error: cannot read policy file")

@@ -1,0 +1,92 @@
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from mofql.config import TrainConfig, fields_documentation
+
+
+def test_defaults_are_the_spec_values():
+    c = TrainConfig()
+    assert (c.arena_width, c.arena_height, c.dt, c.wheelbase) == (10, 10, 0.1, 0.5)
+    assert (c.evader_speed, c.pursuer_speed, c.max_steering) == (1.0, 1.1, math.pi / 3)
+    assert (c.target_x, c.target_y, c.target_radius) == (10, 5, 2)
+    assert (c.obstacle_x, c.obstacle_y, c.obstacle_radius, c.capture_radius) == (5, 5, 1, 0.5)
+    assert (c.max_steps, c.pursuer, c.n_actions, c.n_rays) == (400, "pure_pursuit", 7, 10)
+    assert (c.tau, c.gamma, c.episodes, c.exploration) == (2.0, 0.9, 1000, "boltzmann")
+    assert (c.distance_sets, c.angle_sets, c.membership) == (6, 5, "triangular")
+    np.testing.assert_allclose(c.reference_point, [-2.1, -1.0, -1.0])
+    np.testing.assert_allclose(c.actions, np.linspace(-math.pi / 3, math.pi / 3, 7))
+
+
+def test_paper_preset_uses_the_papers_learning_rate():
+    assert TrainConfig.preset("paper").alpha == 0.01
+    assert TrainConfig.preset("paper", n_rays=5).n_rays == 5
+    with pytest.raises(ValueError, match="unknown preset"):
+        TrainConfig.preset("fast")
+
+
+def test_json_round_trip():
+    c = TrainConfig(n_rays=2, rays=((0.1, 0.2), (1.0, 0.5)), bonus_target=(1, 2, 3), seed=7)
+    again = TrainConfig.from_json(c.to_json())
+    assert again == c
+    assert json.loads(c.to_json())["rays"] == [[0.1, 0.2], [1.0, 0.5]]
+
+
+def test_explicit_rays_define_the_directions():
+    c = TrainConfig(n_rays=1, rays=[[0.0, 0.0]])
+    np.testing.assert_allclose(c.ray_directions, [[0, 0, 1]])
+
+
+def test_every_setting_is_documented():
+    docs = fields_documentation()
+    assert len(docs) == len(TrainConfig().to_dict())
+    assert all(description for _, _, description in docs)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"episodes": "10"}, "episodes must be an integer"),
+        ({"episodes": 10.5}, "episodes must be an integer"),
+        ({"episodes": True}, "episodes must be an integer"),
+        ({"episodes": 0}, "episodes must be at least 1"),
+        ({"gamma": 1.0}, "gamma must be less than 1"),
+        ({"alpha": 0.0}, "alpha must be greater than 0"),
+        ({"tau": float("nan")}, "tau must be finite"),
+        ({"tau": "hot"}, "tau must be a number"),
+        ({"n_rays": 3, "rays": [[0.1, 0.1]]}, "n_rays \\(3\\) must equal"),
+        ({"n_rays": 1, "rays": [[2.0, 0.1]]}, "theta must be in"),
+        ({"n_rays": 1, "rays": [[0.1]]}, "rays\\[0\\] must be a list of 2"),
+        ({"pursuer": "smart"}, "pursuer must be one of"),
+        ({"bonus_target": [1, 2]}, "bonus_target must be a list of 3"),
+        ({"reference": [0, 0, float("inf")]}, "reference\\[2\\] must be finite"),
+        ({"start_evader_y_min": 8.0, "start_evader_y_max": 2.0}, "must not exceed"),
+    ],
+)
+def test_bad_settings_are_refused_naming_the_field(changes, message):
+    with pytest.raises(ValueError, match=message):
+        TrainConfig.from_dict(changes)
+
+
+def test_every_bad_field_is_named_at_once():
+    with pytest.raises(ValueError) as error:
+        TrainConfig.from_dict({"episodes": -1, "gamma": 2})
+    assert "episodes" in str(error.value) and "gamma" in str(error.value)
+
+
+def test_unknown_fields_and_bad_json_are_refused():
+    with pytest.raises(ValueError, match="unknown field\\(s\\) colour"):
+        TrainConfig.from_dict({"colour": "red"})
+    with pytest.raises(ValueError, match="not valid JSON"):
+        TrainConfig.from_json("{episodes: 3")
+    with pytest.raises(ValueError, match="must be a mapping"):
+        TrainConfig.from_json("[1, 2]")
+
+
+def test_config_is_frozen():
+    with pytest.raises(AttributeError):
+        TrainConfig().alpha = 0.5  # type: ignore[misc]

@@ -1,0 +1,129 @@
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mofql  # noqa: F401  (registers the environment)
+from mofql.config import TrainConfig
+from mofql.env import PursuitEvasionEnv
+
+
+def run_to_end(env, steering=0.0):
+    total = np.zeros(3)
+    while True:
+        _, reward, terminated, truncated, info = env.step(np.array([steering]))
+        total += reward
+        if terminated or truncated:
+            return total, info, terminated, truncated
+
+
+def test_registered_with_a_vector_reward_space():
+    env = gym.make("mofql/PursuitEvasion-v0")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4,)
+    assert env.unwrapped.reward_space.shape == (3,)
+    _, reward, *_ = env.step(env.action_space.sample())
+    assert reward.shape == (3,)
+    assert env.unwrapped.reward_space.contains(reward)
+
+
+def test_seeded_reset_is_reproducible_and_follows_the_start_rules():
+    env = PursuitEvasionEnv()
+    for seed in range(30):
+        _, a = env.reset(seed=seed)
+        _, b = env.reset(seed=seed)
+        np.testing.assert_array_equal(a["state"], b["state"])
+        ex, ey, eh, px, py, ph = a["state"]
+        assert ex == 1.0 and 1.0 <= ey <= 9.0 and eh == 0.0
+        assert 0 <= px <= 5 and 0 <= py <= 10
+        assert math.hypot(px - ex, py - ey) >= 3.0
+        assert ph == pytest.approx(math.atan2(ey - py, ex - px))
+
+
+def test_straight_line_motion():
+    env = PursuitEvasionEnv(pursuer="straight")
+    env.reset(options={"state": [1.0, 8.0, 0.0, 1.0, 1.0, 0.0]})
+    for _ in range(10):
+        env.step(0.0)
+    ex, ey, eh, px, py, ph = env.state
+    assert ex == pytest.approx(2.0) and ey == pytest.approx(8.0) and eh == 0.0
+    assert px == pytest.approx(1.0 + 1.1) and py == pytest.approx(1.0) and ph == 0.0
+
+
+def test_turning_rate_is_v_psi_over_l_and_steering_is_clipped():
+    env = PursuitEvasionEnv(pursuer="straight")
+    env.reset(options={"state": [3.0, 8.0, 0.0, 1.0, 1.0, 0.0]})
+    env.step(0.2)
+    assert env.state[2] == pytest.approx(0.1 * 1.0 * 0.2 / 0.5)
+    env.step(5.0)  # beyond the limit: turns at pi/3
+    assert env.state[2] == pytest.approx(0.04 + 0.1 * (math.pi / 3) / 0.5)
+    # each step moves the evader v dt along its previous heading
+    before = env.state.copy()
+    env.step(0.0)
+    assert math.hypot(*(env.state[:2] - before[:2])) == pytest.approx(0.1)
+
+
+def test_pure_pursuit_turns_toward_the_evader():
+    env = PursuitEvasionEnv()
+    env.reset(options={"state": [5.0, 9.0, 0.0, 2.0, 2.0, 0.0]})
+    env.step(0.0)
+    assert env.state[5] > 0.0  # the evader is up and to the right: the pursuer turns left
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_rewards_telescope_to_the_change_of_each_distance(seed):
+    env = PursuitEvasionEnv()
+    _, first = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    total = np.zeros(3)
+    while True:
+        _, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1))
+        total += reward
+        if terminated or truncated:
+            break
+    assert total[0] == pytest.approx(info["d_EP"] - first["d_EP"])
+    assert total[1] == pytest.approx(first["d_ET"] - info["d_ET"])
+    assert total[2] == pytest.approx(info["d_EO"] - first["d_EO"])
+
+
+@pytest.mark.parametrize(
+    ("state", "steering", "config", "outcome", "truncated"),
+    [
+        ([7.0, 5.0, 0.0, 0.5, 0.5, 0.0], 0.0, {}, "target", False),
+        ([2.0, 8.0, 0.0, 1.0, 8.0, 0.0], 0.0, {}, "captured", False),
+        ([2.5, 5.0, 0.0, 0.0, 9.5, -1.5], 0.0, {}, "collision", False),
+        ([1.0, 9.0, math.pi / 2, 4.0, 2.0, 0.0], 0.0, {}, "out_of_bounds", False),
+        ([1.0, 8.0, 0.0, 4.0, 0.5, 0.0], 0.0, {"max_steps": 5}, "timeout", True),
+    ],
+)
+def test_every_outcome_is_reachable(state, steering, config, outcome, truncated):
+    env = PursuitEvasionEnv(TrainConfig(**config), pursuer="straight")
+    env.reset(options={"state": state})
+    _, info, terminated, was_truncated = run_to_end(env, steering)
+    assert info["outcome"] == outcome
+    assert was_truncated == truncated and terminated == (not truncated)
+
+
+def test_terminal_bonus_is_added_on_its_outcome():
+    config = TrainConfig(bonus_target=(0.0, 5.0, 0.0))
+    env = PursuitEvasionEnv(config, pursuer="straight")
+    env.reset(options={"state": [7.0, 5.0, 0.0, 0.5, 0.5, 0.0]})
+    total, info, *_ = run_to_end(env)
+    assert info["outcome"] == "target"
+    assert total[1] == pytest.approx((3.0 - info["d_ET"]) + 5.0)  # d_ET starts at 3 m
+
+
+def test_a_callable_pursuer_strategy_steers_the_pursuer():
+    env = PursuitEvasionEnv(pursuer=lambda state, params: params.max_steering)
+    env.reset(options={"state": [1.0, 8.0, 0.0, 1.0, 1.0, 0.0]})
+    env.step(0.0)
+    assert env.state[5] == pytest.approx(0.1 * 1.1 * (math.pi / 3) / 0.5)
+
+
+def test_state_given_as_evader_and_pursuer_faces_the_evader():
+    env = PursuitEvasionEnv()
+    _, info = env.reset(options={"state": {"evader": (1.0, 5.0, 0.0), "pursuer": (4.0, 1.0)}})
+    assert info["state"][5] == pytest.approx(math.atan2(4.0, -3.0))

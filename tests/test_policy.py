@@ -1,0 +1,117 @@
+from __future__ import annotations
+
+import io
+import json
+import math
+import zipfile
+
+import numpy as np
+import pytest
+
+from mofql.policy import Policy, game_state
+
+
+def test_act_for_any_preference_is_a_steering_angle_in_range(small_result):
+    policy = small_result.policy
+    x = policy.observe(game_state((1.0, 5.0, 0.0), (3.0, 1.0)))
+    for theta in np.linspace(0, math.pi / 2, 7):
+        for phi in np.linspace(0, math.pi / 2, 7):
+            steering = policy.act(x, theta, phi)
+            assert abs(steering) <= policy.config.max_steering + 1e-12
+
+
+def test_explanation_adds_up_to_the_steering(small_result):
+    e = small_result.policy.explain([6.0, 4.0, 3.0, 0.1], 0.6, 0.9)
+    assert e.strengths.sum() == pytest.approx(1.0)
+    assert e.steering == pytest.approx(float(e.strengths @ e.action_values))
+
+
+def test_act_follows_the_front_point_closest_to_the_preference(small_result):
+    from mofql.fuzzy import fire
+    from mofql.pareto import closest_to_ray
+
+    policy = small_result.policy
+    x = np.array([7.0, 3.0, 2.5, 0.0])
+    rules, strengths = fire(policy.grid, x)
+    expected = 0.0
+    for rule, strength in zip(rules, strengths, strict=True):
+        front, actions = policy.front(int(rule))
+        j = closest_to_ray(front, policy.reference, 1.2, 0.3)
+        expected += strength * policy.config.actions[actions[j]]
+    assert policy.act(x, 1.2, 0.3) == pytest.approx(expected)
+
+
+def test_rollout_ends_with_an_outcome_and_its_return(small_result):
+    policy = small_result.policy
+    start = game_state((1.0, 5.0, 0.0), (3.0, 1.0))
+    r = policy.rollout(start, math.pi / 4, math.pi / 4)
+    assert r.outcome in {"target", "captured", "collision", "out_of_bounds", "timeout"}
+    assert r.trajectory.shape == (r.steps + 1, 6)
+    np.testing.assert_array_equal(r.trajectory[0], start)
+    short = policy.rollout(start, math.pi / 4, math.pi / 4, max_steps=3)
+    assert short.steps <= 3
+
+
+def test_save_and_load_round_trip(small_result, tmp_path):
+    policy = small_result.policy
+    path = tmp_path / "p.npz"
+    policy.save(path)
+    loaded = Policy.load(path)
+    assert loaded.config == policy.config
+    for name in policy.tables._fields:
+        np.testing.assert_array_equal(getattr(loaded.tables, name), getattr(policy.tables, name))
+    x = [5.0, 4.0, 2.0, -0.3]
+    assert loaded.act(x, 0.3, 1.1) == policy.act(x, 0.3, 1.1)
+
+
+def _rewrite(data: bytes, **replace) -> bytes:
+    archive = dict(np.load(io.BytesIO(data)))
+    archive.update(replace)
+    buffer = io.BytesIO()
+    np.savez(buffer, **archive)
+    return buffer.getvalue()
+
+
+def _header(**fields) -> np.ndarray:
+    return np.frombuffer(json.dumps(fields).encode(), dtype=np.uint8)
+
+
+def test_newer_broken_and_foreign_files_are_refused(small_result, tmp_path):
+    data = small_result.policy.to_bytes()
+    config = small_result.policy.config.to_dict()
+    cases = {
+        "newer": (
+            _rewrite(data, header=_header(format="mofql-policy", version=2, config=config)),
+            "version 2.*upgrade mofql",
+        ),
+        "foreign": (_rewrite(data, header=_header(format="other")), "not a mofql policy"),
+        "truncated": (data[: len(data) // 2], "not a mofql policy|damaged"),
+        "garbage": (b"hello", "not a mofql policy"),
+        "wrong shape": (_rewrite(data, counts=np.ones((2, 2), dtype=np.int64)), "damaged"),
+        "nan": (
+            _rewrite(data, points=np.full_like(small_result.policy.tables.points, np.nan)),
+            "NaN",
+        ),
+    }
+    for name, (content, message) in cases.items():
+        path = tmp_path / f"{name}.npz"
+        path.write_bytes(content)
+        with pytest.raises(ValueError, match=message):
+            Policy.load(path)
+    with pytest.raises(ValueError, match="cannot read"):
+        Policy.load(tmp_path / "missing.npz")
+    assert zipfile.is_zipfile(io.BytesIO(data))
+
+
+def test_queries_validate_their_input(small_result):
+    policy = small_result.policy
+    with pytest.raises(ValueError, match="theta"):
+        policy.act([1, 2, 3, 0], 2.0, 0.1)
+    with pytest.raises(ValueError, match="4 values"):
+        policy.act([1, 2, 3], 0.1, 0.1)
+    with pytest.raises(ValueError, match="rule must be"):
+        policy.q_sets(99999)
+    with pytest.raises(ValueError, match="game state"):
+        policy.rollout([1, 2, 3], 0.1, 0.1)
+    with pytest.raises(ValueError, match="finite"):
+        game_state((1.0, float("nan"), 0.0), (2.0, 2.0))

@@ -1,0 +1,99 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mofql.config import TrainConfig
+from mofql.train import Checkpoint, Reporter, run
+
+
+def assert_same_q_sets(a, b):
+    np.testing.assert_array_equal(a.tables.counts, b.tables.counts)
+    np.testing.assert_array_equal(a.tables.points, b.tables.points)
+
+
+class Recorder(Reporter):
+    def __init__(self, stop_after=None, checkpoint_every=0):
+        self.seen = []
+        self.checkpoints = []
+        self.stop_after = stop_after
+        self.checkpoint_every = checkpoint_every
+
+    def episode(self, metrics):
+        self.seen.append(metrics)
+
+    def checkpoint(self, checkpoint):
+        self.checkpoints.append(checkpoint.to_bytes())
+
+    def should_stop(self):
+        return self.stop_after is not None and len(self.seen) >= self.stop_after
+
+
+def test_same_config_gives_identical_q_sets(small_config, small_result):
+    assert_same_q_sets(run(small_config).policy, small_result.policy)
+
+
+def test_another_seed_learns_other_q_sets(small_config, small_result):
+    other = run(small_config.replace(seed=small_config.seed + 1))
+    assert not np.array_equal(other.policy.tables.points, small_result.policy.tables.points)
+
+
+def test_reporter_hears_every_episode_with_its_metrics(small_config):
+    recorder = Recorder()
+    result = run(small_config, recorder)
+    assert [m.episode for m in recorder.seen] == list(range(small_config.episodes))
+    assert recorder.seen == result.metrics
+    assert sum(m.steps for m in result.metrics) == result.steps > 0
+    assert all(m.global_hypervolume > 0 for m in result.metrics)
+    assert {m.outcome for m in result.metrics} <= {
+        "target",
+        "captured",
+        "collision",
+        "out_of_bounds",
+        "timeout",
+    }
+    assert sum(result.outcome_counts.values()) == small_config.episodes
+    assert result.wall_time > 0 and not result.stopped
+
+
+def test_reporter_can_stop_the_run(small_config):
+    result = run(small_config, Recorder(stop_after=4))
+    assert result.stopped and result.episodes_done == 4 and len(result.metrics) == 4
+
+
+def test_resumed_run_ends_with_the_q_sets_of_an_uninterrupted_one(small_config, small_result):
+    first = Recorder(stop_after=6, checkpoint_every=3)
+    run(small_config, first)
+    checkpoint = Checkpoint.from_bytes(first.checkpoints[-1])
+    assert checkpoint.episodes_done == 6
+    rest = Recorder()
+    resumed = run(small_config, rest, resume=checkpoint)
+    assert [m.episode for m in rest.seen] == list(range(6, small_config.episodes))
+    assert rest.seen == small_result.metrics[6:]
+    assert_same_q_sets(resumed.policy, small_result.policy)
+
+
+def test_a_checkpoint_of_another_config_is_refused(small_config):
+    recorder = Recorder(stop_after=1, checkpoint_every=1)
+    run(small_config, recorder)
+    checkpoint = Checkpoint.from_bytes(recorder.checkpoints[0])
+    with pytest.raises(ValueError, match="another training config"):
+        run(small_config.replace(alpha=0.5), resume=checkpoint)
+    with pytest.raises(ValueError, match="not a mofql checkpoint"):
+        Checkpoint.from_bytes(b"garbage")
+
+
+def test_paper_alpha_learns_more_slowly_than_the_default():
+    """The learning smoke test: Q-sets move away from their initial zero, faster with the
+    project's learning rate than with the paper's 0.01."""
+    config = TrainConfig(episodes=10, n_rays=4, eval_starts=3, seed=5)
+    moved = {}
+    for alpha in (0.01, config.alpha):
+        policy = run(config.replace(alpha=alpha)).policy
+        moved[alpha] = np.abs(policy.tables.points).max()
+    assert 0 < moved[0.01] < moved[config.alpha]
+
+
+def test_run_refuses_what_is_not_a_config():
+    with pytest.raises(ValueError, match="TrainConfig"):
+        run({"episodes": 3})  # type: ignore[arg-type]
