@@ -21,11 +21,12 @@ import numpy as np
 
 from mofql.agent import _mean_global_hypervolume
 from mofql.game import TERMINAL_OUTCOMES
-from mofql.pareto import _hypervolume, non_dominated
+from mofql.pareto import _hypervolume, directions_of, non_dominated
 from mofql.policy import Policy
 from mofql.starts import evaluation_firing, evaluation_starts
 
 UTILITY_DIVISIONS = 10
+OBJECTIVES = ("evade", "target", "obstacle")
 
 
 def simplex_weights(divisions: int = UTILITY_DIVISIONS) -> np.ndarray:
@@ -117,3 +118,25 @@ def evaluate(policy: Policy, preferences=None, starts=None) -> Evaluation:
         cardinality=int(front.shape[0]),
         expected_utility=float((weights @ front.T).max(axis=1).mean()),
     )
+
+
+def leaning_groups(evaluation: Evaluation) -> dict[str, dict[str, float]]:
+    """The evaluated preferences grouped by the objective each leans to (the largest
+    component of its ray direction), with the group means of the outcome rates and of the
+    least obstacle distance. Objectives no preference leans to are left out."""
+    lean = directions_of([(p.theta, p.phi) for p in evaluation.preferences]).argmax(axis=1)
+    groups = {}
+    for k, name in enumerate(OBJECTIVES):
+        members = [p for p, g in zip(evaluation.preferences, lean, strict=True) if g == k]
+        if not members:
+            continue
+        groups[name] = {
+            "preferences": len(members),
+            "mean_min_obstacle_distance": float(
+                np.mean([p.mean_min_obstacle_distance for p in members])
+            ),
+        } | {
+            f"{outcome}_rate": float(np.mean([p.outcome_rates[outcome] for p in members]))
+            for outcome in members[0].outcome_rates
+        }
+    return groups
