@@ -28,10 +28,9 @@ from mofql.game import (
     _step,
 )
 from mofql.pareto import (
-    _closest_to_ray,
+    _closest_per_ray,
     _hypervolume,
-    _non_dominated_mask,
-    _prune_to_rays,
+    _nd_columns,
 )
 from mofql.selection import _action_probabilities
 
@@ -116,43 +115,137 @@ def initial_tables(config) -> QTables:
     return tables
 
 
+class Scratch(NamedTuple):
+    """Work buffers of one update, allocated once per episode (no allocation per step).
+    Candidate sets are kept as three columns so that distance loops vectorise."""
+
+    xs: np.ndarray
+    ys: np.ndarray
+    zs: np.ndarray
+    kept_x: np.ndarray
+    kept_y: np.ndarray
+    kept_z: np.ndarray
+    keep: np.ndarray
+    order_x: np.ndarray
+    order_y: np.ndarray
+    work_order: np.ndarray
+    keys: np.ndarray
+    work_keys: np.ndarray
+    histogram: np.ndarray
+    rank: np.ndarray
+    tree: np.ndarray
+    distance: np.ndarray
+    projection: np.ndarray
+    union_actions: np.ndarray
+    chosen: np.ndarray
+
+
+@njit(cache=True)
+def new_scratch(n_actions: int, n_rays: int) -> Scratch:
+    size = max(n_rays * n_rays, n_actions * n_rays)
+    return Scratch(
+        xs=np.empty(size),
+        ys=np.empty(size),
+        zs=np.empty(size),
+        kept_x=np.empty(size),
+        kept_y=np.empty(size),
+        kept_z=np.empty(size),
+        keep=np.empty(size, dtype=np.bool_),
+        order_x=np.empty(size, dtype=np.int64),
+        order_y=np.empty(size, dtype=np.int64),
+        work_order=np.empty(size, dtype=np.int64),
+        keys=np.empty(size, dtype=np.uint64),
+        work_keys=np.empty(size, dtype=np.uint64),
+        histogram=np.empty((8, 256), dtype=np.int64),
+        rank=np.empty(size, dtype=np.int64),
+        tree=np.empty(size + 1),
+        distance=np.empty(size),
+        projection=np.empty(size),
+        union_actions=np.empty(size, dtype=np.int64),
+        chosen=np.empty(n_rays, dtype=np.int64),
+    )
+
+
 @njit(cache=True)
 def refresh_all(q: QTables, agent: AgentParams) -> None:
     """Recompute every cache from the Q-sets."""
+    work = new_scratch(q.points.shape[1], q.points.shape[2])
     for rule in range(q.points.shape[0]):
         for action in range(q.points.shape[1]):
             q.hypervolumes[rule, action] = _hypervolume(
                 q.points[rule, action], q.counts[rule, action], agent.reference
             )
-        _refresh_front(q, agent, rule)
+        _refresh_front(q, agent, rule, work)
 
 
 @njit(cache=True)
-def _refresh_front(q: QTables, agent: AgentParams, rule: int) -> None:
-    """`Q*_l = ND(union_a q(l, a))` (paper eq. globle-Q), then `G*_l(i)`, `A*_l(i)`."""
-    n_actions = q.points.shape[1]
-    union = np.empty((q.front_points.shape[1], 3))
-    union_actions = np.empty(q.front_points.shape[1], dtype=np.int64)
-    n = 0
-    for o in range(n_actions):
-        action = agent.action_order[o]
-        for j in range(q.counts[rule, action]):
-            union[n] = q.points[rule, action, j]
-            union_actions[n] = action
-            n += 1
-    keep = _non_dominated_mask(union, n)
-    front = q.front_points[rule]
+def _non_dominated_columns(work: Scratch, n: int) -> int:
+    """ND of the set `work.xs/ys/zs[:n]`, compacted in order into `work.kept_*`; returns
+    its size (`work.keep[:n]` tells which points stayed)."""
+    _nd_columns(
+        work.xs,
+        work.ys,
+        work.zs,
+        n,
+        work.keep,
+        work.order_x,
+        work.order_y,
+        work.rank,
+        work.tree,
+        work.keys,
+        work.work_order,
+        work.work_keys,
+        work.histogram,
+    )
     m = 0
     for j in range(n):
-        if keep[j]:
-            front[m] = union[j]
-            q.front_actions[rule, m] = union_actions[j]
+        if work.keep[j]:
+            work.kept_x[m] = work.xs[j]
+            work.kept_y[m] = work.ys[j]
+            work.kept_z[m] = work.zs[j]
             m += 1
+    return m
+
+
+@njit(cache=True)
+def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: Scratch) -> None:
+    """`Q*_l = ND(union_a q(l, a))` (paper eq. globle-Q), then `G*_l(i)`, `A*_l(i)`."""
+    n = 0
+    for o in range(q.points.shape[1]):
+        action = agent.action_order[o]
+        for j in range(q.counts[rule, action]):
+            work.xs[n] = q.points[rule, action, j, 0]
+            work.ys[n] = q.points[rule, action, j, 1]
+            work.zs[n] = q.points[rule, action, j, 2]
+            work.union_actions[n] = action
+            n += 1
+    m = _non_dominated_columns(work, n)
+    front = q.front_points[rule]
+    actions = q.front_actions[rule]
+    f = 0
+    for j in range(n):
+        if work.keep[j]:
+            front[f, 0] = work.xs[j]
+            front[f, 1] = work.ys[j]
+            front[f, 2] = work.zs[j]
+            actions[f] = work.union_actions[j]
+            f += 1
     q.front_counts[rule] = m
+    _closest_per_ray(
+        work.kept_x,
+        work.kept_y,
+        work.kept_z,
+        m,
+        agent.reference,
+        agent.directions,
+        work.distance,
+        work.projection,
+        work.chosen,
+    )
     for i in range(agent.directions.shape[0]):
-        j = _closest_to_ray(front, m, agent.reference, agent.directions[i])
+        j = work.chosen[i]
         q.best_points[rule, i] = front[j]
-        q.best_actions[rule, i] = q.front_actions[rule, j]
+        q.best_actions[rule, i] = actions[j]
 
 
 @njit(cache=True)
@@ -197,8 +290,7 @@ def _update_rule(
     reward,
     q_next,
     bootstrap: bool,
-    candidates,
-    nd_buffer,
+    work: Scratch,
 ) -> None:
     """The update of paper eqs. (wu-cha, update-q), SPEC section 6:
     `T_i = r + gamma Q*_i(x')`, `C = union_i {q_j + alpha Phi^l (T_i - q_j)}`,
@@ -209,24 +301,47 @@ def _update_rule(
     step = agent.alpha * strength
     n = 0
     for i in range(n_rays):
+        t0 = reward[0] + agent.gamma * q_next[i, 0] if bootstrap else reward[0]
+        t1 = reward[1] + agent.gamma * q_next[i, 1] if bootstrap else reward[1]
+        t2 = reward[2] + agent.gamma * q_next[i, 2] if bootstrap else reward[2]
         for j in range(k):
-            for d in range(3):
-                target = reward[d] + agent.gamma * q_next[i, d] if bootstrap else reward[d]
-                candidates[n, d] = q_set[j, d] + step * (target - q_set[j, d])
+            work.xs[n] = q_set[j, 0] + step * (t0 - q_set[j, 0])
+            work.ys[n] = q_set[j, 1] + step * (t1 - q_set[j, 1])
+            work.zs[n] = q_set[j, 2] + step * (t2 - q_set[j, 2])
             n += 1
-    keep = _non_dominated_mask(candidates, n)
-    m = 0
-    for j in range(n):
-        if keep[j]:
-            nd_buffer[m] = candidates[j]
-            m += 1
+    m = _non_dominated_columns(work, n)
     if m > n_rays:
-        m = _prune_to_rays(nd_buffer, m, agent.reference, agent.directions, q_set)
+        # the paper's uniform sampling: per ray the closest point, each point once
+        _closest_per_ray(
+            work.kept_x,
+            work.kept_y,
+            work.kept_z,
+            m,
+            agent.reference,
+            agent.directions,
+            work.distance,
+            work.projection,
+            work.chosen,
+        )
+        work.keep[:m] = False
+        for i in range(n_rays):
+            work.keep[work.chosen[i]] = True
+        kept = 0
+        for j in range(m):
+            if work.keep[j]:
+                q_set[kept, 0] = work.kept_x[j]
+                q_set[kept, 1] = work.kept_y[j]
+                q_set[kept, 2] = work.kept_z[j]
+                kept += 1
+        m = kept
     else:
-        q_set[:m] = nd_buffer[:m]
+        for j in range(m):
+            q_set[j, 0] = work.kept_x[j]
+            q_set[j, 1] = work.kept_y[j]
+            q_set[j, 2] = work.kept_z[j]
     q.counts[rule, action] = m
     q.hypervolumes[rule, action] = _hypervolume(q_set, m, agent.reference)
-    _refresh_front(q, agent, rule)
+    _refresh_front(q, agent, rule, work)
 
 
 @njit(cache=True)
@@ -247,8 +362,7 @@ def _run_episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, 
     q_next = np.empty((n_rays, 3))
     reward = np.empty(3)
     episode_return = np.zeros(3)
-    candidates = np.empty((n_rays * n_rays, 3))
-    nd_buffer = np.empty((n_rays * n_rays, 3))
+    work = new_scratch(agent.action_values.shape[0], n_rays)
 
     _observation(state, game, x)
     n_fired = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
@@ -281,8 +395,7 @@ def _run_episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, 
                 reward,
                 q_next,
                 bootstrap,
-                candidates,
-                nd_buffer,
+                work,
             )
         state, next_state = next_state, state
         rules, next_rules = next_rules, rules

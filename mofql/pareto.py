@@ -24,7 +24,16 @@ GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
 
 # ---------------------------------------------------------------------------------------
 # compiled kernels (no validation; rows [0, n) of a buffer are the set)
+#
+# Sets of points are read either as an (n, 3) array or as three columns xs, ys, zs (the
+# layout the training loop keeps its candidates in, so that distance loops vectorise).
+# Small sets use the simplest fast thing (online insertion, O(n * |ND|)); large ones the
+# O(n log n) sweeps: non-dominated filtering in x-descending order against a Fenwick tree
+# of the largest z per y-rank, hypervolume in z-descending order against a 2-D staircase
+# kept in a Fenwick tree of x-ranks (a balanced structure: no front makes it quadratic).
 # ---------------------------------------------------------------------------------------
+
+SMALL_SET = 48  # below this many points the quadratic kernels are faster
 
 
 @njit(cache=True)
@@ -34,25 +43,28 @@ def _dominates_or_equals(a, b) -> bool:
 
 
 @njit(cache=True)
-def _non_dominated_mask(points, n):
-    """Mask of the rows of `points[:n]` that no other row dominates; of exact duplicates
-    only the first is kept. Online insertion into the running ND set: O(n * |ND|)."""
-    keep = np.zeros(n, dtype=np.bool_)
-    kept = np.empty(n, dtype=np.int64)
+def _nd_online(xs, ys, zs, n, keep, kept) -> None:
+    """`keep[:n]`: the points that no other dominates, of exact duplicates the first.
+    Online insertion into the running ND set (`kept` is scratch of n ints)."""
     m = 0
     for i in range(n):
-        p = points[i]
+        x = xs[i]
+        y = ys[i]
+        z = zs[i]
+        keep[i] = False
         covered = False
         for s in range(m):
-            if _dominates_or_equals(points[kept[s]], p):
+            k = kept[s]
+            if xs[k] >= x and ys[k] >= y and zs[k] >= z:
                 covered = True
                 break
         if covered:
             continue
         s = 0
         while s < m:
-            if _dominates_or_equals(p, points[kept[s]]):
-                keep[kept[s]] = False
+            k = kept[s]
+            if x >= xs[k] and y >= ys[k] and z >= zs[k]:
+                keep[k] = False
                 m -= 1
                 kept[s] = kept[m]
             else:
@@ -60,13 +72,133 @@ def _non_dominated_mask(points, n):
         kept[m] = i
         m += 1
         keep[i] = True
-    return keep
+
+
+@njit(cache=True)
+def _fenwick_max_update(tree, r, value) -> None:
+    i = r + 1
+    while i < tree.shape[0]:
+        if tree[i] < value:
+            tree[i] = value
+        i += i & -i
+
+
+@njit(cache=True)
+def _fenwick_max_query(tree, r) -> float:
+    """The largest value stored at ranks 0..r."""
+    best = -np.inf
+    i = r + 1
+    while i > 0:
+        if tree[i] > best:
+            best = tree[i]
+        i -= i & -i
+    return best
+
+
+@njit(cache=True)
+def _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, tree) -> None:
+    """`keep[:n]` as `_nd_online`, in O(n log n). `order_x` lists the points by x
+    descending, `order_y` by y descending (ties in any order); `rank` (n ints) and `tree`
+    (n + 1 floats) are scratch. A point is dominated when a point of larger x has y and z
+    at least its own: the tree answers "largest z among processed points with y >= y0".
+    Points of equal x are settled among themselves pair by pair."""
+    r = -1
+    previous = np.nan
+    for t in range(n):
+        i = order_y[t]
+        if t == 0 or ys[i] != previous:
+            r += 1
+            previous = ys[i]
+        rank[i] = r
+    tree = tree[: r + 2]
+    tree[:] = -np.inf
+    t = 0
+    while t < n:
+        x = xs[order_x[t]]
+        end = t + 1
+        while end < n and xs[order_x[end]] == x:
+            end += 1
+        for u in range(t, end):
+            i = order_x[u]
+            keep[i] = _fenwick_max_query(tree, rank[i]) < zs[i]
+        if end - t > 1:
+            for u in range(t, end):
+                i = order_x[u]
+                if not keep[i]:
+                    continue
+                for w in range(t, end):
+                    k = order_x[w]
+                    if k == i or ys[k] < ys[i] or zs[k] < zs[i]:
+                        continue
+                    if ys[k] > ys[i] or zs[k] > zs[i] or k < i:
+                        keep[i] = False
+                        break
+        for u in range(t, end):
+            i = order_x[u]
+            if keep[i]:
+                _fenwick_max_update(tree, rank[i], zs[i])
+        t = end
+
+
+@njit(cache=True)
+def _radix_order_desc(values, n, order, keys, work_order, work_keys, histogram) -> None:
+    """`order[:n]`: indices of `values[:n]` by value descending, ties by index ascending.
+    A stable LSD radix sort on 8-bit digits of the order-preserving integer image of each
+    float (O(n), no data-dependent branches); digits all keys share are skipped."""
+    histogram[:, :] = 0
+    bits = values.view(np.uint64)
+    sign = np.uint64(0x8000000000000000)
+    for i in range(n):
+        # negative floats: flip every bit; positive: set the sign bit; then ~ for descending
+        key = bits[i] if bits[i] & sign else ~(bits[i] | sign)
+        keys[i] = key
+        order[i] = i
+        for digit in range(8):
+            histogram[digit, (key >> np.uint64(8 * digit)) & np.uint64(0xFF)] += 1
+    source_order, target_order = order, work_order
+    source_keys, target_keys = keys, work_keys
+    for digit in range(8):
+        counts = histogram[digit]
+        first = (source_keys[0] >> np.uint64(8 * digit)) & np.uint64(0xFF)
+        if counts[first] == n:
+            continue  # every key has this digit: the pass would not move anything
+        total = 0
+        for b in range(256):
+            c = counts[b]
+            counts[b] = total
+            total += c
+        shift = np.uint64(8 * digit)
+        for t in range(n):
+            key = source_keys[t]
+            b = (key >> shift) & np.uint64(0xFF)
+            position = counts[b]
+            counts[b] = position + 1
+            target_keys[position] = key
+            target_order[position] = source_order[t]
+        source_order, target_order = target_order, source_order
+        source_keys, target_keys = target_keys, source_keys
+    if source_order is not order:
+        order[:n] = source_order[:n]
+
+
+@njit(cache=True)
+def _nd_columns(
+    xs, ys, zs, n, keep, order_x, order_y, rank, tree, keys, work_order, work_keys, histogram
+) -> None:
+    """`keep[:n]` of the set in columns: online below `SMALL_SET` points, else the sweep
+    with radix-sorted orders (the other arguments are scratch of n entries)."""
+    if n < SMALL_SET:
+        _nd_online(xs, ys, zs, n, keep, order_x)
+        return
+    _radix_order_desc(xs, n, order_x, keys, work_order, work_keys, histogram)
+    _radix_order_desc(ys, n, order_y, keys, work_order, work_keys, histogram)
+    _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, tree)
 
 
 @njit(cache=True)
 def _hypervolume(points, n, reference) -> float:
-    """Exact hypervolume of `points[:n]` w.r.t. `reference`: a sweep over the third
-    objective (descending) keeping the 2-D staircase of the first two objectives."""
+    """Exact hypervolume of a small set `points[:n]` w.r.t. `reference`: a sweep over the
+    third objective (descending) keeping the 2-D staircase of the first two in a list."""
     if n == 0:
         return 0.0
     z = np.empty(n)
@@ -125,6 +257,97 @@ def _hypervolume(points, n, reference) -> float:
 
 
 @njit(cache=True)
+def _fenwick_add(tree, r, delta) -> None:
+    i = r + 1
+    while i < tree.shape[0]:
+        tree[i] += delta
+        i += i & -i
+
+
+@njit(cache=True)
+def _fenwick_count(tree, r) -> int:
+    """How many ranks below `r` are present."""
+    total = 0
+    i = r
+    while i > 0:
+        total += tree[i]
+        i -= i & -i
+    return total
+
+
+@njit(cache=True)
+def _fenwick_kth(tree, k, top) -> int:
+    """The rank of the k-th present rank (k >= 1); `top` is the largest power of two not
+    above the tree's size."""
+    position = 0
+    step = top
+    while step > 0:
+        nxt = position + step
+        if nxt < tree.shape[0] and tree[nxt] < k:
+            position = nxt
+            k -= tree[nxt]
+        step //= 2
+    return position
+
+
+@njit(cache=True)
+def _hypervolume_sweep(points, n, reference, order_z, rank_xy, x_by_rank, y_by_rank) -> float:
+    """Exact hypervolume in O(n log n): points in z-descending order (`order_z`) enter the
+    2-D staircase of (x, y); the staircase is the set of present ranks (by x, then y,
+    ascending: `rank_xy`) in a Fenwick tree of counts, whose neighbours give each insertion's
+    and removal's change of area."""
+    tree = np.zeros(n + 1, dtype=np.int64)
+    top = 1
+    while top * 2 <= n:
+        top *= 2
+    present = 0
+    area = 0.0
+    volume = 0.0
+    r2 = reference[2]
+    for t in range(n):
+        i = order_z[t]
+        z = points[i, 2] - r2
+        if z <= 0.0:
+            break
+        x = points[i, 0] - reference[0]
+        y = points[i, 1] - reference[1]
+        if x > 0.0 and y > 0.0:
+            r = rank_xy[i]
+            below = _fenwick_count(tree, r)
+            succ = _fenwick_kth(tree, below + 1, top) if below < present else -1
+            y_right = y_by_rank[succ] if succ >= 0 else 0.0
+            if succ < 0 or y_right < y:
+                while below > 0:
+                    pred = _fenwick_kth(tree, below, top)
+                    if y_by_rank[pred] > y:
+                        break
+                    x_left = x_by_rank[_fenwick_kth(tree, below - 1, top)] if below > 1 else 0.0
+                    area -= (x_by_rank[pred] - x_left) * (y_by_rank[pred] - y_right)
+                    _fenwick_add(tree, pred, -1)
+                    below -= 1
+                    present -= 1
+                x_left = x_by_rank[_fenwick_kth(tree, below, top)] if below > 0 else 0.0
+                area += (x - x_left) * (y - y_right)
+                _fenwick_add(tree, r, 1)
+                present += 1
+        z_next = points[order_z[t + 1], 2] - r2 if t + 1 < n else 0.0
+        volume += area * (z - max(z_next, 0.0))
+    return volume
+
+
+@njit(cache=True)
+def _ray_distance(v0, v1, v2, direction):
+    """`(|v|^2 sin^2 eta, v.d)` of the vector `v` and the unit ray `direction`; the squared
+    distance is computed from the component of v across the ray (|v|^2 - (v.d)^2 would
+    cancel badly far along the ray)."""
+    projection = v0 * direction[0] + v1 * direction[1] + v2 * direction[2]
+    w0 = v0 - projection * direction[0]
+    w1 = v1 - projection * direction[1]
+    w2 = v2 - projection * direction[2]
+    return w0 * w0 + w1 * w1 + w2 * w2, projection
+
+
+@njit(cache=True)
 def _closest_to_ray(points, n, reference, direction) -> int:
     """Index of the row of `points[:n]` nearest the ray from `reference` along the unit
     `direction`; ties go to the larger projection `v.d`, then to the lower index."""
@@ -132,16 +355,12 @@ def _closest_to_ray(points, n, reference, direction) -> int:
     best_distance = np.inf
     best_projection = -np.inf
     for j in range(n):
-        v0 = points[j, 0] - reference[0]
-        v1 = points[j, 1] - reference[1]
-        v2 = points[j, 2] - reference[2]
-        projection = v0 * direction[0] + v1 * direction[1] + v2 * direction[2]
-        # squared norm of the component of v across the ray (|v|^2 sin^2 eta), computed
-        # from the component itself: |v|^2 - (v.d)^2 cancels badly far along the ray
-        w0 = v0 - projection * direction[0]
-        w1 = v1 - projection * direction[1]
-        w2 = v2 - projection * direction[2]
-        distance = w0 * w0 + w1 * w1 + w2 * w2
+        distance, projection = _ray_distance(
+            points[j, 0] - reference[0],
+            points[j, 1] - reference[1],
+            points[j, 2] - reference[2],
+            direction,
+        )
         if distance < best_distance or (distance == best_distance and projection > best_projection):
             best = j
             best_distance = distance
@@ -150,21 +369,22 @@ def _closest_to_ray(points, n, reference, direction) -> int:
 
 
 @njit(cache=True)
-def _prune_to_rays(points, n, reference, directions, out) -> int:
-    """The paper's uniform sampling: of `points[:n]`, keep for each ray the point closest
-    to it (a point chosen by several rays once), in their original order, into `out`.
-    Returns the number of rows written."""
-    chosen = np.zeros(n, dtype=np.bool_)
+def _closest_per_ray(xs, ys, zs, n, reference, directions, distance, projection, out) -> None:
+    """`out[i]`: `_closest_to_ray` of every ray `i` over the columns `xs, ys, zs` (first a
+    vectorisable pass of distances, then the choice)."""
     for i in range(directions.shape[0]):
-        chosen[_closest_to_ray(points, n, reference, directions[i])] = True
-    k = 0
-    for j in range(n):
-        if chosen[j]:
-            out[k, 0] = points[j, 0]
-            out[k, 1] = points[j, 1]
-            out[k, 2] = points[j, 2]
-            k += 1
-    return k
+        d = directions[i]
+        for j in range(n):
+            distance[j], projection[j] = _ray_distance(
+                xs[j] - reference[0], ys[j] - reference[1], zs[j] - reference[2], d
+            )
+        best = 0
+        for j in range(1, n):
+            if distance[j] < distance[best] or (
+                distance[j] == distance[best] and projection[j] > projection[best]
+            ):
+                best = j
+        out[i] = best
 
 
 # ---------------------------------------------------------------------------------------
@@ -201,18 +421,51 @@ def _check_angle(value: float, name: str) -> float:
     return value
 
 
+def _non_dominated_mask(array: np.ndarray) -> np.ndarray:
+    n = array.shape[0]
+    xs, ys, zs = (np.ascontiguousarray(array[:, d]) for d in range(N_OBJECTIVES))
+    keep = np.empty(n, dtype=np.bool_)
+    if n < SMALL_SET:
+        _nd_online(xs, ys, zs, n, keep, np.empty(n, dtype=np.int64))
+    else:
+        order_x = np.argsort(-xs, kind="stable")
+        order_y = np.argsort(-ys, kind="stable")
+        rank = np.empty(n, dtype=np.int64)
+        _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, np.empty(n + 1))
+    return keep
+
+
 def non_dominated(points) -> np.ndarray:
     """The rows of `points` (an `(n, 3)` array) that no other row dominates, maximising
     every objective, in their input order; exact duplicates appear once."""
     array = _as_points(points)
-    return array[_non_dominated_mask(array, array.shape[0])]
+    return array[_non_dominated_mask(array)]
 
 
 def hypervolume(points, reference) -> float:
     """Exact hypervolume of `points` with respect to `reference`: the volume of the union
     of the boxes `[reference, q]`. Points that do not dominate `reference` add nothing."""
     array = _as_points(points)
-    return float(_hypervolume(array, array.shape[0], _as_vector(reference, "reference")))
+    reference = _as_vector(reference, "reference")
+    n = array.shape[0]
+    if n < SMALL_SET:
+        return float(_hypervolume(array, n, reference))
+    order_z = np.argsort(-array[:, 2], kind="stable")
+    by_xy = np.lexsort((array[:, 1], array[:, 0]))
+    rank_xy = np.empty(n, dtype=np.int64)
+    rank_xy[by_xy] = np.arange(n)
+    relative = array - reference
+    return float(
+        _hypervolume_sweep(
+            array,
+            n,
+            reference,
+            order_z,
+            rank_xy,
+            np.ascontiguousarray(relative[by_xy, 0]),
+            np.ascontiguousarray(relative[by_xy, 1]),
+        )
+    )
 
 
 def ray_direction(theta: float, phi: float) -> np.ndarray:

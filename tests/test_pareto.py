@@ -10,6 +10,11 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from mofql.pareto import (
+    SMALL_SET,
+    _closest_per_ray,
+    _closest_to_ray,
+    _hypervolume,
+    _radix_order_desc,
     closest_to_ray,
     hypervolume,
     non_dominated,
@@ -57,6 +62,27 @@ float_points = arrays(
     elements=st.floats(-5, 5, allow_nan=False, width=32),
 )
 points_strategy = st.one_of(small_int_points, float_points)
+large_points = st.one_of(
+    arrays(
+        np.float64,
+        st.tuples(st.integers(SMALL_SET, 160), st.just(3)),
+        elements=st.integers(-4, 4),
+    ),
+    arrays(
+        np.float64,
+        st.tuples(st.integers(SMALL_SET, 160), st.just(3)),
+        elements=st.floats(-5, 5, allow_nan=False, width=16),
+    ),
+)
+
+
+def vectorised_non_dominated(points: np.ndarray) -> np.ndarray:
+    """The definition, O(n^2) in numpy: dominated by another row, or a later duplicate."""
+    ge = np.all(points[None, :, :] >= points[:, None, :], axis=2)  # [i, j]: j >= i
+    gt = np.any(points[None, :, :] > points[:, None, :], axis=2)
+    earlier = np.tri(len(points), k=-1, dtype=bool)  # [i, j]: j < i
+    drop = np.any(ge & (gt | earlier), axis=1)
+    return points[~drop]
 
 
 # --- the paper's worked examples ---
@@ -151,6 +177,63 @@ def test_closest_to_ray_has_the_least_distance(points, theta, phi):
     distance = np.sqrt(np.maximum((v * v).sum(axis=1) - (v @ d) ** 2, 0.0))
     index = closest_to_ray(points, reference, theta, phi)
     assert distance[index] <= distance.min() + 1e-9
+
+
+@settings(max_examples=150, deadline=None)
+@given(large_points)
+def test_the_sweep_of_large_sets_matches_the_definition(points):
+    np.testing.assert_array_equal(non_dominated(points), vectorised_non_dominated(points))
+
+
+@settings(max_examples=150, deadline=None)
+@given(large_points)
+def test_the_hypervolume_sweep_of_large_sets_matches_the_small_set_kernel(points):
+    reference = np.array([-6.0, -6.0, -6.0])
+    assert hypervolume(points, reference) == pytest.approx(
+        _hypervolume(points, len(points), reference), rel=1e-12, abs=1e-12
+    )
+
+
+@settings(max_examples=100, deadline=None)
+@given(large_points.map(lambda p: p[:, 0].copy()))
+def test_radix_order_is_numpys_stable_descending_order(values):
+    values = values + 0.0  # one zero: -0.0 and 0.0 compare equal but differ in bits
+    n = len(values)
+    order = np.empty(n, dtype=np.int64)
+    _radix_order_desc(
+        values,
+        n,
+        order,
+        np.empty(n, np.uint64),
+        np.empty(n, np.int64),
+        np.empty(n, np.uint64),
+        np.empty((8, 256), np.int64),
+    )
+    np.testing.assert_array_equal(order, np.argsort(-values, kind="stable"))
+
+
+@settings(max_examples=100, deadline=None)
+@given(points_strategy)
+def test_closest_per_ray_agrees_with_closest_to_ray(points):
+    reference = np.array([-6.0, -6.0, -6.0])
+    directions = ray_directions(7)
+    n = len(points)
+    out = np.empty(7, dtype=np.int64)
+    columns = [np.ascontiguousarray(points[:, d]) for d in range(3)]
+    _closest_per_ray(*columns, n, reference, directions, np.empty(n), np.empty(n), out)
+    assert out.tolist() == [_closest_to_ray(points, n, reference, d) for d in directions]
+
+
+def test_an_adversarial_staircase_front_stays_exact():
+    """Points on a 2-D staircase repeated at rising z: every insertion into a flat staircase
+    would shift the whole array; the balanced kernels must stay exact."""
+    n = 600
+    t = np.arange(n, dtype=float)
+    points = np.column_stack([t, n - t, (t % 7) + t / n])
+    np.testing.assert_array_equal(non_dominated(points), vectorised_non_dominated(points))
+    assert hypervolume(points, [-1, -1, -1]) == pytest.approx(
+        _hypervolume(points, n, np.array([-1.0, -1.0, -1.0])), rel=1e-12
+    )
 
 
 # --- synthetic fronts of the paper (SPEC section 9) ---
