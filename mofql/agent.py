@@ -53,6 +53,7 @@ class AgentParams(NamedTuple):
 
     reference: np.ndarray  # (3,) R
     directions: np.ndarray  # (H, 3) unit ray directions
+    directions_t: np.ndarray  # (3, H) the same, as columns
     action_values: np.ndarray  # (actions,) steering angle of each action
     action_order: np.ndarray  # (actions,) actions from the centre out: the tie order
     alpha: float
@@ -80,6 +81,7 @@ def agent_params(config) -> AgentParams:
     return AgentParams(
         reference=config.reference_point,
         directions=np.ascontiguousarray(config.ray_directions),
+        directions_t=np.ascontiguousarray(config.ray_directions.T),
         action_values=config.actions,
         action_order=centre_out_order(config.n_actions),
         alpha=config.alpha,
@@ -237,7 +239,7 @@ def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: Scratch) -> 
         work.kept_z,
         m,
         agent.reference,
-        agent.directions,
+        agent.directions_t,
         work.distance,
         work.projection,
         work.chosen,
@@ -318,7 +320,7 @@ def _update_rule(
             work.kept_z,
             m,
             agent.reference,
-            agent.directions,
+            agent.directions_t,
             work.distance,
             work.projection,
             work.chosen,

@@ -45,33 +45,30 @@ def _dominates_or_equals(a, b) -> bool:
 @njit(cache=True)
 def _nd_online(xs, ys, zs, n, keep, kept) -> None:
     """`keep[:n]`: the points that no other dominates, of exact duplicates the first.
-    Online insertion into the running ND set (`kept` is scratch of n ints)."""
+    Online insertion into the running ND set (`kept` is scratch of n ints) in one pass
+    over it: a new point that dominates some kept points cannot itself be covered by
+    another kept point (the kept points are mutually non-dominated)."""
     m = 0
     for i in range(n):
         x = xs[i]
         y = ys[i]
         z = zs[i]
-        keep[i] = False
-        covered = False
-        for s in range(m):
-            k = kept[s]
-            if xs[k] >= x and ys[k] >= y and zs[k] >= z:
-                covered = True
-                break
-        if covered:
-            continue
+        keep[i] = True
         s = 0
         while s < m:
             k = kept[s]
+            if xs[k] >= x and ys[k] >= y and zs[k] >= z:
+                keep[i] = False
+                break
             if x >= xs[k] and y >= ys[k] and z >= zs[k]:
                 keep[k] = False
                 m -= 1
                 kept[s] = kept[m]
             else:
                 s += 1
-        kept[m] = i
-        m += 1
-        keep[i] = True
+        if keep[i]:
+            kept[m] = i
+            m += 1
 
 
 @njit(cache=True)
@@ -336,14 +333,14 @@ def _hypervolume_sweep(points, n, reference, order_z, rank_xy, x_by_rank, y_by_r
 
 
 @njit(cache=True)
-def _ray_distance(v0, v1, v2, direction):
-    """`(|v|^2 sin^2 eta, v.d)` of the vector `v` and the unit ray `direction`; the squared
+def _ray_distance(v0, v1, v2, d0, d1, d2):
+    """`(|v|^2 sin^2 eta, v.d)` of the vector `v` and the unit ray direction `d`; the squared
     distance is computed from the component of v across the ray (|v|^2 - (v.d)^2 would
     cancel badly far along the ray)."""
-    projection = v0 * direction[0] + v1 * direction[1] + v2 * direction[2]
-    w0 = v0 - projection * direction[0]
-    w1 = v1 - projection * direction[1]
-    w2 = v2 - projection * direction[2]
+    projection = v0 * d0 + v1 * d1 + v2 * d2
+    w0 = v0 - projection * d0
+    w1 = v1 - projection * d1
+    w2 = v2 - projection * d2
     return w0 * w0 + w1 * w1 + w2 * w2, projection
 
 
@@ -359,7 +356,9 @@ def _closest_to_ray(points, n, reference, direction) -> int:
             points[j, 0] - reference[0],
             points[j, 1] - reference[1],
             points[j, 2] - reference[2],
-            direction,
+            direction[0],
+            direction[1],
+            direction[2],
         )
         if distance < best_distance or (distance == best_distance and projection > best_projection):
             best = j
@@ -369,22 +368,29 @@ def _closest_to_ray(points, n, reference, direction) -> int:
 
 
 @njit(cache=True)
-def _closest_per_ray(xs, ys, zs, n, reference, directions, distance, projection, out) -> None:
-    """`out[i]`: `_closest_to_ray` of every ray `i` over the columns `xs, ys, zs` (first a
-    vectorisable pass of distances, then the choice)."""
-    for i in range(directions.shape[0]):
-        d = directions[i]
-        for j in range(n):
-            distance[j], projection[j] = _ray_distance(
-                xs[j] - reference[0], ys[j] - reference[1], zs[j] - reference[2], d
-            )
-        best = 0
-        for j in range(1, n):
-            if distance[j] < distance[best] or (
-                distance[j] == distance[best] and projection[j] > projection[best]
-            ):
-                best = j
-        out[i] = best
+def _closest_per_ray(xs, ys, zs, n, reference, directions_t, distance, projection, out) -> None:
+    """`out[i]`: `_closest_to_ray` of every ray `i` over the columns `xs, ys, zs`, with the
+    directions given as columns `directions_t` (3, H). Points outside, rays inside: each
+    ray's running best is a branch-free select, so the inner loop vectorises
+    (`distance`, `projection`: scratch of H entries)."""
+    n_rays = directions_t.shape[1]
+    dx = directions_t[0]
+    dy = directions_t[1]
+    dz = directions_t[2]
+    for i in range(n_rays):
+        distance[i] = np.inf
+        projection[i] = -np.inf
+        out[i] = -1
+    for j in range(n):
+        v0 = xs[j] - reference[0]
+        v1 = ys[j] - reference[1]
+        v2 = zs[j] - reference[2]
+        for i in range(n_rays):
+            d, p = _ray_distance(v0, v1, v2, dx[i], dy[i], dz[i])
+            better = d < distance[i] or (d == distance[i] and p > projection[i])
+            distance[i] = d if better else distance[i]
+            projection[i] = p if better else projection[i]
+            out[i] = j if better else out[i]
 
 
 # ---------------------------------------------------------------------------------------

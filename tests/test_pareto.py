@@ -220,7 +220,9 @@ def test_closest_per_ray_agrees_with_closest_to_ray(points):
     n = len(points)
     out = np.empty(7, dtype=np.int64)
     columns = [np.ascontiguousarray(points[:, d]) for d in range(3)]
-    _closest_per_ray(*columns, n, reference, directions, np.empty(n), np.empty(n), out)
+    _closest_per_ray(
+        *columns, n, reference, np.ascontiguousarray(directions.T), np.empty(7), np.empty(7), out
+    )
     assert out.tolist() == [_closest_to_ray(points, n, reference, d) for d in directions]
 
 
