@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint format clean
+.PHONY: run test bench protocol format clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,16 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest
+
+## bench: the performance harness (needs moocore); writes docs/performance.md
+bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
+	$(BIN)/python -m benchmarks.run
+
+## protocol: the paper's 125-cell protocol on 2 processes (about 1.5 hours), then the report
+protocol: $(STAMP)
+	$(BIN)/python -m benchmarks.protocol --workers 2
+	$(BIN)/python -m benchmarks.run --only report
 
 format: $(STAMP)
 	$(BIN)/ruff format .

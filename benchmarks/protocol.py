@@ -77,6 +77,9 @@ def main() -> None:
                 f"(wall so far {time.perf_counter() - began:.0f} s)",
                 flush=True,
             )
+    if not done:  # a whole run from scratch: its wall time is the protocol's
+        meta = {"workers": args.workers, "wall_seconds": time.perf_counter() - began}
+        (args.out.parent / "protocol_meta.json").write_text(json.dumps(meta))
 
 
 if __name__ == "__main__":

@@ -33,7 +33,9 @@ GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
 # kept in a Fenwick tree of x-ranks (a balanced structure: no front makes it quadratic).
 # ---------------------------------------------------------------------------------------
 
-SMALL_SET = 48  # below this many points the quadratic kernels are faster
+# below these many points the quadratic kernels are faster (measured: benchmarks/)
+SMALL_ND = 128
+SMALL_HV = 160
 
 
 @njit(cache=True)
@@ -138,18 +140,20 @@ def _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, tree) -> None:
 
 
 @njit(cache=True)
-def _radix_order_desc(values, n, order, keys, work_order, work_keys, histogram) -> None:
-    """`order[:n]`: indices of `values[:n]` by value descending, ties by index ascending.
-    A stable LSD radix sort on 8-bit digits of the order-preserving integer image of each
-    float (O(n), no data-dependent branches); digits all keys share are skipped."""
+def _radix_sort(values, n, order, descending, keys, work_order, work_keys, histogram) -> None:
+    """Sort the permutation `order[:n]` stably by `values[order]` (descending or
+    ascending): an LSD radix sort on 8-bit digits of the order-preserving integer image of
+    each float (O(n), no data-dependent branches); digits all keys share are skipped."""
     histogram[:, :] = 0
     bits = values.view(np.uint64)
     sign = np.uint64(0x8000000000000000)
-    for i in range(n):
-        # negative floats: flip every bit; positive: set the sign bit; then ~ for descending
-        key = bits[i] if bits[i] & sign else ~(bits[i] | sign)
-        keys[i] = key
-        order[i] = i
+    for t in range(n):
+        b = bits[order[t]]
+        # ascending image: negative floats flip every bit, positive ones set the sign bit
+        key = ~b if b & sign else b | sign
+        if descending:
+            key = ~key
+        keys[t] = key
         for digit in range(8):
             histogram[digit, (key >> np.uint64(8 * digit)) & np.uint64(0xFF)] += 1
     source_order, target_order = order, work_order
@@ -179,12 +183,20 @@ def _radix_order_desc(values, n, order, keys, work_order, work_keys, histogram) 
 
 
 @njit(cache=True)
+def _radix_order_desc(values, n, order, keys, work_order, work_keys, histogram) -> None:
+    """`order[:n]`: indices of `values[:n]` by value descending, ties by index ascending."""
+    for i in range(n):
+        order[i] = i
+    _radix_sort(values, n, order, True, keys, work_order, work_keys, histogram)
+
+
+@njit(cache=True)
 def _nd_columns(
     xs, ys, zs, n, keep, order_x, order_y, rank, tree, keys, work_order, work_keys, histogram
 ) -> None:
-    """`keep[:n]` of the set in columns: online below `SMALL_SET` points, else the sweep
+    """`keep[:n]` of the set in columns: online below `SMALL_ND` points, else the sweep
     with radix-sorted orders (the other arguments are scratch of n entries)."""
-    if n < SMALL_SET:
+    if n < SMALL_ND:
         _nd_online(xs, ys, zs, n, keep, order_x)
         return
     _radix_order_desc(xs, n, order_x, keys, work_order, work_keys, histogram)
@@ -262,20 +274,13 @@ def _fenwick_add(tree, r, delta) -> None:
 
 
 @njit(cache=True)
-def _fenwick_count(tree, r) -> int:
-    """How many ranks below `r` are present."""
-    total = 0
+def _fenwick_first_at_least(tree, r, top) -> int:
+    """The least present rank >= r, or -1: the (count below r + 1)-th present rank."""
+    k = 1
     i = r
     while i > 0:
-        total += tree[i]
+        k += tree[i]
         i -= i & -i
-    return total
-
-
-@njit(cache=True)
-def _fenwick_kth(tree, k, top) -> int:
-    """The rank of the k-th present rank (k >= 1); `top` is the largest power of two not
-    above the tree's size."""
     position = 0
     step = top
     while step > 0:
@@ -284,20 +289,23 @@ def _fenwick_kth(tree, k, top) -> int:
             position = nxt
             k -= tree[nxt]
         step //= 2
-    return position
+    return position if position < tree.shape[0] - 1 else -1
 
 
 @njit(cache=True)
 def _hypervolume_sweep(points, n, reference, order_z, rank_xy, x_by_rank, y_by_rank) -> float:
     """Exact hypervolume in O(n log n): points in z-descending order (`order_z`) enter the
-    2-D staircase of (x, y); the staircase is the set of present ranks (by x, then y,
-    ascending: `rank_xy`) in a Fenwick tree of counts, whose neighbours give each insertion's
-    and removal's change of area."""
+    2-D staircase of (x, y), kept as the present ranks (by x, then y, ascending:
+    `rank_xy`) in a Fenwick tree of counts, which finds where a point lands, with links to
+    each present rank's neighbours, which give each insertion's and removal's change of
+    area. The area of the staircase is `sum_i (x_i - x_{i-1}) y_i` over it, x ascending."""
     tree = np.zeros(n + 1, dtype=np.int64)
+    before = np.full(n, -1, dtype=np.int64)  # neighbour ranks of each present rank
+    after = np.full(n, -1, dtype=np.int64)
     top = 1
     while top * 2 <= n:
         top *= 2
-    present = 0
+    last = -1  # the present rank of largest x
     area = 0.0
     volume = 0.0
     r2 = reference[2]
@@ -310,26 +318,102 @@ def _hypervolume_sweep(points, n, reference, order_z, rank_xy, x_by_rank, y_by_r
         y = points[i, 1] - reference[1]
         if x > 0.0 and y > 0.0:
             r = rank_xy[i]
-            below = _fenwick_count(tree, r)
-            succ = _fenwick_kth(tree, below + 1, top) if below < present else -1
+            succ = _fenwick_first_at_least(tree, r, top)
             y_right = y_by_rank[succ] if succ >= 0 else 0.0
             if succ < 0 or y_right < y:
-                while below > 0:
-                    pred = _fenwick_kth(tree, below, top)
-                    if y_by_rank[pred] > y:
-                        break
-                    x_left = x_by_rank[_fenwick_kth(tree, below - 1, top)] if below > 1 else 0.0
+                pred = before[succ] if succ >= 0 else last
+                while pred >= 0 and y_by_rank[pred] <= y:  # steps the new point covers
+                    left = before[pred]
+                    x_left = x_by_rank[left] if left >= 0 else 0.0
                     area -= (x_by_rank[pred] - x_left) * (y_by_rank[pred] - y_right)
                     _fenwick_add(tree, pred, -1)
-                    below -= 1
-                    present -= 1
-                x_left = x_by_rank[_fenwick_kth(tree, below, top)] if below > 0 else 0.0
+                    pred = left
+                x_left = x_by_rank[pred] if pred >= 0 else 0.0
                 area += (x - x_left) * (y - y_right)
                 _fenwick_add(tree, r, 1)
-                present += 1
+                before[r] = pred
+                after[r] = succ
+                if pred >= 0:
+                    after[pred] = r
+                if succ >= 0:
+                    before[succ] = r
+                else:
+                    last = r
         z_next = points[order_z[t + 1], 2] - r2 if t + 1 < n else 0.0
         volume += area * (z - max(z_next, 0.0))
     return volume
+
+
+@njit(cache=True)
+def _all_finite(points, n) -> bool:
+    for i in range(n):
+        for d in range(points.shape[1]):
+            if not math.isfinite(points[i, d]):
+                return False
+    return True
+
+
+@njit(cache=True)
+def _non_dominated_of(points, n):
+    """The ND rows of `points[:n]` (an (n, 3) array), in order, by the kernel that suits n."""
+    keep = np.empty(n, dtype=np.bool_)
+    order_x = np.empty(n, dtype=np.int64)
+    if n < SMALL_ND:
+        _nd_online(points[:, 0], points[:, 1], points[:, 2], n, keep, order_x)
+    else:
+        _nd_columns(
+            np.ascontiguousarray(points[:n, 0]),
+            np.ascontiguousarray(points[:n, 1]),
+            np.ascontiguousarray(points[:n, 2]),
+            n,
+            keep,
+            order_x,
+            np.empty(n, dtype=np.int64),
+            np.empty(n, dtype=np.int64),
+            np.empty(n + 1),
+            np.empty(n, dtype=np.uint64),
+            np.empty(n, dtype=np.int64),
+            np.empty(n, dtype=np.uint64),
+            np.empty((8, 256), dtype=np.int64),
+        )
+    out = np.empty((keep[:n].sum(), 3))
+    m = 0
+    for i in range(n):
+        if keep[i]:
+            out[m] = points[i]
+            m += 1
+    return out
+
+
+@njit(cache=True)
+def _hypervolume_of(points, n, reference) -> float:
+    """The hypervolume of `points[:n]` by the kernel that suits n."""
+    if n < SMALL_HV:
+        return _hypervolume(points, n, reference)
+    keys = np.empty(n, dtype=np.uint64)
+    work_order = np.empty(n, dtype=np.int64)
+    work_keys = np.empty(n, dtype=np.uint64)
+    histogram = np.empty((8, 256), dtype=np.int64)
+    zs = np.ascontiguousarray(points[:n, 2])
+    order_z = np.empty(n, dtype=np.int64)
+    _radix_order_desc(zs, n, order_z, keys, work_order, work_keys, histogram)
+    # ranks by x, then y, ascending: sort by y, then stably by x
+    by_xy = np.arange(n)
+    _radix_sort(
+        np.ascontiguousarray(points[:n, 1]), n, by_xy, False, keys, work_order, work_keys, histogram
+    )
+    _radix_sort(
+        np.ascontiguousarray(points[:n, 0]), n, by_xy, False, keys, work_order, work_keys, histogram
+    )
+    rank_xy = np.empty(n, dtype=np.int64)
+    x_by_rank = np.empty(n)
+    y_by_rank = np.empty(n)
+    for t in range(n):
+        i = by_xy[t]
+        rank_xy[i] = t
+        x_by_rank[t] = points[i, 0] - reference[0]
+        y_by_rank[t] = points[i, 1] - reference[1]
+    return _hypervolume_sweep(points, n, reference, order_z, rank_xy, x_by_rank, y_by_rank)
 
 
 @njit(cache=True)
@@ -406,16 +490,17 @@ def _as_points(points, name: str = "points") -> np.ndarray:
         raise ValueError(
             f"{name} must be an (n, 3) array of objective vectors, got shape {array.shape}"
         )
-    if not np.all(np.isfinite(array)):
+    array = np.ascontiguousarray(array)
+    if not _all_finite(array, array.shape[0]):
         raise ValueError(f"{name} must be finite: found NaN or infinite values")
-    return np.ascontiguousarray(array)
+    return array
 
 
 def _as_vector(vector, name: str) -> np.ndarray:
     array = np.asarray(vector, dtype=np.float64)
     if array.shape != (N_OBJECTIVES,):
         raise ValueError(f"{name} must be a vector of 3 values, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not (math.isfinite(array[0]) and math.isfinite(array[1]) and math.isfinite(array[2])):
         raise ValueError(f"{name} must be finite: found NaN or infinite values")
     return array
 
@@ -427,51 +512,18 @@ def _check_angle(value: float, name: str) -> float:
     return value
 
 
-def _non_dominated_mask(array: np.ndarray) -> np.ndarray:
-    n = array.shape[0]
-    xs, ys, zs = (np.ascontiguousarray(array[:, d]) for d in range(N_OBJECTIVES))
-    keep = np.empty(n, dtype=np.bool_)
-    if n < SMALL_SET:
-        _nd_online(xs, ys, zs, n, keep, np.empty(n, dtype=np.int64))
-    else:
-        order_x = np.argsort(-xs, kind="stable")
-        order_y = np.argsort(-ys, kind="stable")
-        rank = np.empty(n, dtype=np.int64)
-        _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, np.empty(n + 1))
-    return keep
-
-
 def non_dominated(points) -> np.ndarray:
     """The rows of `points` (an `(n, 3)` array) that no other row dominates, maximising
     every objective, in their input order; exact duplicates appear once."""
     array = _as_points(points)
-    return array[_non_dominated_mask(array)]
+    return _non_dominated_of(array, array.shape[0])
 
 
 def hypervolume(points, reference) -> float:
     """Exact hypervolume of `points` with respect to `reference`: the volume of the union
     of the boxes `[reference, q]`. Points that do not dominate `reference` add nothing."""
     array = _as_points(points)
-    reference = _as_vector(reference, "reference")
-    n = array.shape[0]
-    if n < SMALL_SET:
-        return float(_hypervolume(array, n, reference))
-    order_z = np.argsort(-array[:, 2], kind="stable")
-    by_xy = np.lexsort((array[:, 1], array[:, 0]))
-    rank_xy = np.empty(n, dtype=np.int64)
-    rank_xy[by_xy] = np.arange(n)
-    relative = array - reference
-    return float(
-        _hypervolume_sweep(
-            array,
-            n,
-            reference,
-            order_z,
-            rank_xy,
-            np.ascontiguousarray(relative[by_xy, 0]),
-            np.ascontiguousarray(relative[by_xy, 1]),
-        )
-    )
+    return float(_hypervolume_of(array, array.shape[0], _as_vector(reference, "reference")))
 
 
 def ray_direction(theta: float, phi: float) -> np.ndarray:

@@ -14,9 +14,9 @@ from tests.reference import ReferenceAgent
     [
         TrainConfig(n_rays=3, alpha=0.3, seed=1),
         TrainConfig(n_rays=5, alpha=0.2, tau=5.0, gamma=0.7, seed=2),
-        TrainConfig(n_rays=9, alpha=0.3, seed=4),  # 81 candidates: the sweep kernels
+        TrainConfig(n_rays=12, alpha=0.3, seed=4),  # up to 144 candidates: the sweeps
     ],
-    ids=["H3", "H5", "H9"],
+    ids=["H3", "H5", "H12"],
 )
 def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
     tables = initial_tables(config)

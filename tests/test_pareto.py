@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from mofql.pareto import (
-    SMALL_SET,
+    SMALL_HV,
+    SMALL_ND,
     _closest_per_ray,
     _closest_to_ray,
     _hypervolume,
@@ -65,12 +66,12 @@ points_strategy = st.one_of(small_int_points, float_points)
 large_points = st.one_of(
     arrays(
         np.float64,
-        st.tuples(st.integers(SMALL_SET, 160), st.just(3)),
+        st.tuples(st.integers(min(SMALL_ND, SMALL_HV), SMALL_HV + 100), st.just(3)),
         elements=st.integers(-4, 4),
     ),
     arrays(
         np.float64,
-        st.tuples(st.integers(SMALL_SET, 160), st.just(3)),
+        st.tuples(st.integers(min(SMALL_ND, SMALL_HV), SMALL_HV + 100), st.just(3)),
         elements=st.floats(-5, 5, allow_nan=False, width=16),
     ),
 )

@@ -1,0 +1,440 @@
+"""The performance harness: prints each table and writes docs/performance.md.
+
+    make bench                      # kernels, training throughput, cold start, report
+    .venv/bin/python -m benchmarks.run --only report   # the report from saved results
+
+Sections (each saves its results under benchmarks/results/ so the report can be rebuilt):
+1. kernels: `mofql.pareto.hypervolume` / `non_dominated` against moocore's public
+   functions, side by side in one process, medians of repeated calls;
+2. training: microseconds per step, seconds per episode, steps per episode, peak memory
+   and policy file size at H in {5, 10, 20, 30, 50} (the paper preset otherwise), each H
+   in a fresh process;
+3. cold start: time from a new process to its first training step, with an empty and
+   with a warm numba cache;
+4. the paper's 125-cell protocol: `benchmarks/protocol.py` runs it; the report puts each
+   measured cell beside the paper's table, and estimates cells not yet run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.paper import (
+    GAMMA_VALUES,
+    H_VALUES,
+    PAPER_SECONDS,
+    PAPER_TOTAL_SECONDS,
+    TAU_VALUES,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path(__file__).resolve().parent / "results"
+REPORT = ROOT / "docs" / "performance.md"
+KERNEL_SIZES = (25, 50, 500, 2500, 10000)
+TRAIN_EPISODES = {5: 200, 10: 150, 20: 80, 30: 50, 50: 30}
+
+
+# --- inputs -------------------------------------------------------------------------
+
+
+def uniform_cube(n: int, rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform(0.0, 1.0, size=(n, 3))
+
+
+def spherical_front(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Points on the positive octant of the unit sphere: every one non-dominated."""
+    points = np.abs(rng.normal(size=(n, 3)))
+    return points / np.linalg.norm(points, axis=1, keepdims=True)
+
+
+def staircase_front(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Adversarial: a 2-D staircase (x rising, y falling) whose z order zigzags, so that in
+    z-descending order each point lands at a different end of a flat staircase array."""
+    t = np.arange(n, dtype=float)
+    z = np.where(t % 2 == 0, t, n - t) / n
+    return np.column_stack([t / n, 1.0 - t / n, z])[rng.permutation(n)]
+
+
+DISTRIBUTIONS = {
+    "uniform cube": uniform_cube,
+    "spherical front": spherical_front,
+    "staircase (adversarial)": staircase_front,
+}
+
+
+# --- timing -------------------------------------------------------------------------
+
+
+def median_seconds(call, batches: int = 9, batch_seconds: float = 0.02) -> float:
+    """Median over `batches` of the mean time of one call, each batch long enough to time."""
+    call()
+    repeat = 1
+    while True:
+        began = time.perf_counter()
+        for _ in range(repeat):
+            call()
+        if time.perf_counter() - began >= batch_seconds or repeat >= 1 << 20:
+            break
+        repeat *= 2
+    samples = []
+    for _ in range(batches):
+        began = time.perf_counter()
+        for _ in range(repeat):
+            call()
+        samples.append((time.perf_counter() - began) / repeat)
+    return statistics.median(samples)
+
+
+# --- 1. kernels ---------------------------------------------------------------------
+
+
+def bench_kernels() -> list[dict]:
+    import moocore
+
+    from mofql.pareto import hypervolume, non_dominated
+
+    rng = np.random.default_rng(2024)
+    rows = []
+    for name, make in DISTRIBUTIONS.items():
+        for n in KERNEL_SIZES:
+            points = make(n, rng)
+            reference = np.zeros(3) - (1.0 if name.startswith("staircase") else 0.0)
+            ours_hv = hypervolume(points, reference)
+            theirs_hv = moocore.hypervolume(points, ref=reference, maximise=True)
+            ours_nd = non_dominated(points)
+            theirs_nd = points[moocore.is_nondominated(points, maximise=True)]
+            agree_hv = abs(ours_hv - theirs_hv) <= 1e-9 * abs(theirs_hv)
+            agree_nd = {tuple(p) for p in ours_nd} == {tuple(p) for p in theirs_nd}
+            t_ours_hv = median_seconds(lambda p=points, r=reference: hypervolume(p, r))
+            t_moo_hv = median_seconds(
+                lambda p=points, r=reference: moocore.hypervolume(p, ref=r, maximise=True)
+            )
+            t_ours_nd = median_seconds(lambda p=points: non_dominated(p))
+            t_moo_nd = median_seconds(lambda p=points: p[moocore.is_nondominated(p, maximise=True)])
+            row = {
+                "distribution": name,
+                "n": n,
+                "hv_ours_us": t_ours_hv * 1e6,
+                "hv_moocore_us": t_moo_hv * 1e6,
+                "nd_ours_us": t_ours_nd * 1e6,
+                "nd_moocore_us": t_moo_nd * 1e6,
+                "front_size": len(ours_nd),
+                "hv_agrees": bool(agree_hv),
+                "nd_agrees": bool(agree_nd),
+            }
+            rows.append(row)
+            print(
+                f"{name:24s} n={n:5d}  hypervolume {row['hv_ours_us']:9.1f} us vs "
+                f"{row['hv_moocore_us']:9.1f} us   non_dominated {row['nd_ours_us']:9.1f} us "
+                f"vs {row['nd_moocore_us']:9.1f} us   agree {agree_hv and agree_nd}",
+                flush=True,
+            )
+    return rows
+
+
+# --- 2. training throughput -----------------------------------------------------------
+
+_TRAIN_CHILD = """
+import json, os, resource, sys, tempfile, time
+from mofql.config import TrainConfig
+from mofql.train import run
+h, episodes = int(sys.argv[1]), int(sys.argv[2])
+config = TrainConfig.preset("paper", n_rays=h, episodes=episodes, seed=0)
+run(config.replace(episodes=1))  # compiled kernels loaded
+result = run(config)
+with tempfile.TemporaryDirectory() as folder:
+    path = os.path.join(folder, "policy.npz")
+    result.policy.save(path)
+    size = os.path.getsize(path)
+print(json.dumps({
+    "H": h, "episodes": episodes, "steps": result.steps, "seconds": result.wall_time,
+    "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    "policy_file_mb": size / 2**20,
+}))
+"""
+
+
+def bench_training() -> list[dict]:
+    rows = []
+    for h in H_VALUES:
+        out = subprocess.run(
+            [sys.executable, "-c", _TRAIN_CHILD, str(h), str(TRAIN_EPISODES[h])],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=ROOT,
+        )
+        row = json.loads(out.stdout.strip().splitlines()[-1])
+        row["us_per_step"] = 1e6 * row["seconds"] / row["steps"]
+        row["seconds_per_episode"] = row["seconds"] / row["episodes"]
+        row["steps_per_episode"] = row["steps"] / row["episodes"]
+        rows.append(row)
+        print(
+            f"H={h:2d}: {row['us_per_step']:8.1f} us/step, {row['seconds_per_episode']:.4f} "
+            f"s/episode, {row['steps_per_episode']:.1f} steps/episode, peak "
+            f"{row['peak_rss_mb']:.0f} MB, policy file {row['policy_file_mb']:.2f} MB",
+            flush=True,
+        )
+    return rows
+
+
+# --- 3. cold start --------------------------------------------------------------------
+
+_COLD_CHILD = """
+import time
+began = time.perf_counter()
+from mofql.config import TrainConfig
+from mofql.train import run
+run(TrainConfig(episodes=1, max_steps=1, n_rays=10))
+print(time.perf_counter() - began)
+"""
+
+
+def bench_cold_start() -> dict:
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+
+        def first_step() -> float:
+            began = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-c", _COLD_CHILD], env=env, check=True, capture_output=True
+            )
+            return time.perf_counter() - began
+
+        cold = first_step()
+        warm = statistics.median(first_step() for _ in range(3))
+    row = {"empty_cache_s": cold, "warm_cache_s": warm}
+    print(f"first training step of a new process: {cold:.2f} s empty cache, {warm:.2f} s warm")
+    return row
+
+
+# --- 4. the report --------------------------------------------------------------------
+
+
+def _load(name: str):
+    path = RESULTS / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _protocol_cells() -> dict:
+    path = RESULTS / "protocol.jsonl"
+    cells = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            r = json.loads(line)
+            if r["episodes"] == 1000:
+                cells[(r["H"], r["tau"], r["gamma"])] = r
+    return cells
+
+
+def machine() -> str:
+    model = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+
+    return (
+        f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {np.__version__}, numba {numba.__version__}, {platform.system()} "
+        f"{platform.machine()}"
+    )
+
+
+def protocol_tables(cells: dict, training: list[dict] | None) -> tuple[str, dict]:
+    """The per-cell table beside the paper's, and the totals (measured + estimated)."""
+    per_step = {r["H"]: r["us_per_step"] * 1e-6 for r in training or []}
+    steps_guess = {r["H"]: r["steps_per_episode"] for r in training or []}
+    lines = []
+    measured = estimated = 0.0
+    n_measured = 0
+    for h in H_VALUES:
+        lines += [
+            f"\n**H = {h}** (ours s / paper s, ratio paper/ours; `~` marks an estimate)\n",
+            "| gamma | " + " | ".join(f"tau = {t:g}" for t in TAU_VALUES) + " |",
+            "|---|" + "---|" * len(TAU_VALUES),
+        ]
+        for gamma in GAMMA_VALUES:
+            cells_text = []
+            for tau in TAU_VALUES:
+                paper = PAPER_SECONDS[(h, tau, gamma)]
+                cell = cells.get((h, tau, gamma))
+                if cell is not None:
+                    ours = cell["seconds"]
+                    measured += ours
+                    n_measured += 1
+                    cells_text.append(f"{ours:.0f} / {paper:.0f} ({paper / ours:.0f}x)")
+                elif h in per_step:
+                    ours = per_step[h] * steps_guess[h] * 1000
+                    estimated += ours
+                    cells_text.append(f"~{ours:.0f} / {paper:.0f} (~{paper / ours:.0f}x)")
+                else:
+                    cells_text.append(f"- / {paper:.0f}")
+            lines.append(f"| {gamma:g} | " + " | ".join(cells_text) + " |")
+    totals = {
+        "measured_cells": n_measured,
+        "measured_cpu_seconds": measured,
+        "estimated_cpu_seconds": estimated,
+    }
+    return "\n".join(lines), totals
+
+
+def write_report() -> None:
+    kernels = _load("kernels")
+    training = _load("training")
+    cold = _load("cold_start")
+    protocol_meta = _load("protocol_meta")
+    cells = _protocol_cells()
+    out = [
+        "# Performance",
+        "",
+        f"Measured by `make bench` (`benchmarks/run.py`) on {datetime.now(UTC):%Y-%m-%d}: "
+        f"{machine()}. The machine is shared, so every comparison below was measured side "
+        "by side in one run; times are medians of repeated calls.",
+        "",
+    ]
+    if kernels:
+        out += [
+            "## Pareto kernels against moocore",
+            "",
+            "`mofql.pareto.hypervolume(points, reference)` and `non_dominated(points)` "
+            "against `moocore.hypervolume(points, ref, maximise=True)` and "
+            "`points[moocore.is_nondominated(points, maximise=True)]`, both through their "
+            "public Python functions (input validation included), in one process. "
+            "Ratio = moocore time / ours (above 1: ours is faster). Results agree: "
+            "hypervolume to 1e-9 relative, identical non-dominated sets.",
+            "",
+            "| points | n | front | hypervolume ours (us) | moocore (us) | ratio | "
+            "non_dominated ours (us) | moocore (us) | ratio | agree |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in kernels:
+            out.append(
+                f"| {r['distribution']} | {r['n']} | {r['front_size']} | "
+                f"{r['hv_ours_us']:.1f} | {r['hv_moocore_us']:.1f} | "
+                f"{r['hv_moocore_us'] / r['hv_ours_us']:.2f} | {r['nd_ours_us']:.1f} | "
+                f"{r['nd_moocore_us']:.1f} | {r['nd_moocore_us'] / r['nd_ours_us']:.2f} | "
+                f"{'yes' if r['hv_agrees'] and r['nd_agrees'] else 'NO'} |"
+            )
+        out.append("")
+    if training:
+        out += [
+            "## Training throughput",
+            "",
+            "The paper preset (alpha 0.01, tau 2, gamma 0.9, 7 actions, 1080 rules) at each "
+            "H, one process per H, after one warm-up episode; peak memory is the process's "
+            "peak resident set (Python, numpy and numba included).",
+            "",
+            "| H | us / step | s / episode | steps / episode | episodes timed | "
+            "peak memory (MB) | policy file (MB) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in training:
+            out.append(
+                f"| {r['H']} | {r['us_per_step']:.1f} | {r['seconds_per_episode']:.4f} | "
+                f"{r['steps_per_episode']:.1f} | {r['episodes']} | {r['peak_rss_mb']:.0f} | "
+                f"{r['policy_file_mb']:.2f} |"
+            )
+        out.append("")
+    if cold:
+        out += [
+            "## Cold start",
+            "",
+            "Time from starting a new Python process to the end of its first training step "
+            "(imports, kernel compilation or cache load, one step):",
+            "",
+            f"- empty numba cache (compiles every kernel): {cold['empty_cache_s']:.2f} s",
+            f"- warm numba cache (`cache=True`, loads them): {cold['warm_cache_s']:.2f} s",
+            "",
+        ]
+    table, totals = protocol_tables(cells, training)
+    out += [
+        "## The paper's 125-cell protocol",
+        "",
+        'The paper\'s table "Simulation time of PEGs": 1000 training episodes for each of '
+        "H in {5, 10, 20, 30, 50} x tau in {1, 2, 5, 10, 20} x gamma in "
+        "{0.1, 0.3, 0.5, 0.7, 0.9}, summing to 1,069,255 s (12.4 days). Here each cell is "
+        "one `mofql.train.run` of the paper preset with that H, tau, gamma "
+        "(`benchmarks/protocol.py`, 2 worker processes on the 2 cores).",
+        "",
+    ]
+    if totals["measured_cells"]:
+        cpu = totals["measured_cpu_seconds"] + totals["estimated_cpu_seconds"]
+        out.append(
+            f"- cells measured: {totals['measured_cells']} of 125, "
+            f"{totals['measured_cpu_seconds']:.0f} s of process time"
+        )
+        if totals["estimated_cpu_seconds"]:
+            out.append(
+                f"- cells estimated from the training throughput above (us/step x "
+                f"steps/episode x 1000): {125 - totals['measured_cells']}, "
+                f"{totals['estimated_cpu_seconds']:.0f} s"
+            )
+        out.append(
+            f"- all 125 cells: {cpu:.0f} s of process time, {PAPER_TOTAL_SECONDS / cpu:.0f}x "
+            f"less than the paper's {PAPER_TOTAL_SECONDS:,.0f} s"
+        )
+        if protocol_meta and protocol_meta.get("wall_seconds"):
+            out.append(
+                f"- wall time of the measured run with {protocol_meta['workers']} workers: "
+                f"{protocol_meta['wall_seconds']:.0f} s "
+                f"({protocol_meta['wall_seconds'] / 3600:.2f} h)"
+            )
+        out.append("")
+    elif training:
+        cpu = totals["estimated_cpu_seconds"]
+        out.append(
+            f"- not run yet; estimated from the training throughput: {cpu:.0f} s of process "
+            f"time, about {cpu / 2:.0f} s of wall time on 2 processes, "
+            f"{PAPER_TOTAL_SECONDS / cpu:.0f}x less than the paper"
+        )
+        out.append("")
+    out.append(table)
+    out.append("")
+    notes = RESULTS / "notes.md"
+    if notes.exists():
+        out += ["", notes.read_text().strip(), ""]
+    REPORT.write_text("\n".join(out).rstrip() + "\n")
+    print(f"wrote {REPORT.relative_to(ROOT)}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=("kernels", "training", "cold_start", "report"),
+        default=("kernels", "training", "cold_start", "report"),
+    )
+    args = parser.parse_args()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    sections = {
+        "kernels": bench_kernels,
+        "training": bench_training,
+        "cold_start": bench_cold_start,
+    }
+    for name in args.only:
+        if name in sections:
+            (RESULTS / f"{name}.json").write_text(json.dumps(sections[name](), indent=1))
+    if "report" in args.only:
+        write_report()
+
+
+if __name__ == "__main__":
+    main()
