@@ -30,7 +30,9 @@ from mofql.game import (
 from mofql.pareto import (
     _closest_per_ray,
     _hypervolume,
+    _hypervolume_sorted,
     _nd_columns,
+    _order_desc_small,
 )
 from mofql.selection import _action_probabilities
 
@@ -140,6 +142,9 @@ class Scratch(NamedTuple):
     projection: np.ndarray
     union_actions: np.ndarray
     chosen: np.ndarray
+    hv_order: np.ndarray
+    hv_x: np.ndarray
+    hv_y: np.ndarray
 
 
 @njit(cache=True)
@@ -165,6 +170,9 @@ def new_scratch(n_actions: int, n_rays: int) -> Scratch:
         projection=np.empty(size),
         union_actions=np.empty(size, dtype=np.int64),
         chosen=np.empty(n_rays, dtype=np.int64),
+        hv_order=np.empty(n_rays, dtype=np.int64),
+        hv_x=np.empty(n_rays),
+        hv_y=np.empty(n_rays),
     )
 
 
@@ -198,6 +206,9 @@ def _non_dominated_columns(work: Scratch, n: int) -> int:
         work.work_order,
         work.work_keys,
         work.histogram,
+        work.kept_x,
+        work.kept_y,
+        work.kept_z,
     )
     m = 0
     for j in range(n):
@@ -207,6 +218,22 @@ def _non_dominated_columns(work: Scratch, n: int) -> int:
             work.kept_z[m] = work.zs[j]
             m += 1
     return m
+
+
+@njit(cache=True)
+def _closest_kept_per_ray(work: Scratch, agent: AgentParams, m: int) -> None:
+    """`work.chosen[i]`: the point of `work.kept_*[:m]` closest to training ray i."""
+    _closest_per_ray(
+        work.kept_x,
+        work.kept_y,
+        work.kept_z,
+        m,
+        agent.reference,
+        agent.directions_t,
+        work.distance,
+        work.projection,
+        work.chosen,
+    )
 
 
 @njit(cache=True)
@@ -233,17 +260,7 @@ def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: Scratch) -> 
             actions[f] = work.union_actions[j]
             f += 1
     q.front_counts[rule] = m
-    _closest_per_ray(
-        work.kept_x,
-        work.kept_y,
-        work.kept_z,
-        m,
-        agent.reference,
-        agent.directions_t,
-        work.distance,
-        work.projection,
-        work.chosen,
-    )
+    _closest_kept_per_ray(work, agent, m)
     for i in range(agent.directions.shape[0]):
         j = work.chosen[i]
         q.best_points[rule, i] = front[j]
@@ -314,17 +331,7 @@ def _update_rule(
     m = _non_dominated_columns(work, n)
     if m > n_rays:
         # the paper's uniform sampling: per ray the closest point, each point once
-        _closest_per_ray(
-            work.kept_x,
-            work.kept_y,
-            work.kept_z,
-            m,
-            agent.reference,
-            agent.directions_t,
-            work.distance,
-            work.projection,
-            work.chosen,
-        )
+        _closest_kept_per_ray(work, agent, m)
         work.keep[:m] = False
         for i in range(n_rays):
             work.keep[work.chosen[i]] = True
@@ -342,7 +349,10 @@ def _update_rule(
             q_set[j, 1] = work.kept_y[j]
             q_set[j, 2] = work.kept_z[j]
     q.counts[rule, action] = m
-    q.hypervolumes[rule, action] = _hypervolume(q_set, m, agent.reference)
+    _order_desc_small(q_set[:, 2], m, work.hv_order)
+    q.hypervolumes[rule, action] = _hypervolume_sorted(
+        q_set, m, agent.reference, work.hv_order, work.hv_x, work.hv_y
+    )
     _refresh_front(q, agent, rule, work)
 
 

@@ -114,10 +114,6 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load(path: str) -> Policy:
-    return Policy.load(path)
-
-
 def _preference(args: argparse.Namespace) -> list[tuple[float, float]] | None:
     if (args.theta is None) != (args.phi is None):
         raise UsageError("give both --theta and --phi, or neither")
@@ -128,7 +124,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from mofql.evaluation import evaluate
     from mofql.starts import evaluation_starts
 
-    policy = _load(args.policy)
+    policy = Policy.load(args.policy)
     starts = None
     if args.starts is not None:
         starts = evaluation_starts(policy.config.replace(eval_starts=args.starts))
@@ -170,7 +166,7 @@ def _state_or_observation(args: argparse.Namespace, policy: Policy):
 
 
 def _act(args: argparse.Namespace) -> int:
-    policy = _load(args.policy)
+    policy = Policy.load(args.policy)
     _, observation = _state_or_observation(args, policy)
     explanation = policy.explain(observation, args.theta, args.phi)
     rules = [
@@ -196,7 +192,7 @@ def _act(args: argparse.Namespace) -> int:
 
 
 def _rollout(args: argparse.Namespace) -> int:
-    policy = _load(args.policy)
+    policy = Policy.load(args.policy)
     if args.state is None or len(args.state) not in (5, 6):
         raise UsageError("--state takes EX EY EHEADING PX PY [PHEADING]")
     state = game_state(args.state[:3], args.state[3:])

@@ -39,17 +39,12 @@ SMALL_HV = 160
 
 
 @njit(cache=True)
-def _dominates_or_equals(a, b) -> bool:
-    """True when `a >= b` in every objective (so `a` dominates `b` or equals it)."""
-    return a[0] >= b[0] and a[1] >= b[1] and a[2] >= b[2]
-
-
-@njit(cache=True)
-def _nd_online(xs, ys, zs, n, keep, kept) -> None:
+def _nd_online(xs, ys, zs, n, keep, kept, kept_x, kept_y, kept_z) -> None:
     """`keep[:n]`: the points that no other dominates, of exact duplicates the first.
-    Online insertion into the running ND set (`kept` is scratch of n ints) in one pass
-    over it: a new point that dominates some kept points cannot itself be covered by
-    another kept point (the kept points are mutually non-dominated)."""
+    Online insertion into the running ND set, whose indices and coordinates are kept
+    contiguous in the scratch `kept*` (n entries each), in one pass over it: a new point
+    that dominates some kept points cannot itself be covered by another kept point (the
+    kept points are mutually non-dominated)."""
     m = 0
     for i in range(n):
         x = xs[i]
@@ -58,18 +53,23 @@ def _nd_online(xs, ys, zs, n, keep, kept) -> None:
         keep[i] = True
         s = 0
         while s < m:
-            k = kept[s]
-            if xs[k] >= x and ys[k] >= y and zs[k] >= z:
+            if kept_x[s] >= x and kept_y[s] >= y and kept_z[s] >= z:
                 keep[i] = False
                 break
-            if x >= xs[k] and y >= ys[k] and z >= zs[k]:
-                keep[k] = False
+            if x >= kept_x[s] and y >= kept_y[s] and z >= kept_z[s]:
+                keep[kept[s]] = False
                 m -= 1
                 kept[s] = kept[m]
+                kept_x[s] = kept_x[m]
+                kept_y[s] = kept_y[m]
+                kept_z[s] = kept_z[m]
             else:
                 s += 1
         if keep[i]:
             kept[m] = i
+            kept_x[m] = x
+            kept_y[m] = y
+            kept_z[m] = z
             m += 1
 
 
@@ -192,12 +192,27 @@ def _radix_order_desc(values, n, order, keys, work_order, work_keys, histogram) 
 
 @njit(cache=True)
 def _nd_columns(
-    xs, ys, zs, n, keep, order_x, order_y, rank, tree, keys, work_order, work_keys, histogram
+    xs,
+    ys,
+    zs,
+    n,
+    keep,
+    order_x,
+    order_y,
+    rank,
+    tree,
+    keys,
+    work_order,
+    work_keys,
+    histogram,
+    kept_x,
+    kept_y,
+    kept_z,
 ) -> None:
     """`keep[:n]` of the set in columns: online below `SMALL_ND` points, else the sweep
     with radix-sorted orders (the other arguments are scratch of n entries)."""
     if n < SMALL_ND:
-        _nd_online(xs, ys, zs, n, keep, order_x)
+        _nd_online(xs, ys, zs, n, keep, order_x, kept_x, kept_y, kept_z)
         return
     _radix_order_desc(xs, n, order_x, keys, work_order, work_keys, histogram)
     _radix_order_desc(ys, n, order_y, keys, work_order, work_keys, histogram)
@@ -205,18 +220,32 @@ def _nd_columns(
 
 
 @njit(cache=True)
+def _order_desc_small(values, n, order) -> None:
+    """`order[:n]`: indices by `values` descending, ties by index ascending (insertion
+    sort: for the few points of one Q-set)."""
+    for a in range(n):
+        key = values[a]
+        b = a - 1
+        while b >= 0 and values[order[b]] < key:
+            order[b + 1] = order[b]
+            b -= 1
+        order[b + 1] = a
+
+
+@njit(cache=True)
 def _hypervolume(points, n, reference) -> float:
-    """Exact hypervolume of a small set `points[:n]` w.r.t. `reference`: a sweep over the
-    third objective (descending) keeping the 2-D staircase of the first two in a list."""
+    """Exact hypervolume of a small set `points[:n]` w.r.t. `reference` (allocating)."""
+    order = np.argsort(-points[:n, 2], kind="mergesort")
+    return _hypervolume_sorted(points, n, reference, order, np.empty(n), np.empty(n))
+
+
+@njit(cache=True)
+def _hypervolume_sorted(points, n, reference, order, sx, sy) -> float:
+    """Exact hypervolume of a small set `points[:n]` w.r.t. `reference`, given its rows in
+    z-descending `order`: a sweep over the third objective keeping the 2-D staircase of the
+    first two in a list (`sx`, `sy`: scratch of n entries)."""
     if n == 0:
         return 0.0
-    z = np.empty(n)
-    for i in range(n):
-        z[i] = points[i, 2]
-    order = np.argsort(-z)
-    # staircase of (x, y) relative to the reference, sorted by x descending / y ascending
-    sx = np.empty(n)
-    sy = np.empty(n)
     m = 0
     volume = 0.0
     r0 = reference[0]
@@ -357,9 +386,12 @@ def _all_finite(points, n) -> bool:
 def _non_dominated_of(points, n):
     """The ND rows of `points[:n]` (an (n, 3) array), in order, by the kernel that suits n."""
     keep = np.empty(n, dtype=np.bool_)
-    order_x = np.empty(n, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    kept_x = np.empty(n)
+    kept_y = np.empty(n)
+    kept_z = np.empty(n)
     if n < SMALL_ND:
-        _nd_online(points[:, 0], points[:, 1], points[:, 2], n, keep, order_x)
+        _nd_online(points[:, 0], points[:, 1], points[:, 2], n, keep, order, kept_x, kept_y, kept_z)
     else:
         _nd_columns(
             np.ascontiguousarray(points[:n, 0]),
@@ -367,7 +399,7 @@ def _non_dominated_of(points, n):
             np.ascontiguousarray(points[:n, 2]),
             n,
             keep,
-            order_x,
+            order,
             np.empty(n, dtype=np.int64),
             np.empty(n, dtype=np.int64),
             np.empty(n + 1),
@@ -375,6 +407,9 @@ def _non_dominated_of(points, n):
             np.empty(n, dtype=np.int64),
             np.empty(n, dtype=np.uint64),
             np.empty((8, 256), dtype=np.int64),
+            kept_x,
+            kept_y,
+            kept_z,
         )
     out = np.empty((keep[:n].sum(), 3))
     m = 0
