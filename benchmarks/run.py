@@ -11,7 +11,8 @@ Sections (each saves its results under benchmarks/results/ so the report can be 
    in a fresh process;
 3. cold start: time from a new process to its first training step, with an empty and
    with a warm numba cache;
-4. the paper's 125-cell protocol: `benchmarks/protocol.py` runs it; the report puts each
+4. profile: the parts of one rule update at H = 5 and H = 50;
+5. the paper's 125-cell protocol: `benchmarks/protocol.py` runs it; the report puts each
    measured cell beside the paper's table, and estimates cells not yet run.
 """
 
@@ -38,6 +39,7 @@ from benchmarks.paper import (
     PAPER_TOTAL_SECONDS,
     TAU_VALUES,
 )
+from benchmarks.timing import median_seconds
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -72,29 +74,6 @@ DISTRIBUTIONS = {
     "spherical front": spherical_front,
     "staircase (adversarial)": staircase_front,
 }
-
-
-# --- timing -------------------------------------------------------------------------
-
-
-def median_seconds(call, batches: int = 9, batch_seconds: float = 0.02) -> float:
-    """Median over `batches` of the mean time of one call, each batch long enough to time."""
-    call()
-    repeat = 1
-    while True:
-        began = time.perf_counter()
-        for _ in range(repeat):
-            call()
-        if time.perf_counter() - began >= batch_seconds or repeat >= 1 << 20:
-            break
-        repeat *= 2
-    samples = []
-    for _ in range(batches):
-        began = time.perf_counter()
-        for _ in range(repeat):
-            call()
-        samples.append((time.perf_counter() - began) / repeat)
-    return statistics.median(samples)
 
 
 # --- 1. kernels ---------------------------------------------------------------------
@@ -220,7 +199,26 @@ def bench_cold_start() -> dict:
     return row
 
 
-# --- 4. the report --------------------------------------------------------------------
+# --- 4. where the time goes -----------------------------------------------------------
+
+
+def bench_profile() -> list[dict]:
+    from benchmarks.profile import profile
+
+    rows = []
+    for h in (5, 50):
+        row = profile(h)
+        rows.append(row)
+        print(
+            f"H={h}: one rule update {row['update_us']:.1f} us = non-dominated filter "
+            f"{row['non_dominated_us']:.1f} + closest per ray {row['closest_per_ray_us']:.1f} "
+            f"+ front refresh {row['refresh_front_us']:.1f} + rest {row['rest_of_update_us']:.1f}",
+            flush=True,
+        )
+    return rows
+
+
+# --- 5. the report --------------------------------------------------------------------
 
 
 def _load(name: str):
@@ -299,6 +297,7 @@ def write_report() -> None:
     kernels = _load("kernels")
     training = _load("training")
     cold = _load("cold_start")
+    profile = _load("profile")
     protocol_meta = _load("protocol_meta")
     cells = _protocol_cells()
     out = [
@@ -363,6 +362,26 @@ def write_report() -> None:
             f"- warm numba cache (`cache=True`, loads them): {cold['warm_cache_s']:.2f} s",
             "",
         ]
+    if profile:
+        out += [
+            "## Where the time of a step goes",
+            "",
+            "One rule update (a step updates every fired rule, 16 of them when no input sits "
+            "on a membership peak), timed part by part on the largest Q-set of a 30-episode "
+            "paper-preset run (`benchmarks/profile.py`), in microseconds:",
+            "",
+            "| H | Q-set | candidates | non-dominated | front | update | ND filter | "
+            "closest per ray | front refresh | rest | action selection |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in profile:
+            out.append(
+                f"| {r['H']} | {r['q_set_size']} | {r['candidates']} | {r['non_dominated']} | "
+                f"{r['front_size']} | {r['update_us']:.1f} | {r['non_dominated_us']:.1f} | "
+                f"{r['closest_per_ray_us']:.1f} | {r['refresh_front_us']:.1f} | "
+                f"{r['rest_of_update_us']:.1f} | {r['select_action_us']:.2f} |"
+            )
+        out.append("")
     table, totals = protocol_tables(cells, training)
     out += [
         "## The paper's 125-cell protocol",
@@ -419,8 +438,8 @@ def main() -> None:
     parser.add_argument(
         "--only",
         nargs="+",
-        choices=("kernels", "training", "cold_start", "report"),
-        default=("kernels", "training", "cold_start", "report"),
+        choices=("kernels", "training", "cold_start", "profile", "report"),
+        default=("kernels", "training", "cold_start", "profile", "report"),
     )
     args = parser.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,7 @@ from mofql.pareto import directions_of, ray_angles
 EXPLORATIONS = ("boltzmann", "greedy")
 BONUS_OUTCOMES = ("target", "captured", "collision", "out_of_bounds")
 PRESETS = ("default", "paper")
+MAX_RULES = 50_000  # the Q-tables hold rules x actions x H points
 
 
 def _setting(default: Any, doc: str, kind: str, low=None, high=None, **extra) -> Any:
@@ -68,7 +69,7 @@ class TrainConfig:
     obstacle_radius: float = _setting(1.0, "obstacle disc radius (m)", "float", 0, None)
     capture_radius: float = _setting(0.5, "captured when d_EP <= radius (m)", "float", 0, None)
     max_steps: int = _setting(
-        400, "time limit of an episode (steps); then outcome timeout", "int", 1, 1_000_000
+        400, "time limit of an episode (steps); then outcome timeout", "int", 1, 10_000
     )
     pursuer: str = _setting("pure_pursuit", "pursuer strategy", "choice", choices=tuple(PURSUERS))
     bonus_target: tuple = _setting(
@@ -90,8 +91,8 @@ class TrainConfig:
     membership: str = _setting(
         "triangular", "membership functions", "choice", choices=tuple(MEMBERSHIP_KINDS)
     )
-    distance_sets: int = _setting(6, "membership functions per distance input", "int", 2, 50)
-    angle_sets: int = _setting(5, "membership functions of the heading input", "int", 2, 50)
+    distance_sets: int = _setting(6, "membership functions per distance input", "int", 2, 20)
+    angle_sets: int = _setting(5, "membership functions of the heading input", "int", 2, 20)
     distance_max: float = _setting(
         10.0, "distance inputs are clipped to [0, max] (m)", "float", 0, None, open_low=True
     )
@@ -106,7 +107,7 @@ class TrainConfig:
 
     # --- agent (SPEC sections 3-6) ---
     n_actions: int = _setting(7, "steering actions evenly spaced in [-max, max]", "int", 2, 101)
-    n_rays: int = _setting(10, "H: rays, and the most points a Q-set keeps", "int", 1, 1000)
+    n_rays: int = _setting(10, "H: rays, and the most points a Q-set keeps", "int", 1, 200)
     rays: tuple | None = _setting(
         None, "explicit (theta, phi) per ray; default: the even spread", "rays"
     )
@@ -145,6 +146,12 @@ class TrainConfig:
 
     def _cross_field_errors(self) -> list[str]:
         errors = []
+        n_rules = self.distance_sets**3 * self.angle_sets
+        if n_rules > MAX_RULES:
+            errors.append(
+                f"the rule grid distance_sets^3 * angle_sets has {n_rules} rules; "
+                f"at most {MAX_RULES} are allowed"
+            )
         if self.rays is not None and len(self.rays) != self.n_rays:
             errors.append(
                 f"n_rays ({self.n_rays}) must equal the number of rays given in rays "

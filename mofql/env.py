@@ -108,7 +108,12 @@ class PursuitEvasionEnv(gym.Env):
         elif isinstance(state, dict):
             self.state = game_state(state["evader"], state["pursuer"])
         else:
-            self.state = np.array(state, dtype=np.float64).reshape(6)
+            self.state = np.array(state, dtype=np.float64)
+            if self.state.shape != (6,) or not np.all(np.isfinite(self.state)):
+                raise ValueError(
+                    "options['state'] must be 6 finite numbers (evader x y heading, pursuer "
+                    "x y heading) or {'evader': (x, y, heading), 'pursuer': (x, y[, heading])}"
+                )
         self.steps = 0
         return self._observe(), self._info(RUNNING)
 

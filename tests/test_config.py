@@ -65,6 +65,8 @@ def test_every_setting_is_documented():
         ({"bonus_target": [1, 2]}, "bonus_target must be a list of 3"),
         ({"reference": [0, 0, float("inf")]}, "reference\\[2\\] must be finite"),
         ({"start_evader_y_min": 8.0, "start_evader_y_max": 2.0}, "must not exceed"),
+        ({"distance_sets": 20, "angle_sets": 20}, "160000 rules; at most 50000"),
+        ({"n_rays": 201}, "n_rays must be at most 200"),
     ],
 )
 def test_bad_settings_are_refused_naming_the_field(changes, message):

@@ -127,3 +127,11 @@ def test_state_given_as_evader_and_pursuer_faces_the_evader():
     env = PursuitEvasionEnv()
     _, info = env.reset(options={"state": {"evader": (1.0, 5.0, 0.0), "pursuer": (4.0, 1.0)}})
     assert info["state"][5] == pytest.approx(math.atan2(4.0, -3.0))
+
+
+def test_a_bad_start_state_is_refused():
+    env = PursuitEvasionEnv()
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        env.reset(options={"state": [1.0, 2.0]})
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        env.reset(options={"state": [1.0, 2.0, 0.0, 3.0, np.nan, 0.0]})

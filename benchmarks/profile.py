@@ -1,0 +1,99 @@
+"""Where the time of a training step goes: the parts of one rule update, timed alone on a
+Q-set grown by a short paper-preset run (`benchmarks.run --only profile`)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from benchmarks.timing import median_seconds
+from mofql.agent import (
+    _closest_kept_per_ray,
+    _non_dominated_columns,
+    _refresh_front,
+    _select_action,
+    _update_rule,
+    agent_params,
+    new_scratch,
+)
+from mofql.config import TrainConfig
+from mofql.train import run
+
+
+@njit(cache=False)
+def _updates(q, agent, rule, action, reward, q_next, work, points, count, reps):
+    for _ in range(reps):
+        q.points[rule, action] = points
+        q.counts[rule, action] = count
+        _update_rule(q, agent, rule, action, 0.3, reward, q_next, True, work)
+
+
+@njit(cache=False)
+def _refreshes(q, agent, rule, work, reps):
+    for _ in range(reps):
+        _refresh_front(q, agent, rule, work)
+
+
+@njit(cache=False)
+def _filters(work, xs, ys, zs, n, reps):
+    for _ in range(reps):
+        work.xs[:n] = xs
+        work.ys[:n] = ys
+        work.zs[:n] = zs
+        _non_dominated_columns(work, n)
+
+
+@njit(cache=False)
+def _closest(work, agent, m, reps):
+    for _ in range(reps):
+        _closest_kept_per_ray(work, agent, m)
+
+
+@njit(cache=False)
+def _selects(q, agent, rule, probs, reps):
+    total = 0
+    for _ in range(reps):
+        total += _select_action(q, agent, rule, 0.5, probs)
+    return total
+
+
+def profile(h: int, episodes: int = 30) -> dict:
+    config = TrainConfig.preset("paper", n_rays=h, episodes=episodes, seed=0)
+    q = run(config).policy.tables
+    agent = agent_params(config)
+    rule, action = np.unravel_index(np.argmax(q.counts), q.counts.shape)
+    work = new_scratch(config.n_actions, h)
+    reward = np.array([-0.05, 0.08, -0.02])
+    q_next = q.best_points[rule].copy()
+    points = q.points[rule, action].copy()
+    count = int(q.counts[rule, action])
+    n = count * h
+
+    def reps(call):
+        return median_seconds(lambda: call(8)) / 8 * 1e6
+
+    update = reps(
+        lambda r: _updates(q, agent, rule, action, reward, q_next, work, points, count, r)
+    )
+    # the candidates of that update, for the parts alone
+    _updates(q, agent, rule, action, reward, q_next, work, points, count, 1)
+    xs, ys, zs = work.xs[:n].copy(), work.ys[:n].copy(), work.zs[:n].copy()
+    nd = reps(lambda r: _filters(work, xs, ys, zs, n, r))
+    m = _non_dominated_columns(work, n)
+    closest = reps(lambda r: _closest(work, agent, m, r))
+    refresh = reps(lambda r: _refreshes(q, agent, rule, work, r))
+    probs = np.empty(config.n_actions)
+    select = reps(lambda r: _selects(q, agent, rule, probs, r))
+    return {
+        "H": h,
+        "q_set_size": count,
+        "candidates": n,
+        "non_dominated": m,
+        "front_size": int(q.front_counts[rule]),
+        "update_us": update,
+        "non_dominated_us": nd,
+        "closest_per_ray_us": closest,
+        "refresh_front_us": refresh,
+        "rest_of_update_us": update - nd - closest - refresh,
+        "select_action_us": select,
+    }
