@@ -17,10 +17,11 @@ run: $(STAMP)
 	$(BIN)/mofql train --episodes 300 --out policy.npz
 	$(BIN)/mofql evaluate policy.npz
 
-## test: lint and the whole test suite
+## test: lint, type check and the whole test suite
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
 ## bench: the performance harness (needs moocore); writes docs/performance.md

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -294,7 +295,7 @@ def _number(name: str, value: Any) -> float:
     return value
 
 
-def _check_range(name: str, value: float, meta: dict) -> None:
+def _check_range(name: str, value: float, meta: Mapping[str, Any]) -> None:
     low, high = meta["low"], meta["high"]
     if low is not None:
         if meta.get("open_low") and value <= low:

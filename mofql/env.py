@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -43,7 +43,7 @@ class PursuitEvasionEnv(gym.Env):
     default the SPEC values). `pursuer` is a strategy name (`pure_pursuit`, `straight`) or
     a callable `(state, params) -> steering` deciding the pursuer's steering each step."""
 
-    metadata: ClassVar[dict] = {"render_modes": []}
+    metadata = {"render_modes": []}  # noqa: RUF012  (Gymnasium declares it so)
 
     def __init__(
         self,

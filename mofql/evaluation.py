@@ -58,7 +58,7 @@ class PreferenceEvaluation:
 
     theta: float
     phi: float
-    mean_return: tuple[float, float, float]
+    mean_return: tuple[float, ...]
     outcome_rates: dict[str, float]
     mean_min_obstacle_distance: float
     min_obstacle_distance: float
@@ -69,9 +69,9 @@ class PreferenceEvaluation:
 class Evaluation:
     global_hypervolume: float
     preferences: list[PreferenceEvaluation]
-    front: list[tuple[float, float, float]]
+    front: list[tuple[float, ...]]
     front_hypervolume: float
-    front_reference: tuple[float, float, float]
+    front_reference: tuple[float, ...]
     cardinality: int
     expected_utility: float
 

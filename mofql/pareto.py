@@ -243,54 +243,54 @@ def _hypervolume(points, n, reference) -> float:
 def _hypervolume_sorted(points, n, reference, order, sx, sy) -> float:
     """Exact hypervolume of a small set `points[:n]` w.r.t. `reference`, given its rows in
     z-descending `order`: a sweep over the third objective keeping the 2-D staircase of the
-    first two in a list (`sx`, `sy`: scratch of n entries)."""
-    if n == 0:
-        return 0.0
+    first two in a flat array, x ascending and y descending (`sx`, `sy`: scratch of n
+    entries). Its area `sum_i (x_i - x_{i-1}) y_i` changes by each insertion's and removal's
+    share, as in `_hypervolume_sweep`."""
     m = 0
     volume = 0.0
-    r0 = reference[0]
-    r1 = reference[1]
-    r2 = reference[2]
     area = 0.0
-    for idx in range(n):
-        p = points[order[idx]]
-        x = p[0] - r0
-        y = p[1] - r1
-        if x > 0.0 and y > 0.0 and p[2] > r2:
-            dominated = False
-            for s in range(m):
-                if sx[s] >= x and sy[s] >= y:
-                    dominated = True
-                    break
-            if not dominated:
-                # drop the steps that (x, y) covers, then insert it keeping x descending
-                w = 0
-                for s in range(m):
-                    if not (x >= sx[s] and y >= sy[s]):
-                        sx[w] = sx[s]
-                        sy[w] = sy[s]
-                        w += 1
-                m = w
-                pos = 0
-                while pos < m and sx[pos] > x:
-                    pos += 1
-                for s in range(m, pos, -1):
-                    sx[s] = sx[s - 1]
-                    sy[s] = sy[s - 1]
-                sx[pos] = x
-                sy[pos] = y
-                m += 1
-                area = 0.0
-                previous_y = 0.0
-                for s in range(m):
-                    area += sx[s] * (sy[s] - previous_y)
-                    previous_y = sy[s]
-        z_next = points[order[idx + 1], 2] if idx + 1 < n else r2
-        if z_next < r2:
-            z_next = r2
-        height = p[2] - z_next
-        if height > 0.0:
-            volume += area * height
+    r2 = reference[2]
+    for t in range(n):
+        i = order[t]
+        z = points[i, 2] - r2
+        if z <= 0.0:
+            break
+        x = points[i, 0] - reference[0]
+        y = points[i, 1] - reference[1]
+        if x > 0.0 and y > 0.0:
+            # the first step at or right of x (binary search)
+            lo = 0
+            hi = m
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if sx[mid] < x:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            succ = lo
+            y_right = sy[succ] if succ < m else 0.0
+            if succ == m or y_right < y:
+                first = succ  # the steps [first, succ) left of x that the point covers
+                while first > 0 and sy[first - 1] <= y:
+                    first -= 1
+                    x_left = sx[first - 1] if first > 0 else 0.0
+                    area -= (sx[first] - x_left) * (sy[first] - y_right)
+                x_left = sx[first - 1] if first > 0 else 0.0
+                area += (x - x_left) * (y - y_right)
+                shift = 1 - (succ - first)  # net change of the array's length
+                if shift > 0:
+                    for k in range(m - 1, succ - 1, -1):
+                        sx[k + 1] = sx[k]
+                        sy[k + 1] = sy[k]
+                elif shift < 0:
+                    for k in range(succ, m):
+                        sx[k + shift] = sx[k]
+                        sy[k + shift] = sy[k]
+                sx[first] = x
+                sy[first] = y
+                m += shift
+        z_next = points[order[t + 1], 2] - r2 if t + 1 < n else 0.0
+        volume += area * (z - max(z_next, 0.0))
     return volume
 
 

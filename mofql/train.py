@@ -37,7 +37,7 @@ class EpisodeMetrics:
     steps: int
     global_hypervolume: float
     outcome: str
-    episode_return: tuple[float, float, float]
+    episode_return: tuple[float, ...]
 
     def to_dict(self) -> dict:
         return asdict(self)
