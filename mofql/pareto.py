@@ -95,12 +95,15 @@ def _fenwick_max_query(tree, r) -> float:
 
 
 @njit(cache=True)
-def _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, tree) -> None:
+def _nd_sweep(
+    xs, ys, zs, n, order_x, order_y, keep, rank, tree, keys, work_order, work_keys, histogram
+) -> None:
     """`keep[:n]` as `_nd_online`, in O(n log n). `order_x` lists the points by x
-    descending, `order_y` by y descending (ties in any order); `rank` (n ints) and `tree`
-    (n + 1 floats) are scratch. A point is dominated when a point of larger x has y and z
-    at least its own: the tree answers "largest z among processed points with y >= y0".
-    Points of equal x are settled among themselves pair by pair."""
+    descending, `order_y` by y descending, ties by index ascending; `rank` (n ints) and
+    `tree` (n + 1 floats) are scratch, and so are the radix sort's. A point is dominated when
+    a point of larger x has y and z at least its own: the tree answers "largest z among
+    processed points with y >= y0". Points of equal x are settled among themselves as a 2-D
+    problem: by y, then z, descending, each against the largest z before it."""
     r = -1
     previous = np.nan
     for t in range(n):
@@ -120,11 +123,9 @@ def _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, tree) -> None:
         for u in range(t, end):
             i = order_x[u]
             keep[i] = _fenwick_max_query(tree, rank[i]) < zs[i]
-        if end - t > 1:
-            for u in range(t, end):
+        if 1 < end - t <= 16:
+            for u in range(t, end):  # a few: pair by pair
                 i = order_x[u]
-                if not keep[i]:
-                    continue
                 for w in range(t, end):
                     k = order_x[w]
                     if k == i or ys[k] < ys[i] or zs[k] < zs[i]:
@@ -132,6 +133,17 @@ def _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, tree) -> None:
                     if ys[k] > ys[i] or zs[k] > zs[i] or k < i:
                         keep[i] = False
                         break
+        elif end - t > 16:
+            # the group, in index order, reordered by (y, z) descending, ties by index
+            group = order_x[t:end]
+            _radix_sort(zs, end - t, group, True, keys, work_order, work_keys, histogram)
+            _radix_sort(ys, end - t, group, True, keys, work_order, work_keys, histogram)
+            highest_z = -np.inf
+            for u in range(end - t):
+                i = group[u]
+                if zs[i] <= highest_z:
+                    keep[i] = False
+                highest_z = max(highest_z, zs[i])
         for u in range(t, end):
             i = order_x[u]
             if keep[i]:
@@ -216,7 +228,9 @@ def _nd_columns(
         return
     _radix_order_desc(xs, n, order_x, keys, work_order, work_keys, histogram)
     _radix_order_desc(ys, n, order_y, keys, work_order, work_keys, histogram)
-    _nd_sweep(xs, ys, zs, n, order_x, order_y, keep, rank, tree)
+    _nd_sweep(
+        xs, ys, zs, n, order_x, order_y, keep, rank, tree, keys, work_order, work_keys, histogram
+    )
 
 
 @njit(cache=True)

@@ -227,6 +227,18 @@ def test_closest_per_ray_agrees_with_closest_to_ray(points):
     assert out.tolist() == [_closest_to_ray(points, n, reference, d) for d in directions]
 
 
+def test_points_sharing_one_coordinate_are_settled_exactly():
+    """All points with one x (the sweep's ties: a 2-D problem inside), with duplicates."""
+    rng = np.random.default_rng(5)
+    points = np.column_stack(
+        [np.ones(900), rng.integers(0, 30, 900), rng.integers(0, 30, 900)]
+    ).astype(float)
+    np.testing.assert_array_equal(non_dominated(points), vectorised_non_dominated(points))
+    pairs = np.repeat(rng.integers(0, 40, size=(300, 3)).astype(float), 2, axis=0)
+    pairs[1::2, 1:] += rng.integers(-1, 2, size=(300, 2))  # x ties in pairs
+    np.testing.assert_array_equal(non_dominated(pairs), vectorised_non_dominated(pairs))
+
+
 def test_an_adversarial_staircase_front_stays_exact():
     """Points on a 2-D staircase repeated at rising z: every insertion into a flat staircase
     would shift the whole array; the balanced kernels must stay exact."""
