@@ -94,6 +94,5 @@ def profile(h: int, episodes: int = 30) -> dict:
         "non_dominated_us": nd,
         "closest_per_ray_us": closest,
         "refresh_front_us": refresh,
-        "rest_of_update_us": update - nd - closest - refresh,
         "select_action_us": select,
     }

@@ -210,9 +210,9 @@ def bench_profile() -> list[dict]:
         row = profile(h)
         rows.append(row)
         print(
-            f"H={h}: one rule update {row['update_us']:.1f} us = non-dominated filter "
-            f"{row['non_dominated_us']:.1f} + closest per ray {row['closest_per_ray_us']:.1f} "
-            f"+ front refresh {row['refresh_front_us']:.1f} + rest {row['rest_of_update_us']:.1f}",
+            f"H={h}: one rule update {row['update_us']:.1f} us; alone: non-dominated filter "
+            f"{row['non_dominated_us']:.1f}, closest per ray {row['closest_per_ray_us']:.1f}, "
+            f"front refresh {row['refresh_front_us']:.1f}",
             flush=True,
         )
     return rows
@@ -368,18 +368,19 @@ def write_report() -> None:
             "",
             "One rule update (a step updates every fired rule, 16 of them when no input sits "
             "on a membership peak), timed part by part on the largest Q-set of a 30-episode "
-            "paper-preset run (`benchmarks/profile.py`), in microseconds:",
+            "paper-preset run (`benchmarks/profile.py`), in microseconds; each part is timed "
+            "alone (with its own copying), so the parts can add up to more than the update:",
             "",
             "| H | Q-set | candidates | non-dominated | front | update | ND filter | "
-            "closest per ray | front refresh | rest | action selection |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
+            "closest per ray | front refresh | action selection |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in profile:
             out.append(
                 f"| {r['H']} | {r['q_set_size']} | {r['candidates']} | {r['non_dominated']} | "
                 f"{r['front_size']} | {r['update_us']:.1f} | {r['non_dominated_us']:.1f} | "
                 f"{r['closest_per_ray_us']:.1f} | {r['refresh_front_us']:.1f} | "
-                f"{r['rest_of_update_us']:.1f} | {r['select_action_us']:.2f} |"
+                f"{r['select_action_us']:.2f} |"
             )
         out.append("")
     table, totals = protocol_tables(cells, training)
@@ -447,6 +448,7 @@ def main() -> None:
         "kernels": bench_kernels,
         "training": bench_training,
         "cold_start": bench_cold_start,
+        "profile": bench_profile,
     }
     for name in args.only:
         if name in sections:

@@ -34,7 +34,7 @@ GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
 # ---------------------------------------------------------------------------------------
 
 # below these many points the quadratic kernels are faster (measured: benchmarks/)
-SMALL_ND = 128
+SMALL_ND = 64
 SMALL_HV = 160
 
 
