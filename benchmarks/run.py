@@ -414,7 +414,8 @@ def write_report() -> None:
             out.append(
                 f"- wall time of the measured run with {protocol_meta['workers']} workers: "
                 f"{protocol_meta['wall_seconds']:.0f} s "
-                f"({protocol_meta['wall_seconds'] / 3600:.2f} h)"
+                f"({protocol_meta['wall_seconds'] / 3600:.2f} h), "
+                f"{PAPER_TOTAL_SECONDS / protocol_meta['wall_seconds']:.0f}x less than the paper"
             )
         out.append("")
     elif training:
