@@ -197,8 +197,12 @@ class TrainConfig:
         `R_i = -(rmax_i + worst bonus_i) / (1 - gamma)`, dominated by every reachable Q."""
         if self.reference is not None:
             return np.array(self.reference, dtype=np.float64)
-        worst_bonus = np.maximum(0.0, -self.terminal_bonus.min(axis=0))
-        return -(max_step_reward(self.game_params()) + worst_bonus) / (1.0 - self.gamma)
+        return -(max_step_reward(self.game_params()) + self.worst_bonus) / (1.0 - self.gamma)
+
+    @property
+    def worst_bonus(self) -> np.ndarray:
+        """Per objective, the largest penalty (as a positive number) of any terminal bonus."""
+        return np.maximum(0.0, -self.terminal_bonus.min(axis=0))
 
     def game_params(self) -> GameParams:
         return GameParams(

@@ -42,8 +42,7 @@ def simplex_weights(divisions: int = UTILITY_DIVISIONS) -> np.ndarray:
 
 def return_reference(policy: Policy) -> np.ndarray:
     c = policy.config
-    worst_bonus = np.maximum(0.0, -c.terminal_bonus.min(axis=0))
-    return -(math.hypot(c.arena_width, c.arena_height) + worst_bonus)
+    return -(math.hypot(c.arena_width, c.arena_height) + c.worst_bonus)
 
 
 def global_hypervolume(policy: Policy) -> float:

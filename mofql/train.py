@@ -21,6 +21,7 @@ from mofql.agent import (
     agent_params,
     grid_params,
     initial_tables,
+    new_tables,
     refresh_all,
 )
 from mofql.config import TrainConfig
@@ -73,7 +74,7 @@ class Checkpoint:
             archive = np.load(io.BytesIO(data), allow_pickle=False)
             header = json.loads(bytes(archive["header"]).decode())
             config = TrainConfig.from_dict(header["config"])
-            tables = initial_tables(config)
+            tables = new_tables(config.rule_grid().n_rules, config.n_actions, config.n_rays)
             points, counts = archive["points"], archive["counts"]
         except Exception as error:  # any damage reads as one clear error
             raise ValueError(f"not a mofql checkpoint ({error})") from None
