@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench protocol format clean
+.PHONY: run train test bench protocol format clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -12,8 +12,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-## run: the main job — a short training run that prints its outcome and writes policy.npz
+## run: the main job — the training service on http://127.0.0.1:8000 (API + 2 workers,
+## SQLite file mofql.db, migrations applied first); Ctrl-C stops it
 run: $(STAMP)
+	$(BIN)/mofql serve
+
+## train: a short local training run that prints its outcome and writes policy.npz
+train: $(STAMP)
 	$(BIN)/mofql train --episodes 300 --out policy.npz
 	$(BIN)/mofql evaluate policy.npz
 
@@ -39,4 +44,4 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix .
 
 clean:
-	rm -rf $(VENV) policy.npz .pytest_cache
+	rm -rf $(VENV) policy.npz .pytest_cache mofql.db mofql.db-wal mofql.db-shm

@@ -1,4 +1,6 @@
-"""The `mofql` command line: train, evaluate, act, rollout.
+"""The `mofql` command line: train, evaluate, act, rollout, and companion packages' verbs.
+
+Installed companion packages add their verbs (the service: serve, worker, db, token).
 
 Bad arguments end with one readable line on stderr and exit status 2, never a traceback.
 """
@@ -8,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -267,7 +270,30 @@ def build_parser() -> argparse.ArgumentParser:
     rollout.add_argument("--phi", type=float, required=True, help=angle)
     rollout.add_argument("--json", action="store_true")
     rollout.set_defaults(handler=_rollout)
+    _add_companion_commands(sub)
     return parser
+
+
+def _add_companion_commands(sub: argparse._SubParsersAction) -> None:
+    """Verbs of packages registered under the `mofql.commands` entry point (the core never
+    imports them); one whose dependencies are missing says how to install them."""
+    for entry in entry_points(group="mofql.commands"):
+        try:
+            register = entry.load()
+        except ImportError as error:
+            missing = getattr(error, "name", None) or str(error)
+            sub.add_parser(entry.name, help=f"unavailable: needs {missing}").set_defaults(
+                handler=_unavailable(entry.name, missing)
+            )
+            continue
+        register(sub)
+
+
+def _unavailable(name: str, missing: str):
+    def handler(args: argparse.Namespace) -> int:
+        raise UsageError(f"the {name} commands need {missing}: pip install 'mofql[{name}]'")
+
+    return handler
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,112 @@
+"""`create_app(settings)`: the FastAPI application. No engine exists before it is called."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import APIRouter, Depends, FastAPI
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+import mofql
+from server import problems
+from server.auth import TokenCache, require_token
+from server.db import Database
+from server.health import health, version
+from server.jobs.endpoints import router as jobs_router
+from server.policies.endpoints import router as policies_router
+from server.policies.service import PolicyCache
+from server.settings import Settings
+from server.sweeps.endpoints import router as sweeps_router
+
+
+class BodyLimit:
+    """Answer 413 to a request body larger than `limit` bytes, declared or streamed."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope["headers"]).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.limit:
+            await self._too_large(scope, send)
+            return
+        seen = 0
+        started = False
+
+        async def counted_receive() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.limit:
+                    raise _TooLarge
+            return message
+
+        async def tracked_send(message: Message) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, counted_receive, tracked_send)
+        except _TooLarge:
+            if not started:
+                await self._too_large(scope, send)
+
+    async def _too_large(self, scope: Scope, send: Send) -> None:
+        body = problems.Problem(
+            413, "Content Too Large", f"the request body is larger than {self.limit} bytes"
+        ).body(scope["path"])
+        payload = json.dumps(body).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [
+                    (b"content-type", problems.MEDIA_TYPE.encode()),
+                    (b"content-length", str(len(payload)).encode()),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": payload})
+
+
+class _TooLarge(Exception):
+    pass
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        db = Database(settings)
+        db.check_schema()  # refuse to serve a schema this code was not written for
+        app.state.db = db
+        app.state.policies = PolicyCache(db, settings.policy_cache_size)
+        app.state.tokens = TokenCache(db, settings.token_cache_seconds, settings.token_required)
+        yield
+        db.dispose()
+
+    app = FastAPI(
+        title="mofql",
+        version=mofql.__version__,
+        summary="Multi-objective fuzzy Q-learning for pursuit-evasion games, as a service",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    problems.install(app)
+    v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_token)])
+    v1.include_router(jobs_router)
+    v1.include_router(policies_router)
+    v1.include_router(sweeps_router)
+    v1.include_router(version)
+    app.include_router(health)
+    app.include_router(v1)
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    return app

@@ -1,0 +1,167 @@
+"""The service's verbs of the `mofql` command: serve, worker, db, token.
+
+`mofql serve` applies the migrations, starts the workers, then the API (uvicorn) in this
+process; Ctrl-C or SIGTERM stops the API, then the workers (each hands its job back,
+checkpointed). Settings come from `MOFQL_*` variables; flags override them."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from typing import Any
+
+from mofql.cli import UsageError
+from server.settings import Settings
+
+
+def _settings(args: argparse.Namespace, **flags: Any) -> Settings:
+    overrides = {k: v for k, v in flags.items() if v is not None}
+    if getattr(args, "database_url", None):
+        overrides["database_url"] = args.database_url
+    try:
+        return Settings(**overrides)
+    except ValueError as error:  # pydantic's ValidationError is a ValueError
+        raise UsageError(f"invalid setting: {error}") from None
+
+
+def _check_schema(settings: Settings) -> None:
+    from server.db import Database, SchemaNotAtHead
+
+    db = Database(settings)
+    try:
+        db.check_schema()
+    except SchemaNotAtHead as error:
+        raise UsageError(str(error)) from None
+    finally:
+        db.dispose()
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+    from server.db import upgrade
+    from server.worker.executor import LocalExecutor
+
+    settings = _settings(args, host=args.host, port=args.port, workers=args.workers)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    if not args.no_upgrade:
+        upgrade(settings.database_url)
+    _check_schema(settings)
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    executor = LocalExecutor(settings, settings.workers)
+    # uvicorn re-raises the signal that stopped it once it has shut down; with a handler of
+    # ours in place that re-raise is harmless, and the workers are stopped below
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: None)
+    executor.start()
+    try:
+        uvicorn.run(
+            create_app(settings),
+            host=settings.host,
+            port=settings.port,
+            log_level="info",
+            timeout_graceful_shutdown=5,
+        )
+    finally:
+        executor.stop()
+    return 0
+
+
+def _worker(args: argparse.Namespace) -> int:
+    from server.worker.executor import LocalExecutor
+
+    settings = _settings(args, workers=args.workers)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    _check_schema(settings)
+    if settings.workers < 1:
+        raise UsageError("--workers must be at least 1")
+    executor = LocalExecutor(settings, settings.workers)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    executor.start()
+    stop.wait()
+    executor.stop()
+    return 0
+
+
+def _db(args: argparse.Namespace) -> int:
+    from server.db import Database, current_revision, downgrade, head_revision, upgrade
+
+    settings = _settings(args)
+    if args.db_command == "upgrade":
+        upgrade(settings.database_url, args.revision)
+    elif args.db_command == "downgrade":
+        downgrade(settings.database_url, args.revision)
+    db = Database(settings)
+    try:
+        current = current_revision(db.engine)
+    finally:
+        db.dispose()
+    print(f"database at revision {current or 'none'} (head {head_revision()})")
+    return 0
+
+
+def _token(args: argparse.Namespace) -> int:
+    from server.auth import create_token, repository
+    from server.db import Database
+
+    settings = _settings(args)
+    _check_schema(settings)
+    db = Database(settings)
+    try:
+        if args.token_command == "create":
+            print(create_token(db, args.name))
+            print("(shown once: store it now)", file=sys.stderr)
+        else:
+            with db.read() as session:
+                for token in repository.all_tokens(session):
+                    print(f"{token.pk}\t{token.name}\t{token.created_at:%Y-%m-%d %H:%M:%S}")
+    finally:
+        db.dispose()
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the service's verbs to the `mofql` command line."""
+    database = argparse.ArgumentParser(add_help=False)
+    database.add_argument(
+        "--database-url", help="default: MOFQL_DATABASE_URL or sqlite:///mofql.db"
+    )
+
+    serve = sub.add_parser("serve", parents=[database], help="run the API and its workers")
+    serve.add_argument("--host", help="default: MOFQL_HOST or 127.0.0.1")
+    serve.add_argument("--port", type=int, help="default: MOFQL_PORT or 8000")
+    serve.add_argument(
+        "--workers", type=int, help="training processes (default: MOFQL_WORKERS or 2)"
+    )
+    serve.add_argument(
+        "--no-upgrade",
+        action="store_true",
+        help="do not apply migrations first (refuse a schema not at head)",
+    )
+    serve.set_defaults(handler=_serve)
+
+    worker = sub.add_parser("worker", parents=[database], help="run training workers only")
+    worker.add_argument("--workers", type=int, help="processes (default: MOFQL_WORKERS or 2)")
+    worker.set_defaults(handler=_worker)
+
+    db = sub.add_parser("db", help="the database schema (Alembic migrations)")
+    db_sub = db.add_subparsers(dest="db_command", required=True)
+    upgrade = db_sub.add_parser("upgrade", parents=[database], help="apply migrations")
+    upgrade.add_argument("revision", nargs="?", default="head")
+    downgrade = db_sub.add_parser("downgrade", parents=[database], help="revert migrations")
+    downgrade.add_argument("revision", help="e.g. -1 or base")
+    db_sub.add_parser("current", parents=[database], help="show the schema revision")
+    db.set_defaults(handler=_db)
+
+    token = sub.add_parser("token", help="API bearer tokens")
+    token_sub = token.add_subparsers(dest="token_command", required=True)
+    create = token_sub.add_parser("create", parents=[database], help="make a token, print it")
+    create.add_argument("--name", default="default", help="a label for the token")
+    token_sub.add_parser("list", parents=[database], help="list tokens (not their secrets)")
+    token.set_defaults(handler=_token)

@@ -1,0 +1,1 @@
+"""Training jobs: submission, listing, progress, cancellation, metrics."""

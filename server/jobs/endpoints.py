@@ -1,0 +1,77 @@
+"""/v1/jobs: thin routes over `server.jobs.service`."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Header, Query
+from fastapi.responses import JSONResponse
+
+from server.deps import DatabaseDep, JobID, SettingsDep
+from server.jobs import service
+from server.jobs.schemas import JobCreate, JobList, JobRead, MetricList
+from server.jobs.states import JobStatus
+from server.problems import field_error, invalid
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+Cursor = Annotated[str | None, Query(max_length=64, description="from a previous page")]
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias="Idempotency-Key",
+        max_length=255,
+        description="resubmitting with the same key and body returns the first answer",
+    ),
+]
+
+
+def _limit(limit: int, settings) -> int:
+    if limit > settings.max_page_size:
+        raise invalid(
+            [field_error(["query", "limit"], f"at most {settings.max_page_size}", "limit")]
+        )
+    return limit
+
+
+@router.post("", status_code=201, response_model=JobRead, summary="Submit a training job")
+def submit_job(
+    body: JobCreate, db: DatabaseDep, settings: SettingsDep, idempotency_key: IdempotencyKey = None
+) -> JSONResponse:
+    status, answer = service.submit(db, settings, body, idempotency_key)
+    return JSONResponse(answer, status_code=status)
+
+
+@router.get("", response_model=JobList, summary="List jobs, newest first")
+def list_jobs(
+    db: DatabaseDep,
+    settings: SettingsDep,
+    status: JobStatus | None = None,
+    cursor: Cursor = None,
+    limit: Annotated[int, Query(ge=1)] = 50,
+) -> JobList:
+    items, next_cursor = service.list_jobs(db, status, cursor, _limit(limit, settings))
+    return JobList(items=items, next_cursor=next_cursor)
+
+
+@router.get("/{job_id}", response_model=JobRead, summary="A job's status and progress")
+def get_job(job_id: JobID, db: DatabaseDep) -> JobRead:
+    return service.get(db, job_id)
+
+
+@router.post("/{job_id}/cancel", response_model=JobRead, summary="Cancel a job")
+def cancel_job(job_id: JobID, db: DatabaseDep) -> JobRead:
+    return service.cancel(db, job_id)
+
+
+@router.get("/{job_id}/metrics", response_model=MetricList, summary="Per-episode metrics")
+def job_metrics(
+    job_id: JobID,
+    db: DatabaseDep,
+    settings: SettingsDep,
+    cursor: Cursor = None,
+    limit: Annotated[int, Query(ge=1, description="episodes per page")] = 10_000,
+) -> MetricList:
+    limit = min(limit, max(10_000, settings.max_page_size))
+    items, next_cursor = service.metrics(db, job_id, cursor, limit)
+    return MetricList(items=items, next_cursor=next_cursor)

@@ -1,0 +1,205 @@
+"""What the jobs routes do, between the HTTP layer and the repository."""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+import json
+from typing import Any
+
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from mofql.config import TrainConfig
+from server.db import Database
+from server.jobs import repository
+from server.jobs.schemas import EpisodeMetricRead, JobCreate, JobRead, Progress
+from server.jobs.states import TERMINAL, JobStatus
+from server.models import Job, aware
+from server.problems import Problem, conflict, field_error, invalid, not_found
+from server.settings import Settings
+
+
+def make_config(
+    values: dict[str, Any], preset: str, settings: Settings, where: str = "config"
+) -> TrainConfig:
+    """The core's config of a checked body, with the core's own cross-field checks and the
+    service's limits as 422 problems naming the field."""
+    try:
+        config = TrainConfig.preset(preset, **values)
+    except ValueError as error:
+        message = str(error).removeprefix("invalid training config: ")
+        raise invalid([field_error([where], message, "value_error")]) from None
+    errors = []
+    if config.episodes > settings.max_episodes:
+        errors.append(
+            field_error(
+                [where, "episodes"],
+                f"at most {settings.max_episodes} episodes are allowed on this server",
+                "limit",
+            )
+        )
+    if config.n_rays > settings.max_rays:
+        errors.append(
+            field_error(
+                [where, "n_rays"],
+                f"at most {settings.max_rays} rays are allowed on this server",
+                "limit",
+            )
+        )
+    if errors:
+        raise invalid(errors)
+    return config
+
+
+def encode_cursor(value: int) -> str:
+    return base64.urlsafe_b64encode(str(value).encode()).decode().rstrip("=")
+
+
+def decode_cursor(cursor: str | None) -> int | None:
+    if cursor is None:
+        return None
+    try:
+        return int(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode())
+    except (binascii.Error, ValueError, UnicodeDecodeError):
+        raise invalid(
+            [field_error(["query", "cursor"], "not a cursor this server gave", "cursor")]
+        ) from None
+
+
+def to_read(job: Job, sweep_id: str | None = None) -> JobRead:
+    return JobRead(
+        id=job.id,
+        name=job.name,
+        status=job.status,  # type: ignore[arg-type]
+        config=job.config,
+        progress=Progress(
+            episode=job.episodes_done,
+            total=job.total_episodes,
+            global_hypervolume=job.latest_global_hypervolume,
+        ),
+        steps=job.total_steps,
+        wall_time=job.wall_time,
+        attempts=job.attempts,
+        cancel_requested=job.cancel_requested,
+        error=job.error,
+        sweep_id=sweep_id,
+        created_at=aware(job.created_at),
+        started_at=aware(job.started_at),
+        finished_at=aware(job.finished_at),
+        updated_at=aware(job.updated_at),
+    )
+
+
+def _read(session: Session, job: Job) -> JobRead:
+    sweep = repository.sweep_ids(session, {job.sweep_pk} if job.sweep_pk else set())
+    return to_read(job, sweep.get(job.sweep_pk) if job.sweep_pk else None)
+
+
+def submit(
+    db: Database, settings: Settings, body: JobCreate, idempotency_key: str | None
+) -> tuple[int, dict[str, Any]]:
+    """Create a job; with a key, the first answer for that key and body is replayed."""
+    config = make_config(body.config.model_dump(exclude_unset=True), body.preset, settings)
+    values = config.to_dict()
+    request_hash = hashlib.sha256(
+        json.dumps({"config": values, "name": body.name}, sort_keys=True).encode()
+    ).hexdigest()
+
+    def replay(session: Session) -> tuple[int, dict[str, Any]] | None:
+        stored = repository.idempotent_answer(session, idempotency_key)  # type: ignore[arg-type]
+        if stored is None:
+            return None
+        if stored.request_hash != request_hash:
+            raise Problem(
+                422,
+                "Unprocessable Content",
+                "this Idempotency-Key was already used with another request body",
+                "urn:mofql:idempotency-key-reused",
+            )
+        return stored.status_code, stored.response
+
+    def create(session: Session) -> tuple[int, dict[str, Any]]:
+        if idempotency_key is not None:
+            earlier = replay(session)
+            if earlier is not None:
+                return earlier
+        job = repository.add_job(session, values, body.name)
+        answer = to_read(job).model_dump(mode="json")
+        if idempotency_key is not None:
+            repository.remember_answer(session, idempotency_key, request_hash, 201, answer)
+        return 201, answer
+
+    try:
+        return db.transaction(create)
+    except IntegrityError:  # the same key, submitted at the same moment by another request
+        with db.read() as session:
+            earlier = replay(session)
+        if earlier is None:
+            raise
+        return earlier
+
+
+def get(db: Database, job_id: str) -> JobRead:
+    with db.read() as session:
+        job = repository.get_job(session, job_id)
+        if job is None:
+            raise not_found("job", job_id)
+        return _read(session, job)
+
+
+def job_or_404(session: Session, job_id: str) -> Job:
+    job = repository.get_job(session, job_id)
+    if job is None:
+        raise not_found("job", job_id)
+    return job
+
+
+def list_jobs(
+    db: Database, status: JobStatus | None, cursor: str | None, limit: int
+) -> tuple[list[JobRead], str | None]:
+    before = decode_cursor(cursor)
+    with db.read() as session:
+        rows = repository.list_jobs(session, status.value if status else None, before, limit + 1)
+        page, more = rows[:limit], len(rows) > limit
+        sweeps = repository.sweep_ids(session, {j.sweep_pk for j in page if j.sweep_pk})
+        items = [to_read(j, sweeps.get(j.sweep_pk) if j.sweep_pk else None) for j in page]
+    return items, encode_cursor(page[-1].pk) if more else None
+
+
+def cancel(db: Database, job_id: str) -> JobRead:
+    """Queued: cancelled at once. Running: its worker stops after the current episode.
+    Finished: 409."""
+
+    def work(session: Session) -> JobRead:
+        job = job_or_404(session, job_id)
+        if job.status in TERMINAL:
+            raise conflict(f"job {job_id} is already {job.status}; it cannot be cancelled")
+        if not repository.cancel_queued(session, job.pk):
+            repository.request_cancel(session, job.pk)
+        session.refresh(job)
+        return _read(session, job)
+
+    return db.transaction(work)
+
+
+def metrics(
+    db: Database, job_id: str, cursor: str | None, limit: int
+) -> tuple[list[EpisodeMetricRead], str | None]:
+    start = decode_cursor(cursor) or 0
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        rows = repository.metrics(session, job.pk, start, limit + 1)
+    page, more = rows[:limit], len(rows) > limit
+    items = [
+        EpisodeMetricRead(
+            episode=m.episode,
+            steps=m.steps,
+            global_hypervolume=m.global_hypervolume,
+            outcome=m.outcome,
+            episode_return=(m.return_ep, m.return_et, m.return_eo),
+        )
+        for m in page
+    ]
+    return items, encode_cursor(page[-1].episode + 1) if more else None

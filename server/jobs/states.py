@@ -1,0 +1,37 @@
+"""The job state machine, in one place: `queued -> running -> succeeded | failed | cancelled`.
+
+A running job may also go back to queued (its worker stopped or died and it will resume
+from its checkpoint). Terminal states are final. Every status change in the repository is
+a conditional update whose allowed sources come from `SOURCES`.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class JobStatus(StrEnum):
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+TRANSITIONS: dict[JobStatus, frozenset[JobStatus]] = {
+    JobStatus.queued: frozenset({JobStatus.running, JobStatus.cancelled, JobStatus.failed}),
+    JobStatus.running: frozenset(
+        {JobStatus.queued, JobStatus.succeeded, JobStatus.failed, JobStatus.cancelled}
+    ),
+    JobStatus.succeeded: frozenset(),
+    JobStatus.failed: frozenset(),
+    JobStatus.cancelled: frozenset(),
+}
+
+TERMINAL = frozenset(s for s, targets in TRANSITIONS.items() if not targets)
+
+# the states a job may be in to move to each state
+SOURCES: dict[JobStatus, tuple[str, ...]] = {
+    target: tuple(sorted(s.value for s, targets in TRANSITIONS.items() if target in targets))
+    for target in JobStatus
+}

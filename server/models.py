@@ -1,0 +1,190 @@
+"""The tables. The schema itself is owned by the migrations; these mirror them."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    CheckConstraint,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+)
+from sqlalchemy.orm import Mapped, mapped_column
+
+from server.db import Base
+from server.jobs.states import JobStatus
+
+
+def utcnow() -> datetime:
+    """Now in UTC, without a zone: every timestamp in the database is naive UTC."""
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+def aware(moment: datetime | None) -> datetime | None:
+    """A database timestamp as UTC with its zone, for answers (`...Z`)."""
+    return None if moment is None else moment.replace(tzinfo=UTC)
+
+
+class Sweep(Base):
+    __tablename__ = "sweeps"
+
+    pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    id: Mapped[str] = mapped_column(String(40), unique=True)
+    name: Mapped[str | None] = mapped_column(String(200))
+    base: Mapped[dict[str, Any]] = mapped_column(JSON)
+    grid: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class Job(Base):
+    __tablename__ = "jobs"
+    __table_args__ = (
+        CheckConstraint(
+            "status IN (" + ", ".join(f"'{s.value}'" for s in JobStatus) + ")", name="status"
+        ),
+        Index("ix_jobs_status_pk", "status", "pk"),
+    )
+
+    pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    id: Mapped[str] = mapped_column(String(40), unique=True)
+    name: Mapped[str | None] = mapped_column(String(200))
+    status: Mapped[str] = mapped_column(String(16), default=JobStatus.queued.value)
+    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    total_episodes: Mapped[int] = mapped_column(Integer)
+    episodes_done: Mapped[int] = mapped_column(Integer, default=0)
+    total_steps: Mapped[int] = mapped_column(Integer, default=0)
+    latest_global_hypervolume: Mapped[float | None] = mapped_column(Float)
+    wall_time: Mapped[float] = mapped_column(Float, default=0.0)
+    error: Mapped[str | None] = mapped_column(Text)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+    lease_owner: Mapped[str | None] = mapped_column(String(80))
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
+    sweep_pk: Mapped[int | None] = mapped_column(ForeignKey("sweeps.pk"), index=True)
+    sweep_cell: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime)
+    updated_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class JobAttempt(Base):
+    """One claim of a job by a worker, and how it ended."""
+
+    __tablename__ = "job_attempts"
+
+    job_pk: Mapped[int] = mapped_column(ForeignKey("jobs.pk", ondelete="CASCADE"), primary_key=True)
+    attempt: Mapped[int] = mapped_column(Integer, primary_key=True)
+    worker_id: Mapped[str] = mapped_column(String(80))
+    resumed_from: Mapped[int] = mapped_column(Integer, default=0)
+    started_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    ended_at: Mapped[datetime | None] = mapped_column(DateTime)
+    result: Mapped[str | None] = mapped_column(String(16))
+    error: Mapped[str | None] = mapped_column(Text)
+
+
+class EpisodeMetric(Base):
+    __tablename__ = "episode_metrics"
+
+    job_pk: Mapped[int] = mapped_column(ForeignKey("jobs.pk", ondelete="CASCADE"), primary_key=True)
+    episode: Mapped[int] = mapped_column(Integer, primary_key=True)
+    steps: Mapped[int] = mapped_column(Integer)
+    global_hypervolume: Mapped[float] = mapped_column(Float)
+    outcome: Mapped[str] = mapped_column(String(16))
+    return_ep: Mapped[float] = mapped_column(Float)
+    return_et: Mapped[float] = mapped_column(Float)
+    return_eo: Mapped[float] = mapped_column(Float)
+
+
+class Checkpoint(Base):
+    """The latest checkpoint of a job (`mofql.train.Checkpoint.to_bytes`)."""
+
+    __tablename__ = "checkpoints"
+
+    job_pk: Mapped[int] = mapped_column(ForeignKey("jobs.pk", ondelete="CASCADE"), primary_key=True)
+    episodes_done: Mapped[int] = mapped_column(Integer)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class PolicyArtifact(Base):
+    """The policy file of a succeeded job (`mofql.Policy.to_bytes`)."""
+
+    __tablename__ = "policies"
+
+    job_pk: Mapped[int] = mapped_column(ForeignKey("jobs.pk", ondelete="CASCADE"), primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+    n_rules: Mapped[int] = mapped_column(Integer)
+    n_actions: Mapped[int] = mapped_column(Integer)
+    n_rays: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class QSetPoint(Base):
+    """One point of the learned Q-set of (rule, action)."""
+
+    __tablename__ = "q_set_points"
+
+    job_pk: Mapped[int] = mapped_column(ForeignKey("jobs.pk", ondelete="CASCADE"), primary_key=True)
+    rule: Mapped[int] = mapped_column(Integer, primary_key=True)
+    action: Mapped[int] = mapped_column(Integer, primary_key=True)
+    point: Mapped[int] = mapped_column(Integer, primary_key=True)
+    q_ep: Mapped[float] = mapped_column(Float)
+    q_et: Mapped[float] = mapped_column(Float)
+    q_eo: Mapped[float] = mapped_column(Float)
+
+
+class FrontPoint(Base):
+    """The global Q of one training ray at the policy's default start state."""
+
+    __tablename__ = "front_points"
+
+    job_pk: Mapped[int] = mapped_column(ForeignKey("jobs.pk", ondelete="CASCADE"), primary_key=True)
+    ray: Mapped[int] = mapped_column(Integer, primary_key=True)
+    theta: Mapped[float] = mapped_column(Float)
+    phi: Mapped[float] = mapped_column(Float)
+    q_ep: Mapped[float] = mapped_column(Float)
+    q_et: Mapped[float] = mapped_column(Float)
+    q_eo: Mapped[float] = mapped_column(Float)
+
+
+class IdempotencyKey(Base):
+    """The first answer to a submission that carried an `Idempotency-Key`."""
+
+    __tablename__ = "idempotency_keys"
+
+    key: Mapped[str] = mapped_column(String(255), primary_key=True)
+    request_hash: Mapped[str] = mapped_column(String(64))
+    status_code: Mapped[int] = mapped_column(Integer)
+    response: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class ApiToken(Base):
+    __tablename__ = "api_tokens"
+
+    pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    name: Mapped[str] = mapped_column(String(200))
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class Worker(Base):
+    __tablename__ = "workers"
+
+    id: Mapped[str] = mapped_column(String(80), primary_key=True)
+    host: Mapped[str] = mapped_column(String(255))
+    pid: Mapped[int] = mapped_column(Integer)
+    started_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    heartbeat_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    stopped_at: Mapped[datetime | None] = mapped_column(DateTime)
+    job_pk: Mapped[int | None] = mapped_column(Integer)

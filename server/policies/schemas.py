@@ -1,0 +1,115 @@
+"""Bodies of the policy routes: game states, preferences, and what the policy answers."""
+
+from __future__ import annotations
+
+from typing import Annotated, Self
+
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
+
+from server.jobs.schemas import Angle, FiniteFloat
+
+Distance = Annotated[FiniteFloat, Field(ge=0.0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class EvaderState(_Strict):
+    x: FiniteFloat = Field(description="m")
+    y: FiniteFloat = Field(description="m")
+    heading: FiniteFloat = Field(description="rad")
+
+
+class PursuerState(_Strict):
+    x: FiniteFloat = Field(description="m")
+    y: FiniteFloat = Field(description="m")
+    heading: FiniteFloat | None = Field(None, description="rad; default: toward the evader")
+
+
+class GameState(_Strict):
+    evader: EvaderState
+    pursuer: PursuerState
+
+
+class PlayerRead(BaseModel):
+    x: float
+    y: float
+    heading: float
+
+
+class GameStateRead(BaseModel):
+    evader: PlayerRead
+    pursuer: PlayerRead
+
+
+class ActRequest(_Strict):
+    state: GameState | None = Field(None, description="a game state, or give `observation`")
+    observation: tuple[Distance, Distance, Distance, FiniteFloat] | None = Field(
+        None, description="the fuzzy inputs [d_ET, d_EP, d_EO, b_E] instead of a state"
+    )
+    theta: Angle = Field(description="preference angle in [0, pi/2] (theta = 0: obstacle)")
+    phi: Angle = Field(description="preference angle in [0, pi/2] (phi = pi/2: target)")
+
+    @model_validator(mode="after")
+    def _one_input(self) -> Self:
+        if (self.state is None) == (self.observation is None):
+            raise ValueError("give exactly one of state and observation")
+        return self
+
+
+class FiredRule(BaseModel):
+    rule: int
+    strength: float = Field(description="normalised firing strength")
+    action: int = Field(description="index of the chosen action")
+    action_steering: float = Field(description="steering angle of that action (rad)")
+
+
+class ActResponse(BaseModel):
+    steering: float = Field(description="rad")
+    observation: tuple[float, float, float, float]
+    rules: list[FiredRule]
+
+
+class RolloutRequest(_Strict):
+    state: GameState
+    theta: Angle
+    phi: Angle
+    max_steps: Annotated[StrictInt, Field(ge=1)] | None = Field(
+        None, description="default: the config's max_steps"
+    )
+
+
+class RolloutResponse(BaseModel):
+    outcome: str
+    steps: int
+    return_: tuple[float, float, float] = Field(alias="return", description="(r_EP, r_ET, r_EO)")
+    min_obstacle_distance: float
+    trajectory: list[GameStateRead]
+
+    model_config = ConfigDict(populate_by_name=True, serialize_by_alias=True)
+
+
+class RayQ(BaseModel):
+    ray: int
+    theta: float
+    phi: float
+    q: tuple[float, float, float] = Field(description="global Q*_i(x) of the ray")
+    non_dominated: bool = Field(description="no other ray's Q dominates it")
+
+
+class FrontResponse(BaseModel):
+    state: GameStateRead
+    reference: tuple[float, float, float]
+    rays: list[RayQ]
+
+
+class QSet(BaseModel):
+    action: int
+    steering: float
+    points: list[tuple[float, float, float]]
+
+
+class QSetsResponse(BaseModel):
+    rule: int
+    sets: list[QSet]

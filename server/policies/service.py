@@ -1,0 +1,179 @@
+"""Policy queries. A policy is loaded from the database once and kept in memory (LRU), so
+act, rollout and front do no database work once it is warm."""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+
+import numpy as np
+
+from mofql.pareto import non_dominated
+from mofql.policy import Policy, game_state
+from mofql.starts import evaluation_starts
+from server.db import Database
+from server.jobs import repository
+from server.jobs.service import job_or_404
+from server.jobs.states import JobStatus
+from server.policies.schemas import (
+    ActRequest,
+    ActResponse,
+    FiredRule,
+    FrontResponse,
+    GameState,
+    GameStateRead,
+    PlayerRead,
+    QSet,
+    QSetsResponse,
+    RayQ,
+    RolloutRequest,
+    RolloutResponse,
+)
+from server.problems import Problem, conflict, field_error, invalid
+
+
+def _no_policy(job_id: str, status: str) -> Problem:
+    return conflict(f"job {job_id} is {status}: only a succeeded job has a policy")
+
+
+class PolicyCache:
+    def __init__(self, db: Database, size: int) -> None:
+        self.db, self.size = db, size
+        self._policies: OrderedDict[str, Policy] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def warm(self, job_id: str) -> Policy | None:
+        """The policy if it is in memory (no lock: a dict read is atomic)."""
+        return self._policies.get(job_id)
+
+    def get(self, job_id: str) -> Policy:
+        with self._lock:
+            policy = self._policies.get(job_id)
+            if policy is not None:
+                self._policies.move_to_end(job_id)
+                return policy
+        policy = Policy.from_bytes(self.data(job_id), source=f"the policy of job {job_id}")
+        with self._lock:
+            self._policies[job_id] = policy
+            while len(self._policies) > self.size:
+                self._policies.popitem(last=False)
+        return policy
+
+    def data(self, job_id: str) -> bytes:
+        """The policy file of a succeeded job, from the database."""
+        with self.db.read() as session:
+            job = job_or_404(session, job_id)
+            data = repository.policy_data(session, job.pk)
+            if job.status != JobStatus.succeeded or data is None:
+                raise _no_policy(job_id, job.status)
+        return data
+
+
+def _state(state: GameState) -> np.ndarray:
+    e, p = state.evader, state.pursuer
+    pursuer = (p.x, p.y) if p.heading is None else (p.x, p.y, p.heading)
+    return game_state((e.x, e.y, e.heading), pursuer)
+
+
+def _state_read(state: np.ndarray) -> GameStateRead:
+    ex, ey, eh, px, py, ph = (float(v) for v in state)
+    return GameStateRead(
+        evader=PlayerRead(x=ex, y=ey, heading=eh), pursuer=PlayerRead(x=px, y=py, heading=ph)
+    )
+
+
+def act(policy: Policy, body: ActRequest) -> ActResponse:
+    if body.state is not None:
+        observation = policy.observe(_state(body.state))
+    else:
+        observation = np.array(body.observation, dtype=np.float64)
+    explained = policy.explain(observation, body.theta, body.phi)
+    rules = [
+        FiredRule(rule=r, strength=s, action=a, action_steering=v)
+        for r, s, a, v in zip(
+            explained.rules.tolist(),
+            explained.strengths.tolist(),
+            explained.actions.tolist(),
+            explained.action_values.tolist(),
+            strict=True,
+        )
+    ]
+    return ActResponse(
+        steering=explained.steering, observation=tuple(observation.tolist()), rules=rules
+    )
+
+
+def rollout(policy: Policy, body: RolloutRequest, max_rollout_steps: int) -> RolloutResponse:
+    if body.max_steps is not None and body.max_steps > max_rollout_steps:
+        raise invalid(
+            [field_error(["max_steps"], f"at most {max_rollout_steps} on this server", "limit")]
+        )
+    steps = body.max_steps
+    if steps is None and policy.config.max_steps > max_rollout_steps:
+        steps = max_rollout_steps
+    result = policy.rollout(_state(body.state), body.theta, body.phi, max_steps=steps)
+    return RolloutResponse(
+        outcome=result.outcome,
+        steps=result.steps,
+        return_=tuple(result.episode_return.tolist()),
+        min_obstacle_distance=result.min_obstacle_distance,
+        trajectory=[_state_read(s) for s in result.trajectory],
+    )
+
+
+def _front(policy: Policy, state: np.ndarray, q: np.ndarray) -> FrontResponse:
+    kept = np.zeros(len(q), dtype=bool)
+    front = non_dominated(q)
+    for i, point in enumerate(q):
+        kept[i] = bool(np.any(np.all(front == point, axis=1)))
+    return FrontResponse(
+        state=_state_read(state),
+        reference=tuple(policy.reference.tolist()),
+        rays=[
+            RayQ(ray=i, theta=float(t), phi=float(p), q=tuple(v), non_dominated=bool(k))
+            for i, ((t, p), v, k) in enumerate(
+                zip(policy.ray_angles, q.tolist(), kept.tolist(), strict=True)
+            )
+        ],
+    )
+
+
+def front_at(policy: Policy, state: GameState) -> FrontResponse:
+    start = _state(state)
+    return _front(policy, start, policy.global_q(policy.observe(start)))
+
+
+def stored_front(db: Database, policy: Policy, job_id: str) -> FrontResponse:
+    """The front at the default start state, as the worker stored it."""
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        rows = repository.front_points(session, job.pk)
+    q = np.array([[r.q_ep, r.q_et, r.q_eo] for r in rows], dtype=np.float64).reshape(-1, 3)
+    return _front(policy, evaluation_starts(policy.config)[0], q)
+
+
+def q_sets(
+    db: Database, policy: Policy, job_id: str, rule: int, action: int | None
+) -> QSetsResponse:
+    errors = []
+    if not 0 <= rule < policy.n_rules:
+        errors.append(
+            field_error(["query", "rule"], f"must be in [0, {policy.n_rules - 1}]", "range")
+        )
+    n_actions = policy.config.n_actions
+    if action is not None and not 0 <= action < n_actions:
+        errors.append(field_error(["query", "action"], f"must be in [0, {n_actions - 1}]", "range"))
+    if errors:
+        raise invalid(errors)
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        rows = repository.q_set_points(session, job.pk, rule, action)
+    steering = policy.config.actions
+    actions = range(n_actions) if action is None else [action]
+    points: dict[int, list[tuple[float, float, float]]] = {a: [] for a in actions}
+    for row in rows:
+        points[row.action].append((row.q_ep, row.q_et, row.q_eo))
+    return QSetsResponse(
+        rule=rule,
+        sets=[QSet(action=a, steering=float(steering[a]), points=points[a]) for a in actions],
+    )

@@ -1,0 +1,42 @@
+"""Settings of the service, read from `MOFQL_*` environment variables (pydantic-settings)."""
+
+from __future__ import annotations
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Every setting of the service; each is the environment variable `MOFQL_<NAME>`."""
+
+    model_config = SettingsConfigDict(env_prefix="MOFQL_", extra="ignore", frozen=True)
+
+    database_url: str = Field("sqlite:///mofql.db", description="SQLAlchemy URL of the database")
+    host: str = Field("127.0.0.1", description="address the API listens on")
+    port: int = Field(8000, ge=0, le=65535, description="port the API listens on")
+    workers: int = Field(2, ge=0, le=256, description="training worker processes of `serve`")
+    token_required: bool = Field(
+        False, description="require a bearer token on /v1 even before any token exists"
+    )
+    # --- limits ---
+    max_body_bytes: int = Field(1_000_000, ge=1024, description="largest request body")
+    max_episodes: int = Field(1_000_000, ge=1, description="most episodes of one job")
+    max_rays: int = Field(200, ge=1, description="largest H (n_rays) of one job")
+    max_page_size: int = Field(200, ge=1, description="largest `limit` of a list")
+    max_sweep_cells: int = Field(1000, ge=1, description="most jobs one sweep may create")
+    max_rollout_steps: int = Field(10_000, ge=1, description="longest rollout answered")
+    # --- workers ---
+    lease_seconds: float = Field(
+        30.0, gt=0, description="a running job whose lease is this old is resumed elsewhere"
+    )
+    poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for work")
+    checkpoint_every: int = Field(25, ge=1, description="episodes between checkpoints")
+    max_attempts: int = Field(3, ge=1, description="tries before a job ends failed")
+    # --- API process ---
+    policy_cache_size: int = Field(32, ge=1, description="policies kept in memory")
+    token_cache_seconds: float = Field(
+        2.0, ge=0, description="how long the API trusts its in-memory copy of the tokens"
+    )
+    busy_timeout_seconds: float = Field(
+        30.0, gt=0, description="how long a query waits for a locked SQLite file"
+    )

@@ -1,0 +1,34 @@
+"""/v1/sweeps: a grid of jobs."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query
+
+from server.deps import DatabaseDep, SettingsDep, SweepID
+from server.jobs.endpoints import Cursor, _limit
+from server.sweeps import service
+from server.sweeps.schemas import SweepCreate, SweepList, SweepRead
+
+router = APIRouter(prefix="/sweeps", tags=["sweeps"])
+
+
+@router.post("", status_code=201, response_model=SweepRead, summary="One job per grid cell")
+def create_sweep(body: SweepCreate, db: DatabaseDep, settings: SettingsDep) -> SweepRead:
+    return service.create(db, settings, body)
+
+
+@router.get("", response_model=SweepList, summary="List sweeps, newest first")
+def list_sweeps(
+    db: DatabaseDep,
+    settings: SettingsDep,
+    cursor: Cursor = None,
+    limit: Annotated[int, Query(ge=1)] = 20,
+) -> SweepList:
+    return service.list_sweeps(db, cursor, _limit(limit, settings))
+
+
+@router.get("/{sweep_id}", response_model=SweepRead, summary="Every cell's status and result")
+def get_sweep(sweep_id: SweepID, db: DatabaseDep) -> SweepRead:
+    return service.get(db, sweep_id)

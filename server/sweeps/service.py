@@ -1,0 +1,121 @@
+"""Sweeps: one job per cell of a grid over config fields."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections import Counter
+
+from pydantic import ValidationError
+from sqlalchemy.orm import Session
+
+from mofql.config import TrainConfig
+from server.db import Database
+from server.jobs import repository as jobs
+from server.jobs.schemas import TrainConfigBody
+from server.jobs.service import decode_cursor, encode_cursor, make_config
+from server.jobs.states import TERMINAL, JobStatus
+from server.models import Sweep, aware
+from server.problems import field_error, invalid, not_found
+from server.settings import Settings
+from server.sweeps import repository
+from server.sweeps.schemas import SweepCell, SweepCreate, SweepList, SweepRead
+
+FIELDS = {f.name for f in dataclasses.fields(TrainConfig)}
+
+
+def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
+    """(cell values, full config) of every cell, each checked like a job's config."""
+    unknown = sorted(set(body.grid) - FIELDS)
+    if unknown:
+        raise invalid(
+            [field_error(["grid", k], "not a training config field", "extra") for k in unknown]
+        )
+    n_cells = 1
+    for values in body.grid.values():
+        n_cells *= len(values)
+    if n_cells > settings.max_sweep_cells:
+        raise invalid(
+            [
+                field_error(
+                    ["grid"],
+                    f"{n_cells} cells; at most {settings.max_sweep_cells} are allowed",
+                    "limit",
+                )
+            ]
+        )
+    base = body.base.model_dump(exclude_unset=True)
+    names = list(body.grid)
+    cells = []
+    for combination in itertools.product(*(enumerate(body.grid[k]) for k in names)):
+        values = {k: v for k, (_, v) in zip(names, combination, strict=True)}
+        where = "grid[" + ", ".join(f"{k}={v!r}" for k, v in values.items()) + "]"
+        try:
+            checked = TrainConfigBody.model_validate({**base, **values})
+        except ValidationError as error:
+            raise invalid(
+                [
+                    field_error(["grid", *e["loc"]], f"{e['msg']} (in the cell {where})", e["type"])
+                    for e in error.errors()
+                ]
+            ) from None
+        config = make_config(checked.model_dump(exclude_unset=True), body.preset, settings, where)
+        cells.append((values, config.to_dict()))
+    return cells
+
+
+def create(db: Database, settings: Settings, body: SweepCreate) -> SweepRead:
+    cells = _cells(body, settings)
+
+    def work(session: Session) -> SweepRead:
+        sweep = repository.add(
+            session, body.name, body.base.model_dump(exclude_unset=True), body.grid
+        )
+        for values, config in cells:
+            jobs.add_job(session, config, body.name, sweep.pk, values)
+        return _read(session, sweep)
+
+    return db.transaction(work)
+
+
+def _read(session: Session, sweep: Sweep) -> SweepRead:
+    rows = repository.cells(session, sweep.pk)
+    counts = Counter(job.status for job in rows)
+    return SweepRead(
+        id=sweep.id,
+        name=sweep.name,
+        created_at=aware(sweep.created_at),
+        fields=list(sweep.grid),
+        counts={s.value: counts.get(s.value, 0) for s in JobStatus},
+        done=all(JobStatus(job.status) in TERMINAL for job in rows),
+        cells=[
+            SweepCell(
+                values=job.sweep_cell or {},
+                job_id=job.id,
+                status=job.status,
+                episodes_done=job.episodes_done,
+                final_global_hypervolume=(
+                    job.latest_global_hypervolume if job.status == JobStatus.succeeded else None
+                ),
+                wall_time=job.wall_time,
+            )
+            for job in rows
+        ],
+    )
+
+
+def get(db: Database, sweep_id: str) -> SweepRead:
+    with db.read() as session:
+        sweep = repository.get(session, sweep_id)
+        if sweep is None:
+            raise not_found("sweep", sweep_id)
+        return _read(session, sweep)
+
+
+def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:
+    before = decode_cursor(cursor)
+    with db.read() as session:
+        rows = repository.page(session, before, limit + 1)
+        page, more = rows[:limit], len(rows) > limit
+        items = [_read(session, s) for s in page]
+    return SweepList(items=items, next_cursor=encode_cursor(page[-1].pk) if more else None)

@@ -1,0 +1,1 @@
+"""Workers: processes that claim queued jobs from the database and train them."""

@@ -1,0 +1,220 @@
+"""One worker: claim a job, train it with `mofql.train.run`, write everything back.
+
+The database row is the truth about a job. A worker holds a job by its lease, which every
+write renews; a worker that dies stops renewing, and once the lease has expired another
+worker claims the job and resumes it from its last checkpoint. Metrics written after that
+checkpoint are dropped when the job resumes and written again by the resumed run, which is
+deterministic (per-episode seeding in the core), so no metric is lost or written twice.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+import traceback
+import uuid
+from typing import Any
+
+from mofql.config import TrainConfig
+from mofql.policy import Policy
+from mofql.starts import evaluation_starts
+from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
+from server.db import Database
+from server.jobs import repository as jobs
+from server.jobs.states import JobStatus
+from server.models import Job
+from server.settings import Settings
+from server.worker import repository as workers
+
+log = logging.getLogger("server.worker")
+FLUSH_SECONDS = 0.2  # how often a running job writes its metrics and reads its cancel flag
+
+
+def metric_row(metrics: EpisodeMetrics) -> dict[str, Any]:
+    ep, et, eo = metrics.episode_return
+    return {
+        "episode": metrics.episode,
+        "steps": metrics.steps,
+        "global_hypervolume": metrics.global_hypervolume,
+        "outcome": metrics.outcome,
+        "return_ep": ep,
+        "return_et": et,
+        "return_eo": eo,
+    }
+
+
+def default_front(policy: Policy) -> list[dict[str, float]]:
+    """The global Q of every training ray at the policy's default start state (the first of
+    its fixed evaluation starts)."""
+    start = evaluation_starts(policy.config)[0]
+    q = policy.global_q(policy.observe(start))
+    return [
+        {"ray": i, "theta": float(t), "phi": float(p), "q_ep": a, "q_et": b, "q_eo": c}
+        for i, ((t, p), (a, b, c)) in enumerate(zip(policy.ray_angles, q.tolist(), strict=True))
+    ]
+
+
+class DatabaseReporter(Reporter):
+    """Writes a running job's metrics and progress, renews its lease, saves checkpoints and
+    reads its cancel flag; asks the run to stop on cancel or on worker shutdown."""
+
+    def __init__(
+        self, db: Database, settings: Settings, job: Job, worker_id: str, stop: threading.Event
+    ) -> None:
+        self.checkpoint_every = settings.checkpoint_every
+        self.db, self.settings, self.job_pk, self.worker_id = db, settings, job.pk, worker_id
+        self.stop = stop
+        self.pending: list[dict[str, Any]] = []
+        self.pending_steps = 0
+        self.cancel = False
+        self.last_flush = time.perf_counter()
+
+    def write(self, session) -> None:
+        """Write what is pending in `session`'s transaction; call `written` after commit."""
+        self.cancel = jobs.record_episodes(
+            session,
+            self.job_pk,
+            self.worker_id,
+            self.settings.lease_seconds,
+            self.pending,
+            self.pending_steps,
+            time.perf_counter() - self.last_flush,
+        )
+        workers.heartbeat(session, self.worker_id, self.job_pk)
+
+    def written(self) -> None:
+        self.pending, self.pending_steps, self.last_flush = [], 0, time.perf_counter()
+
+    def commit(self, more=None) -> None:
+        """Write what is pending, and `more(session)` in the same transaction."""
+
+        def work(session) -> None:
+            self.write(session)
+            if more is not None:
+                more(session)
+
+        self.db.transaction(work)
+        self.written()
+
+    def episode(self, metrics: EpisodeMetrics) -> None:
+        self.pending.append(metric_row(metrics))
+        self.pending_steps += metrics.steps
+        if time.perf_counter() - self.last_flush >= FLUSH_SECONDS:
+            self.commit()
+
+    def checkpoint(self, checkpoint: Checkpoint) -> None:
+        data = checkpoint.to_bytes()
+        self.commit(lambda s: jobs.save_checkpoint(s, self.job_pk, checkpoint.episodes_done, data))
+
+    def should_stop(self) -> bool:
+        return self.cancel or self.stop.is_set()
+
+
+class JobRunner:
+    """The loop of one worker process."""
+
+    def __init__(self, settings: Settings, stop: threading.Event | None = None) -> None:
+        self.settings = settings
+        self.stop = stop or threading.Event()
+        self.worker_id = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        self.db = Database(settings)
+
+    def serve_forever(self) -> None:
+        self.db.check_schema()
+        self.db.transaction(
+            lambda s: workers.register(s, self.worker_id, socket.gethostname(), os.getpid())
+        )
+        log.info("worker %s ready", self.worker_id)
+        last_beat = time.monotonic()
+        try:
+            while not self.stop.is_set():
+                if not self.run_one():
+                    if time.monotonic() - last_beat > 1.0:
+                        self.db.transaction(lambda s: workers.heartbeat(s, self.worker_id, None))
+                        last_beat = time.monotonic()
+                    self.stop.wait(self.settings.poll_seconds)
+        finally:
+            self.db.transaction(lambda s: workers.stopped(s, self.worker_id))
+            self.db.dispose()
+
+    def run_one(self) -> bool:
+        """Claim and run one job; False when there was none."""
+        job = self.db.transaction(
+            lambda s: jobs.claim(s, self.worker_id, self.settings.lease_seconds)
+        )
+        if job is None:
+            return False
+        try:
+            self._run(job)
+        except jobs.LeaseLost:
+            log.warning("worker %s lost the lease of job %s", self.worker_id, job.id)
+        return True
+
+    def _finish(self, job: Job, target: JobStatus, error: str | None = None) -> None:
+        self.db.transaction(lambda s: jobs.finish(s, job.pk, self.worker_id, target, error))
+
+    def _run(self, job: Job) -> None:
+        if job.cancel_requested:  # cancelled while its last worker was dead
+            self._finish(job, JobStatus.cancelled)
+            return
+        if job.attempts > self.settings.max_attempts:
+            last = job.error or "its worker stopped without a trace"
+            self._finish(
+                job, JobStatus.failed, f"gave up after {job.attempts - 1} attempts: {last}"
+            )
+            return
+        try:
+            self._train(job)
+        except jobs.LeaseLost:
+            raise
+        except Exception as error:
+            log.error("job %s failed: %s", job.id, traceback.format_exc())
+            message = f"{type(error).__name__}: {error}"
+            final = job.attempts >= self.settings.max_attempts
+            self._finish(job, JobStatus.failed if final else JobStatus.queued, message)
+
+    def _train(self, job: Job) -> None:
+        config = TrainConfig.from_dict(job.config)
+        stored = self.db.transaction(lambda s: jobs.latest_checkpoint(s, job.pk))
+        resume = None if stored is None else Checkpoint.from_bytes(stored.data)
+        first = 0 if resume is None else resume.episodes_done
+        self.db.transaction(lambda s: jobs.begin_attempt(s, job, self.worker_id, first))
+        reporter = DatabaseReporter(self.db, self.settings, job, self.worker_id, self.stop)
+        result = run(config, reporter, resume)
+        if result.stopped and reporter.cancel:
+            reporter.commit(lambda s: jobs.finish(s, job.pk, self.worker_id, JobStatus.cancelled))
+        elif result.stopped:  # this worker is shutting down: hand the job back, resumable
+            done = Checkpoint(
+                config,
+                result.episodes_done,
+                (0 if resume is None else resume.total_steps) + result.steps,
+                result.policy.tables,
+            )
+            data = done.to_bytes()
+
+            def release(session) -> None:
+                jobs.save_checkpoint(session, job.pk, done.episodes_done, data)
+                jobs.finish(session, job.pk, self.worker_id, JobStatus.queued)
+
+            reporter.commit(release)
+        else:
+            policy = result.policy
+            data = policy.to_bytes()
+            front = default_front(policy)
+            shape = (policy.n_rules, config.n_actions, config.n_rays)
+
+            def succeed(session) -> None:
+                jobs.store_policy(
+                    session,
+                    job.pk,
+                    data,
+                    (policy.tables.points, policy.tables.counts),
+                    front,
+                    shape,
+                )
+                jobs.finish(session, job.pk, self.worker_id, JobStatus.succeeded)
+
+            reporter.commit(succeed)

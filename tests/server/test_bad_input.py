@@ -1,0 +1,153 @@
+"""Bad input: a 4xx problem document naming what was wrong, and nothing created."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from mofql.config import TrainConfig
+from tests.server.conftest import TINY
+
+PROBLEM = "application/problem+json"
+FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
+
+
+def _wrong_values(name: str) -> list:
+    """Values of the wrong type, or out of range, for one config field."""
+    meta = FIELDS[name].metadata
+    kind = meta["kind"]
+    if kind in ("float", "int"):
+        values: list = ["1", True, None, [1]]
+        if kind == "int":
+            values.append(1.5)
+        if meta["low"] is not None:
+            values.append(meta["low"] - 1)
+        if meta["high"] is not None:
+            values.append(meta["high"] + 1)
+        return values
+    if kind == "choice":
+        return ["no-such-choice", 3, None]
+    if kind in ("vec3", "vec3_or_none"):
+        return [[1, 2], [1, 2, "x"], "abc", 5]
+    if kind == "rays":
+        return [[], [[0.1]], [[0.1, 3.0]], "rays"]
+    raise AssertionError(kind)
+
+
+CASES = [(name, value) for name in FIELDS for value in _wrong_values(name)]
+
+
+def _count_jobs(client) -> int:
+    return len(client.get("/v1/jobs", params={"limit": 200}).json()["items"])
+
+
+@pytest.mark.parametrize("name, value", CASES, ids=[f"{n}={v!r}" for n, v in CASES])
+def test_every_config_field_refuses_wrong_types_and_ranges(client, name, value):
+    answer = client.post("/v1/jobs", json={"config": {name: value}})
+    assert answer.status_code == 422, answer.text
+    assert answer.headers["content-type"] == PROBLEM
+    problem = answer.json()
+    assert problem["status"] == 422 and problem["title"]
+    assert any(e["field"].startswith(f"config.{name}") for e in problem["errors"]), problem
+
+
+def test_nan_and_infinity_are_refused(client):
+    answer = client.post(
+        "/v1/jobs",
+        content='{"config": {"tau": NaN, "gamma": Infinity, "bonus_target": [0, -Infinity, 0]}}',
+        headers={"content-type": "application/json"},
+    )
+    assert answer.status_code == 422
+    fields = {e["field"] for e in answer.json()["errors"]}
+    assert {"config.tau", "config.gamma", "config.bonus_target.1"} <= fields
+
+
+def test_several_bad_fields_are_all_named_and_nothing_is_created(client):
+    before = _count_jobs(client)
+    answer = client.post(
+        "/v1/jobs", json={"config": {"episodes": 0, "gamma": 1.0, "oops": 1}, "colour": "red"}
+    )
+    assert answer.status_code == 422
+    fields = {e["field"] for e in answer.json()["errors"]}
+    assert fields == {"config.episodes", "config.gamma", "config.oops", "colour"}
+    assert _count_jobs(client) == before
+
+
+def test_cross_field_rules_and_server_limits_are_422(client):
+    answer = client.post("/v1/jobs", json={"config": {"n_rays": 2, "rays": [[0.1, 0.2]]}})
+    assert answer.status_code == 422
+    assert "n_rays (2) must equal" in answer.json()["errors"][0]["message"]
+    big = client.post("/v1/jobs", json={"config": {"episodes": 10_000_000}})
+    assert big.status_code == 422
+    assert big.json()["errors"][0]["field"] == "config.episodes"
+    assert "on this server" in big.json()["errors"][0]["message"]
+
+
+def test_malformed_json_and_wrong_bodies(client):
+    answer = client.post(
+        "/v1/jobs", content="{not json", headers={"content-type": "application/json"}
+    )
+    assert answer.status_code == 400
+    assert "not valid JSON" in answer.json()["detail"]
+    for body in ("[]", '"config"', "3"):
+        wrong = client.post("/v1/jobs", content=body, headers={"content-type": "application/json"})
+        assert wrong.status_code == 422, body
+
+
+def test_a_body_over_the_limit_is_413(client):
+    answer = client.post("/v1/jobs", json={"config": TINY, "name": "x" * 2_000_000})
+    assert answer.status_code == 413
+    assert answer.headers["content-type"] == PROBLEM
+
+
+def test_list_parameters_are_checked(client):
+    assert client.get("/v1/jobs", params={"limit": 0}).status_code == 422
+    over = client.get("/v1/jobs", params={"limit": 10_000})
+    assert over.status_code == 422 and over.json()["errors"][0]["field"] == "limit"
+    cursor = client.get("/v1/jobs", params={"cursor": "%%%"})
+    assert cursor.status_code == 422 and cursor.json()["errors"][0]["field"] == "cursor"
+    status = client.get("/v1/jobs", params={"status": "sleeping"})
+    assert status.status_code == 422 and status.json()["errors"][0]["field"] == "status"
+
+
+STATE = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 3.0, "y": 1.0}}
+ACT_CASES = [
+    ({"state": STATE, "theta": -0.1, "phi": 0}, "theta"),
+    ({"state": STATE, "theta": 0, "phi": math.pi}, "phi"),
+    ({"state": STATE, "theta": "0", "phi": 0}, "theta"),
+    ({"state": STATE, "phi": 0}, "theta"),
+    ({"state": STATE, "theta": 0, "phi": 0, "extra": 1}, "extra"),
+    ({"theta": 0, "phi": 0}, "body"),
+    ({"state": STATE, "observation": [1, 1, 1, 0], "theta": 0, "phi": 0}, "body"),
+    ({"observation": [1, 1, 1], "theta": 0, "phi": 0}, "observation.3"),
+    ({"observation": [1, -1, 1, 0], "theta": 0, "phi": 0}, "observation.1"),
+    (
+        {"state": {"evader": {"x": 1, "y": 5}, "pursuer": {"x": 3, "y": 1}}, "theta": 0, "phi": 0},
+        "state.evader.heading",
+    ),
+    ({"state": {**STATE, "pursuer": {"x": "a", "y": 1}}, "theta": 0, "phi": 0}, "state.pursuer.x"),
+]
+
+
+@pytest.mark.parametrize("body, field", ACT_CASES, ids=[f for _, f in ACT_CASES])
+def test_bad_act_bodies_name_the_field(client, finished_job, body, field):
+    answer = client.post(f"/v1/policies/{finished_job['id']}/act", json=body)
+    assert answer.status_code == 422, answer.text
+    assert field in {e["field"] for e in answer.json()["errors"]}
+
+
+def test_bad_rollout_bodies(client, finished_job):
+    url = f"/v1/policies/{finished_job['id']}/rollout"
+    too_long = client.post(url, json={"state": STATE, "theta": 0, "phi": 0, "max_steps": 10**9})
+    assert too_long.status_code == 422 and too_long.json()["errors"][0]["field"] == "max_steps"
+    zero = client.post(url, json={"state": STATE, "theta": 0, "phi": 0, "max_steps": 0})
+    assert zero.status_code == 422
+
+
+def test_unknown_routes_and_methods_are_problems(client):
+    missing = client.get("/v1/nothing-here")
+    assert missing.status_code == 404 and missing.headers["content-type"] == PROBLEM
+    wrong = client.delete("/v1/jobs")
+    assert wrong.status_code == 405 and wrong.headers["content-type"] == PROBLEM

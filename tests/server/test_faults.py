@@ -1,0 +1,116 @@
+"""Faults: a worker killed mid-job, a damaged checkpoint, the whole service restarted."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+
+import mofql
+from mofql.policy import Policy
+from tests.server.conftest import TINY, Service, submit, wait_for
+
+LONG = {**TINY, "episodes": 150, "n_rays": 5, "max_steps": 400}
+
+
+def _wait_episode(client, job_id: str, episode: int) -> None:
+    deadline = time.monotonic() + 120
+    while client.get(f"/v1/jobs/{job_id}").json()["progress"]["episode"] < episode:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+
+
+def _kill_worker_of(service: Service, job_id: str) -> int:
+    (pid,) = service.sql(
+        "SELECT w.pid FROM jobs j JOIN workers w ON w.id = j.lease_owner WHERE j.id = :id",
+        id=job_id,
+    )[0]
+    os.kill(pid, signal.SIGKILL)
+    return pid
+
+
+def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(service, client):
+    job = submit(client, LONG, name="killed")
+    _wait_episode(client, job["id"], 25)
+    _kill_worker_of(service, job["id"])
+    done = wait_for(client, job["id"], timeout=180)
+    assert done["status"] == "succeeded", done["error"]
+    assert done["attempts"] == 2
+    episodes = [m["episode"] for m in client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]]
+    assert episodes == list(range(150))  # contiguous: none lost, none twice
+    attempts = service.sql(
+        "SELECT a.result, a.resumed_from FROM job_attempts a JOIN jobs j ON j.pk = a.job_pk "
+        "WHERE j.id = :id ORDER BY a.attempt",
+        id=job["id"],
+    )
+    assert attempts[0][0] == "lost" and attempts[1][0] == "succeeded"
+    assert attempts[1][1] >= 20 and attempts[1][1] % 10 == 0  # from its last checkpoint
+
+    served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
+    uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"])).policy
+    np.testing.assert_array_equal(served.tables.counts, uninterrupted.tables.counts)
+    np.testing.assert_array_equal(served.tables.points, uninterrupted.tables.points)
+    local_metrics = mofql.run(mofql.TrainConfig.from_dict(done["config"])).metrics
+    served_metrics = client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]
+    assert [m["global_hypervolume"] for m in served_metrics] == [
+        m.global_hypervolume for m in local_metrics
+    ]
+
+
+def test_a_job_that_keeps_failing_ends_failed_with_its_error(service, client):
+    job = submit(client, LONG, name="damaged")
+    _wait_episode(client, job["id"], 12)
+    _kill_worker_of(service, job["id"])
+    service.sql(
+        "UPDATE checkpoints SET data = X'00' WHERE job_pk = (SELECT pk FROM jobs WHERE id = :id)",
+        id=job["id"],
+    )
+    done = wait_for(client, job["id"], timeout=60)
+    assert done["status"] == "failed"
+    assert "not a mofql checkpoint" in done["error"]
+    assert done["attempts"] == 3  # the killed attempt, then two that failed on the damage
+
+
+def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_path):
+    service = Service(tmp_path, workers=1)
+    service.start()
+    try:
+        with service.client() as client:
+            finished = wait_for(client, submit(client)["id"])
+            running = submit(client, {**LONG, "episodes": 100_000})
+            queued = submit(client)
+            _wait_episode(client, running["id"], 3)
+        service.stop()  # SIGTERM: the worker hands its job back, checkpointed
+        ((status, done),) = service.sql(
+            "SELECT status, episodes_done FROM jobs WHERE id = :id", id=running["id"]
+        )
+        assert status == "queued" and done >= 3
+        service.start()
+        with service.client() as client:
+            assert client.get(f"/v1/jobs/{finished['id']}").json()["status"] == "succeeded"
+            act = client.post(
+                f"/v1/policies/{finished['id']}/act",
+                json={"observation": [5, 5, 5, 0], "theta": 0, "phi": 0},
+            )
+            assert act.status_code == 200
+            assert client.get(f"/v1/jobs/{queued['id']}").json()["status"] in (
+                "queued",
+                "running",
+                "succeeded",
+            )
+            resumed = wait_for(client, running["id"], until=("running",))
+            assert resumed["attempts"] == 2
+            _wait_episode(client, running["id"], done + 2)
+            client.post(f"/v1/jobs/{running['id']}/cancel")
+            cancelled = wait_for(client, running["id"])
+            assert cancelled["status"] == "cancelled"
+            episodes = [
+                m["episode"]
+                for m in client.get(f"/v1/jobs/{running['id']}/metrics").json()["items"]
+            ]
+            assert episodes == list(range(cancelled["progress"]["episode"]))
+            assert wait_for(client, queued["id"])["status"] == "succeeded"
+    finally:
+        service.stop()

@@ -1,0 +1,137 @@
+"""Jobs over HTTP against the real service: submit, progress, metrics, list, cancel,
+idempotent submission."""
+
+from __future__ import annotations
+
+import time
+
+from tests.server.conftest import TINY, submit, wait_for
+
+
+def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
+    job = submit(client, name="first")
+    assert job["status"] == "queued"
+    assert job["progress"] == {"episode": 0, "total": 20, "global_hypervolume": None}
+    assert job["config"]["n_rays"] == 3 and job["config"]["tau"] == 2.0  # defaults filled in
+    done = wait_for(client, job["id"])
+    assert done["status"] == "succeeded", done["error"]
+    assert done["progress"]["episode"] == 20
+    assert done["attempts"] == 1
+    assert done["started_at"] <= done["finished_at"]
+    metrics = client.get(f"/v1/jobs/{job['id']}/metrics").json()
+    assert [m["episode"] for m in metrics["items"]] == list(range(20))
+    assert metrics["next_cursor"] is None
+    assert done["progress"]["global_hypervolume"] == metrics["items"][-1]["global_hypervolume"]
+    assert done["steps"] == sum(m["steps"] for m in metrics["items"])
+    assert {m["outcome"] for m in metrics["items"]} <= {
+        "captured",
+        "collision",
+        "target",
+        "out_of_bounds",
+        "timeout",
+    }
+
+
+def test_metrics_page_through_a_cursor(client, finished_job):
+    pages, cursor = [], None
+    while True:
+        params = {"limit": 7} | ({"cursor": cursor} if cursor else {})
+        page = client.get(f"/v1/jobs/{finished_job['id']}/metrics", params=params).json()
+        pages.append([m["episode"] for m in page["items"]])
+        cursor = page["next_cursor"]
+        if cursor is None:
+            break
+    assert [len(p) for p in pages] == [7, 7, 6]
+    assert [e for page in pages for e in page] == list(range(20))
+
+
+def test_list_pages_newest_first_and_filters_by_status(client, finished_job):
+    for _ in range(3):
+        submit(client, {**TINY, "episodes": 1})
+    seen, cursor = [], None
+    while True:
+        page = client.get("/v1/jobs", params={"limit": 2, **({"cursor": cursor} if cursor else {})})
+        assert page.status_code == 200
+        body = page.json()
+        assert len(body["items"]) <= 2
+        seen += [j["id"] for j in body["items"]]
+        cursor = body["next_cursor"]
+        if cursor is None:
+            break
+    assert len(seen) == len(set(seen)) >= 5
+    created = [client.get(f"/v1/jobs/{i}").json()["created_at"] for i in seen]
+    assert created == sorted(created, reverse=True)
+    succeeded = client.get("/v1/jobs", params={"status": "succeeded", "limit": 200}).json()
+    assert finished_job["id"] in [j["id"] for j in succeeded["items"]]
+    assert {j["status"] for j in succeeded["items"]} == {"succeeded"}
+
+
+def test_a_running_job_cancelled_stops_within_an_episode(client):
+    job = submit(client, {**TINY, "episodes": 100_000})
+    wait_for(client, job["id"], until=("running",))
+    while client.get(f"/v1/jobs/{job['id']}").json()["progress"]["episode"] < 3:
+        time.sleep(0.05)
+    answer = client.post(f"/v1/jobs/{job['id']}/cancel")
+    assert answer.status_code == 200
+    assert answer.json()["cancel_requested"] is True
+    done = wait_for(client, job["id"], timeout=10)
+    assert done["status"] == "cancelled"
+    assert done["progress"]["episode"] < 100_000
+    episodes = [m["episode"] for m in client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]]
+    assert episodes == list(range(done["progress"]["episode"]))
+    again = client.post(f"/v1/jobs/{job['id']}/cancel")
+    assert again.status_code == 409
+    assert again.headers["content-type"] == "application/problem+json"
+    assert "already cancelled" in again.json()["detail"]
+
+
+def test_a_queued_job_is_cancelled_at_once(client):
+    # two long jobs keep both workers busy, so the third waits in the queue
+    blockers = [submit(client, {**TINY, "episodes": 100_000}) for _ in range(2)]
+    queued = submit(client)
+    try:
+        answer = client.post(f"/v1/jobs/{queued['id']}/cancel").json()
+        assert answer["status"] == "cancelled"
+        assert answer["finished_at"] is not None
+        assert client.get(f"/v1/jobs/{queued['id']}").json()["attempts"] == 0
+    finally:
+        for blocker in blockers:
+            client.post(f"/v1/jobs/{blocker['id']}/cancel")
+        for blocker in blockers:
+            wait_for(client, blocker["id"], timeout=20)
+
+
+def test_the_same_idempotency_key_replays_the_first_answer(client):
+    body = {"config": {**TINY, "seed": 41}, "name": "once"}
+    first = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": "k-41"})
+    second = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": "k-41"})
+    assert first.status_code == second.status_code == 201
+    assert first.json() == second.json()
+    named = [
+        j
+        for j in client.get("/v1/jobs", params={"limit": 200}).json()["items"]
+        if j["name"] == "once"
+    ]
+    assert len(named) == 1
+    other = client.post(
+        "/v1/jobs", json={**body, "name": "twice"}, headers={"Idempotency-Key": "k-41"}
+    )
+    assert other.status_code == 422
+    assert "Idempotency-Key" in other.json()["detail"]
+
+
+def test_unknown_ids_are_404_problems(client):
+    for method, path in [
+        ("GET", "/v1/jobs/job_nope"),
+        ("GET", "/v1/jobs/job_nope/metrics"),
+        ("POST", "/v1/jobs/job_nope/cancel"),
+        ("POST", "/v1/policies/job_nope/act"),
+        ("GET", "/v1/policies/job_nope/front"),
+        ("GET", "/v1/policies/job_nope/download"),
+        ("GET", "/v1/sweeps/sweep_nope"),
+    ]:
+        body = {"observation": [1, 1, 1, 0], "theta": 0, "phi": 0} if path.endswith("act") else None
+        answer = client.request(method, path, json=body)
+        assert answer.status_code == 404, (method, path, answer.text)
+        assert answer.headers["content-type"] == "application/problem+json"
+        assert "nope" in answer.json()["detail"]

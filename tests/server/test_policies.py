@@ -1,0 +1,117 @@
+"""The learned policy over HTTP equals the same policy used locally from its file."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mofql.policy import Policy, game_state
+from mofql.starts import evaluation_starts
+from tests.server.conftest import TINY, submit
+
+STATE = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 3.0, "y": 1.0}}
+
+
+@pytest.fixture(scope="module")
+def policy(service, finished_job) -> Policy:
+    with service.client() as c:
+        answer = c.get(f"/v1/policies/{finished_job['id']}/download")
+    assert answer.status_code == 200
+    assert answer.headers["content-type"] == "application/octet-stream"
+    return Policy.from_bytes(answer.content)
+
+
+def test_the_downloaded_policy_is_the_one_the_config_trains(policy, finished_job):
+    import mofql
+
+    local = mofql.run(mofql.TrainConfig.from_dict(finished_job["config"])).policy
+    np.testing.assert_array_equal(policy.tables.counts, local.tables.counts)
+    np.testing.assert_array_equal(policy.tables.points, local.tables.points)
+
+
+@pytest.mark.parametrize("theta, phi", [(0.0, 0.0), (math.pi / 2, math.pi / 2), (0.7, 0.3)])
+def test_act_on_a_state_answers_the_policys_steering_and_rules(
+    client, finished_job, policy, theta, phi
+):
+    answer = client.post(
+        f"/v1/policies/{finished_job['id']}/act", json={"state": STATE, "theta": theta, "phi": phi}
+    )
+    assert answer.status_code == 200, answer.text
+    body = answer.json()
+    x = policy.observe(game_state((1.0, 5.0, 0.0), (3.0, 1.0)))
+    expected = policy.explain(x, theta, phi)
+    assert body["steering"] == pytest.approx(expected.steering, abs=1e-12)
+    assert body["observation"] == pytest.approx(x.tolist())
+    assert [r["rule"] for r in body["rules"]] == expected.rules.tolist()
+    assert [r["action"] for r in body["rules"]] == expected.actions.tolist()
+    assert sum(r["strength"] for r in body["rules"]) == pytest.approx(1.0)
+
+
+def test_act_on_an_observation(client, finished_job, policy):
+    body = {"observation": [6.0, 3.0, 2.5, 0.2], "theta": 0.4, "phi": 1.2}
+    answer = client.post(f"/v1/policies/{finished_job['id']}/act", json=body).json()
+    assert answer["steering"] == pytest.approx(policy.act(np.array(body["observation"]), 0.4, 1.2))
+
+
+def test_rollout_returns_the_greedy_episode(client, finished_job, policy):
+    body = {"state": STATE, "theta": 0.5, "phi": 1.0}
+    answer = client.post(f"/v1/policies/{finished_job['id']}/rollout", json=body)
+    assert answer.status_code == 200, answer.text
+    got = answer.json()
+    expected = policy.rollout(game_state((1.0, 5.0, 0.0), (3.0, 1.0)), 0.5, 1.0)
+    assert got["outcome"] == expected.outcome
+    assert got["steps"] == expected.steps == len(got["trajectory"]) - 1
+    assert got["return"] == pytest.approx(expected.episode_return.tolist())
+    last = got["trajectory"][-1]
+    assert [last["evader"]["x"], last["evader"]["y"]] == pytest.approx(expected.trajectory[-1, :2])
+    assert got["trajectory"][0]["evader"] == {"x": 1.0, "y": 5.0, "heading": 0.0}
+
+
+def test_front_at_the_default_and_at_a_given_state(client, finished_job, policy):
+    stored = client.get(f"/v1/policies/{finished_job['id']}/front").json()
+    start = evaluation_starts(policy.config)[0]
+    assert [stored["state"]["evader"]["y"], stored["state"]["pursuer"]["x"]] == pytest.approx(
+        [start[1], start[3]]
+    )
+    expected = policy.global_q(policy.observe(start))
+    np.testing.assert_allclose([r["q"] for r in stored["rays"]], expected, rtol=1e-12)
+    assert len(stored["rays"]) == TINY["n_rays"]
+    assert any(r["non_dominated"] for r in stored["rays"])
+
+    params = {"evader_x": 1, "evader_y": 5, "evader_heading": 0, "pursuer_x": 3, "pursuer_y": 1}
+    given = client.get(f"/v1/policies/{finished_job['id']}/front", params=params).json()
+    q = policy.global_q(policy.observe(game_state((1, 5, 0), (3, 1))))
+    np.testing.assert_allclose([r["q"] for r in given["rays"]], q, rtol=1e-12)
+    partial = client.get(f"/v1/policies/{finished_job['id']}/front", params={"evader_x": 1})
+    assert partial.status_code == 422
+    assert "pursuer_y" in {e["field"] for e in partial.json()["errors"]}
+
+
+def test_q_sets_of_a_rule_come_back_per_action(client, finished_job, policy):
+    rule = int(np.argmax(policy.tables.counts.sum(axis=1)))  # a rule that learned something
+    answer = client.get(f"/v1/policies/{finished_job['id']}/q-sets", params={"rule": rule})
+    assert answer.status_code == 200
+    sets = answer.json()["sets"]
+    assert [s["action"] for s in sets] == list(range(policy.config.n_actions))
+    for s, expected in zip(sets, policy.q_sets(rule), strict=True):
+        np.testing.assert_allclose(np.array(s["points"]).reshape(-1, 3), expected, rtol=1e-12)
+    one = client.get(
+        f"/v1/policies/{finished_job['id']}/q-sets", params={"rule": rule, "action": 2}
+    )
+    assert [s["action"] for s in one.json()["sets"]] == [2]
+    bad = client.get(f"/v1/policies/{finished_job['id']}/q-sets", params={"rule": 10**6})
+    assert bad.status_code == 422 and bad.json()["errors"][0]["field"] == "rule"
+
+
+def test_a_job_without_a_policy_yet_is_a_conflict(client):
+    job = submit(client, {**TINY, "episodes": 100_000})
+    try:
+        answer = client.post(
+            f"/v1/policies/{job['id']}/act", json={"state": STATE, "theta": 0, "phi": 0}
+        )
+        assert answer.status_code == 409
+        assert "only a succeeded job has a policy" in answer.json()["detail"]
+    finally:
+        client.post(f"/v1/jobs/{job['id']}/cancel")
