@@ -10,10 +10,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, NoReturn
 
+import numpy as np
 from tqdm import tqdm
 
 from mofql.config import PRESETS, TrainConfig
@@ -58,19 +60,42 @@ def _parse_value(text: str) -> Any:
         return text
 
 
-def _config_from_args(args: argparse.Namespace) -> TrainConfig:
+def _read_config_file(path: Path) -> dict[str, Any]:
+    """Settings from a JSON file, or a TOML file (`.toml`)."""
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise UsageError(f"cannot read config file {path}: {error.strerror}") from None
+    try:
+        loaded = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as error:
+        kind = "TOML" if path.suffix == ".toml" else "JSON"
+        raise UsageError(f"config file {path} is not valid {kind}: {error}") from None
+    if not isinstance(loaded, dict):
+        raise UsageError(f"config file {path} must hold an object (a table) of settings")
+    return loaded
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags that make a training config (`config_values` reads them)."""
+    parser.add_argument("--preset", choices=PRESETS, default="default")
+    parser.add_argument("--config", help="JSON or TOML (.toml) file of TrainConfig settings")
+    parser.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="one setting (value as JSON)"
+    )
+    parser.add_argument("--episodes", type=int)
+    parser.add_argument("--rays", dest="n_rays", type=int, help="H, the number of rays")
+    parser.add_argument("--tau", type=float)
+    parser.add_argument("--gamma", type=float)
+    parser.add_argument("--alpha", type=float)
+    parser.add_argument("--seed", type=int)
+
+
+def config_values(args: argparse.Namespace) -> dict[str, Any]:
+    """The settings the flags of `add_config_arguments` give (the rest stay defaults)."""
     values: dict[str, Any] = {}
     if args.config:
-        path = Path(args.config)
-        try:
-            loaded = json.loads(path.read_text())
-        except OSError as error:
-            raise UsageError(f"cannot read config file {path}: {error.strerror}") from None
-        except json.JSONDecodeError as error:
-            raise UsageError(f"config file {path} is not valid JSON: {error}") from None
-        if not isinstance(loaded, dict):
-            raise UsageError(f"config file {path} must hold a JSON object of settings")
-        values.update(loaded)
+        values.update(_read_config_file(Path(args.config)))
     for item in args.set or []:
         key, sep, text = item.partition("=")
         if not sep or not key:
@@ -80,7 +105,11 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
         value = getattr(args, name)
         if value is not None:
             values[name] = value
-    return TrainConfig.preset(args.preset, **values)
+    return values
+
+
+def _config_from_args(args: argparse.Namespace) -> TrainConfig:
+    return TrainConfig.preset(args.preset, **config_values(args))
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -157,14 +186,19 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_state(values: list[float] | None) -> np.ndarray:
+    """The game state of `--state EX EY EHEADING PX PY [PHEADING]`."""
+    if values is None or len(values) not in (5, 6):
+        raise UsageError("--state takes EX EY EHEADING PX PY [PHEADING]")
+    return game_state(tuple(values[:3]), tuple(values[3:]))  # type: ignore[arg-type]
+
+
 def _state_or_observation(args: argparse.Namespace, policy: Policy):
     if (args.state is None) == (args.observation is None):
         raise UsageError("give either --state or --observation")
     if args.observation is not None:
         return None, args.observation
-    if len(args.state) not in (5, 6):
-        raise UsageError("--state takes EX EY EHEADING PX PY [PHEADING]")
-    state = game_state(args.state[:3], args.state[3:])
+    state = parse_state(args.state)
     return state, policy.observe(state)
 
 
@@ -196,10 +230,11 @@ def _act(args: argparse.Namespace) -> int:
 
 def _rollout(args: argparse.Namespace) -> int:
     policy = Policy.load(args.policy)
-    if args.state is None or len(args.state) not in (5, 6):
-        raise UsageError("--state takes EX EY EHEADING PX PY [PHEADING]")
-    state = game_state(args.state[:3], args.state[3:])
-    rollout = policy.rollout(state, args.theta, args.phi)
+    rollout = policy.rollout(parse_state(args.state), args.theta, args.phi)
+    if args.plot:
+        from mofql.plots import save_trajectory
+
+        save_trajectory(args.plot, policy.config, rollout.trajectory, rollout.outcome)
     if args.json:
         print(
             json.dumps(
@@ -226,17 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     train = sub.add_parser("train", help="train a policy and write the policy file")
-    train.add_argument("--preset", choices=PRESETS, default="default")
-    train.add_argument("--config", help="JSON file of TrainConfig settings")
-    train.add_argument(
-        "--set", action="append", metavar="KEY=VALUE", help="one setting (value as JSON)"
-    )
-    train.add_argument("--episodes", type=int)
-    train.add_argument("--rays", dest="n_rays", type=int, help="H, the number of rays")
-    train.add_argument("--tau", type=float)
-    train.add_argument("--gamma", type=float)
-    train.add_argument("--alpha", type=float)
-    train.add_argument("--seed", type=int)
+    add_config_arguments(train)
     train.add_argument("--out", default="policy.npz", help="policy file (default policy.npz)")
     train.add_argument("--metrics", help="write per-episode metrics as JSON lines")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -268,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rollout.add_argument("--theta", type=float, required=True, help=angle)
     rollout.add_argument("--phi", type=float, required=True, help=angle)
+    rollout.add_argument("--plot", metavar="PNG", help="draw the trajectory into this file")
     rollout.add_argument("--json", action="store_true")
     rollout.set_defaults(handler=_rollout)
     _add_companion_commands(sub)

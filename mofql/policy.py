@@ -175,6 +175,10 @@ class Policy:
             )
         x = np.empty(4)
         _observation(state, self._game, x)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(
+                "the game state is too far out: a distance or the heading is not finite"
+            )
         return x
 
     def explain(self, observation, theta: float, phi: float) -> Explanation:

@@ -13,6 +13,8 @@ import sys
 import threading
 from typing import Any
 
+from pydantic import ValidationError
+
 from mofql.cli import UsageError
 from server.settings import Settings
 
@@ -23,8 +25,12 @@ def _settings(args: argparse.Namespace, **flags: Any) -> Settings:
         overrides["database_url"] = args.database_url
     try:
         return Settings(**overrides)
-    except ValueError as error:  # pydantic's ValidationError is a ValueError
-        raise UsageError(f"invalid setting: {error}") from None
+    except ValidationError as error:
+        problems = "; ".join(
+            f"MOFQL_{'_'.join(map(str, e['loc'])).upper()}: {e['msg']} (got {e['input']!r})"
+            for e in error.errors()
+        )
+        raise UsageError(f"invalid setting {problems}") from None
 
 
 def _check_schema(settings: Settings) -> None:
@@ -64,6 +70,7 @@ def _serve(args: argparse.Namespace) -> int:
             host=settings.host,
             port=settings.port,
             log_level="info",
+            access_log=not args.no_access_log,
             timeout_graceful_shutdown=5,
         )
     finally:
@@ -143,6 +150,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--no-upgrade",
         action="store_true",
         help="do not apply migrations first (refuse a schema not at head)",
+    )
+    serve.add_argument(
+        "--no-access-log",
+        action="store_true",
+        help="do not log each request (startup, errors and workers still log)",
     )
     serve.set_defaults(handler=_serve)
 

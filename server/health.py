@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
 from sqlalchemy import text
 
 import mofql
@@ -17,7 +18,7 @@ version = APIRouter(tags=["health"])
 
 
 @health.get("/healthz", summary="The process is up")
-def healthz() -> dict[str, str]:
+async def healthz() -> dict[str, str]:
     return {"status": "ok"}
 
 
@@ -51,11 +52,18 @@ def readyz(db: DatabaseDep, settings: SettingsDep) -> JSONResponse:
     )
 
 
-@version.get("/version", summary="Versions of the service, its API and its formats")
-def get_version() -> dict[str, object]:
-    return {
-        "version": mofql.__version__,
-        "api": "v1",
-        "schema_revision": head_revision(),
-        "policy_format_version": FORMAT_VERSION,
-    }
+class VersionRead(BaseModel):
+    version: str = Field(description="of mofql")
+    api: str = Field(description="the route prefix's version")
+    schema_revision: str | None = Field(description="the migrations' head")
+    policy_format_version: int = Field(description="newest policy file format written and read")
+
+
+@version.get("/version", response_model=VersionRead, summary="Versions of the service")
+def get_version() -> VersionRead:
+    return VersionRead(
+        version=mofql.__version__,
+        api="v1",
+        schema_revision=head_revision(),
+        policy_format_version=FORMAT_VERSION,
+    )

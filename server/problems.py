@@ -17,6 +17,40 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 MEDIA_TYPE = "application/problem+json"
 log = logging.getLogger("server")
 
+_TEXT = {"type": "string"}
+# The OpenAPI document's answer for every status a route does not list: a problem document
+# (in place of FastAPI's own 422 schema, which is not what `install` answers).
+RESPONSES: dict[int | str, dict[str, Any]] = {
+    "default": {
+        "description": "An error, as an RFC 9457 problem document",
+        "content": {
+            MEDIA_TYPE: {
+                "schema": {
+                    "title": "Problem",
+                    "type": "object",
+                    "required": ["type", "title", "status", "detail", "instance"],
+                    "properties": {
+                        "type": _TEXT,
+                        "title": _TEXT,
+                        "status": {"type": "integer"},
+                        "detail": _TEXT,
+                        "instance": _TEXT,
+                        "errors": {
+                            "description": "each invalid field (422 only)",
+                            "type": "array",
+                            "items": {
+                                "type": "object",
+                                "required": ["field", "message", "type"],
+                                "properties": {"field": _TEXT, "message": _TEXT, "type": _TEXT},
+                            },
+                        },
+                    },
+                }
+            }
+        },
+    }
+}
+
 
 class Problem(Exception):
     """An error to answer as a problem document."""

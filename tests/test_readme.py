@@ -16,6 +16,8 @@ def test_the_readme_has_python_examples():
 
 
 @pytest.mark.parametrize("block", BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))])
-def test_readme_example_runs(block, tmp_path, monkeypatch, capsys):
+def test_readme_example_runs(block, tmp_path, monkeypatch, capsys, request):
     monkeypatch.chdir(tmp_path)
+    if "from client import" in block:  # a client example talks to the real service
+        monkeypatch.setenv("MOFQL_URL", request.getfixturevalue("service").url)
     exec(compile(block, str(README), "exec"), {"__name__": "readme"})

@@ -13,6 +13,7 @@ import threading
 import time
 
 from fastapi import Request
+from fastapi.concurrency import run_in_threadpool
 
 from server.auth import repository
 from server.db import Database
@@ -39,6 +40,10 @@ class TokenCache:
         self._loaded = -float("inf")
         self._lock = threading.Lock()
 
+    def cached(self) -> frozenset[str] | None:
+        """The hashes if the in-memory copy is still trusted, else None (no database read)."""
+        return self._hashes if time.monotonic() - self._loaded <= self.ttl else None
+
     def hashes(self) -> frozenset[str]:
         if time.monotonic() - self._loaded > self.ttl:
             with self._lock:
@@ -48,8 +53,11 @@ class TokenCache:
                     self._loaded = time.monotonic()
         return self._hashes
 
-    def check(self, authorization: str | None) -> None:
-        known = self.hashes()
+    def check(self, authorization: str | None, known: frozenset[str] | None = None) -> None:
+        """Raise a 401 problem unless `authorization` carries a known token (checked against
+        `known`, by default the hashes, reloaded from the database when stale)."""
+        if known is None:
+            known = self.hashes()
         if not known and not self.required:
             return
         challenge = {"WWW-Authenticate": 'Bearer realm="mofql"'}
@@ -81,6 +89,14 @@ class TokenCache:
             )
 
 
-def require_token(request: Request) -> None:
-    """The dependency every /v1 route carries."""
-    request.app.state.tokens.check(request.headers.get("authorization"))
+async def require_token(request: Request) -> None:
+    """The dependency every /v1 route carries. Async, so a check answered from memory (the
+    usual case) costs no hop to a worker thread; a reload of the tokens still reads the
+    database in one."""
+    tokens: TokenCache = request.app.state.tokens
+    authorization = request.headers.get("authorization")
+    known = tokens.cached()
+    if known is not None:
+        tokens.check(authorization, known)
+    else:
+        await run_in_threadpool(tokens.check, authorization)

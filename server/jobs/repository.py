@@ -147,10 +147,7 @@ def claim(session: Session, worker_id: str, lease_seconds: float) -> Job | None:
             .where(
                 Job.pk == job.pk,
                 Job.status == job.status,
-                Job.lease_owner.is_(None)
-                if job.lease_owner is None
-                else Job.lease_owner == job.lease_owner,
-                Job.attempts == job.attempts,
+                Job.attempts == job.attempts,  # every claim counts, so this is a version
             )
             .values(
                 status=JobStatus.running.value,
@@ -240,6 +237,10 @@ def record_episodes(
     if rows:
         session.execute(insert(EpisodeMetric), [{"job_pk": job_pk, **row} for row in rows])
     return bool(cancel)
+
+
+def cancel_requested(session: Session, job_pk: int) -> bool:
+    return bool(session.scalar(select(Job.cancel_requested).where(Job.pk == job_pk)))
 
 
 def save_checkpoint(session: Session, job_pk: int, episodes_done: int, data: bytes) -> None:

@@ -61,7 +61,10 @@ def decode_cursor(cursor: str | None) -> int | None:
     if cursor is None:
         return None
     try:
-        return int(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode())
+        value = int(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode())
+        if not 0 <= value < 2**63:  # what the server gives fits a database integer
+            raise ValueError(value)
+        return value
     except (binascii.Error, ValueError, UnicodeDecodeError):
         raise invalid(
             [field_error(["query", "cursor"], "not a cursor this server gave", "cursor")]

@@ -1,8 +1,10 @@
 """The job state machine, in one place: `queued -> running -> succeeded | failed | cancelled`.
 
-A running job may also go back to queued (its worker stopped or died and it will resume
-from its checkpoint). Terminal states are final. Every status change in the repository is
-a conditional update whose allowed sources come from `SOURCES`.
+A running job may also go back to queued (its worker stopped, or a try failed, and it will
+resume from its checkpoint). Terminal states are final. Every status change in the
+repository is a conditional update whose allowed sources come from `SOURCES`; the one
+other write of `status` is a claim, which takes a queued job (queued -> running) or
+re-leases a running one whose worker's lease expired (running stays running).
 """
 
 from __future__ import annotations

@@ -33,8 +33,10 @@ async def _policy(request: Request, job_id: str):
 
 
 @router.post("/{job_id}/act", response_model=ActResponse, summary="Steering for a state")
-async def act(job_id: JobID, body: ActRequest, request: Request) -> ActResponse:
-    return service.act(await _policy(request, job_id), body)
+async def act(job_id: JobID, body: ActRequest, request: Request) -> Response:
+    # the body is the ActResponse's JSON already (response_model documents it)
+    content = service.act(await _policy(request, job_id), body)
+    return Response(content, media_type="application/json")
 
 
 @router.post("/{job_id}/rollout", response_model=RolloutResponse, summary="A greedy episode")

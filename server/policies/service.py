@@ -7,6 +7,7 @@ import threading
 from collections import OrderedDict
 
 import numpy as np
+from pydantic_core import to_json
 
 from mofql.pareto import non_dominated
 from mofql.policy import Policy, game_state
@@ -17,8 +18,6 @@ from server.jobs.service import job_or_404
 from server.jobs.states import JobStatus
 from server.policies.schemas import (
     ActRequest,
-    ActResponse,
-    FiredRule,
     FrontResponse,
     GameState,
     GameStateRead,
@@ -75,6 +74,15 @@ def _state(state: GameState) -> np.ndarray:
     return game_state((e.x, e.y, e.heading), pursuer)
 
 
+def _observe(policy: Policy, state: np.ndarray) -> np.ndarray:
+    """The fuzzy input of a game state; 422 when the core refuses the state (coordinates
+    so large that a distance overflows)."""
+    try:
+        return policy.observe(state)
+    except ValueError as error:
+        raise invalid([field_error(["state"], str(error), "range")]) from None
+
+
 def _state_read(state: np.ndarray) -> GameStateRead:
     ex, ey, eh, px, py, ph = (float(v) for v in state)
     return GameStateRead(
@@ -82,14 +90,16 @@ def _state_read(state: np.ndarray) -> GameStateRead:
     )
 
 
-def act(policy: Policy, body: ActRequest) -> ActResponse:
+def act(policy: Policy, body: ActRequest) -> bytes:
+    """The `ActResponse` as JSON, built from plain values: the hottest route skips
+    constructing and re-validating the response models (about 40 us a request)."""
     if body.state is not None:
-        observation = policy.observe(_state(body.state))
+        observation = _observe(policy, _state(body.state))
     else:
         observation = np.array(body.observation, dtype=np.float64)
     explained = policy.explain(observation, body.theta, body.phi)
     rules = [
-        FiredRule(rule=r, strength=s, action=a, action_steering=v)
+        {"rule": r, "strength": s, "action": a, "action_steering": v}
         for r, s, a, v in zip(
             explained.rules.tolist(),
             explained.strengths.tolist(),
@@ -98,8 +108,8 @@ def act(policy: Policy, body: ActRequest) -> ActResponse:
             strict=True,
         )
     ]
-    return ActResponse(
-        steering=explained.steering, observation=tuple(observation.tolist()), rules=rules
+    return to_json(
+        {"steering": explained.steering, "observation": observation.tolist(), "rules": rules}
     )
 
 
@@ -111,7 +121,9 @@ def rollout(policy: Policy, body: RolloutRequest, max_rollout_steps: int) -> Rol
     steps = body.max_steps
     if steps is None and policy.config.max_steps > max_rollout_steps:
         steps = max_rollout_steps
-    result = policy.rollout(_state(body.state), body.theta, body.phi, max_steps=steps)
+    start = _state(body.state)
+    _observe(policy, start)
+    result = policy.rollout(start, body.theta, body.phi, max_steps=steps)
     return RolloutResponse(
         outcome=result.outcome,
         steps=result.steps,
@@ -140,7 +152,7 @@ def _front(policy: Policy, state: np.ndarray, q: np.ndarray) -> FrontResponse:
 
 def front_at(policy: Policy, state: GameState) -> FrontResponse:
     start = _state(state)
-    return _front(policy, start, policy.global_q(policy.observe(start)))
+    return _front(policy, start, policy.global_q(_observe(policy, start)))
 
 
 def stored_front(db: Database, policy: Policy, job_id: str) -> FrontResponse:

@@ -30,7 +30,8 @@ from server.settings import Settings
 from server.worker import repository as workers
 
 log = logging.getLogger("server.worker")
-FLUSH_SECONDS = 0.2  # how often a running job writes its metrics and reads its cancel flag
+FLUSH_SECONDS = 0.2  # how often a running job writes its metrics (it reads its cancel flag
+# after every episode, so a cancelled job stops within one episode)
 
 
 def metric_row(metrics: EpisodeMetrics) -> dict[str, Any]:
@@ -110,6 +111,9 @@ class DatabaseReporter(Reporter):
         self.commit(lambda s: jobs.save_checkpoint(s, self.job_pk, checkpoint.episodes_done, data))
 
     def should_stop(self) -> bool:
+        if self.pending and not self.cancel:  # not written (and read) after this episode
+            with self.db.read() as session:  # one row, and no lock on SQLite
+                self.cancel = jobs.cancel_requested(session, self.job_pk)
         return self.cancel or self.stop.is_set()
 
 

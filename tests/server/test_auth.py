@@ -6,7 +6,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.server.conftest import TINY, Service
+from tests.service import TINY, Service
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from mofql.config import TrainConfig
-from tests.server.conftest import TINY
+from tests.service import TINY
 
 PROBLEM = "application/problem+json"
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}

@@ -13,7 +13,7 @@ from sqlalchemy import inspect
 from server.db import Base, Database, downgrade, head_revision, upgrade
 from server.jobs import repository
 from server.settings import Settings
-from tests.server.conftest import TINY, Service, submit, wait_for
+from tests.service import TINY, Service, submit, wait_for
 
 
 def test_migrations_upgrade_downgrade_and_match_the_models(tmp_path):

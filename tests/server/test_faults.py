@@ -10,7 +10,7 @@ import numpy as np
 
 import mofql
 from mofql.policy import Policy
-from tests.server.conftest import TINY, Service, submit, wait_for
+from tests.service import TINY, Service, submit, wait_for
 
 LONG = {**TINY, "episodes": 150, "n_rays": 5, "max_steps": 400}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 
-from tests.server.conftest import TINY, submit, wait_for
+from tests.service import TINY, submit, wait_for
 
 
 def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
@@ -135,3 +135,29 @@ def test_unknown_ids_are_404_problems(client):
         assert answer.status_code == 404, (method, path, answer.text)
         assert answer.headers["content-type"] == "application/problem+json"
         assert "nope" in answer.json()["detail"]
+
+
+def test_one_key_submitted_at_once_from_many_clients_creates_one_job(service):
+    import threading
+
+    body = {"config": {**TINY, "seed": 77}, "name": "racing"}
+    answers: list = []
+
+    def post() -> None:
+        with service.client() as c:
+            answers.append(c.post("/v1/jobs", json=body, headers={"Idempotency-Key": "race-77"}))
+
+    threads = [threading.Thread(target=post) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert [a.status_code for a in answers] == [201] * 8
+    assert len({a.json()["id"] for a in answers}) == 1
+    with service.client() as c:
+        named = [
+            j
+            for j in c.get("/v1/jobs", params={"limit": 200}).json()["items"]
+            if j["name"] == "racing"
+        ]
+    assert len(named) == 1

@@ -9,7 +9,7 @@ import pytest
 
 from mofql.policy import Policy, game_state
 from mofql.starts import evaluation_starts
-from tests.server.conftest import TINY, submit
+from tests.service import TINY, submit
 
 STATE = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 3.0, "y": 1.0}}
 

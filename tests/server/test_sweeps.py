@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from tests.server.conftest import TINY
+from tests.service import TINY
 
 
 def test_a_sweep_runs_one_job_per_cell_and_tabulates_them(client):

@@ -1,0 +1,99 @@
+"""mofql client: drive the mofql training service from Python.
+
+    from client import Client
+
+    with Client("http://127.0.0.1:8000") as mofql:
+        job = mofql.jobs.submit({"episodes": 200, "n_rays": 10}, name="first")
+        job = mofql.jobs.wait(job.id)            # progress bar on a terminal
+        action = mofql.policies.act(job.id, ((1, 5, 0), (3, 1)), theta=0.785, phi=0.785)
+        print(action.steering)
+
+`AsyncClient` offers the same calls, awaited. Errors are the exceptions of
+`client._exceptions` (all `MofqlError`)."""
+
+from client._client import (
+    AsyncClient,
+    AsyncJobs,
+    AsyncPolicies,
+    AsyncSweeps,
+    Client,
+    Jobs,
+    Policies,
+    Sweeps,
+)
+from client._exceptions import (
+    APIError,
+    BadRequest,
+    Conflict,
+    ConnectionFailed,
+    JobCancelled,
+    JobFailed,
+    MofqlError,
+    NotFound,
+    ServerError,
+    Timeout,
+    TransportError,
+    Unauthorized,
+    ValidationFailed,
+    WaitTimedOut,
+)
+from client._models import (
+    Action,
+    EpisodeMetric,
+    FieldError,
+    FiredRule,
+    Front,
+    GameState,
+    Job,
+    Problem,
+    Progress,
+    QSets,
+    RayQ,
+    Rollout,
+    Sweep,
+    SweepCell,
+    Version,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "APIError",
+    "Action",
+    "AsyncClient",
+    "AsyncJobs",
+    "AsyncPolicies",
+    "AsyncSweeps",
+    "BadRequest",
+    "Client",
+    "Conflict",
+    "ConnectionFailed",
+    "EpisodeMetric",
+    "FieldError",
+    "FiredRule",
+    "Front",
+    "GameState",
+    "Job",
+    "JobCancelled",
+    "JobFailed",
+    "Jobs",
+    "MofqlError",
+    "NotFound",
+    "Policies",
+    "Problem",
+    "Progress",
+    "QSets",
+    "RayQ",
+    "Rollout",
+    "ServerError",
+    "Sweep",
+    "SweepCell",
+    "Sweeps",
+    "Timeout",
+    "TransportError",
+    "Unauthorized",
+    "ValidationFailed",
+    "Version",
+    "WaitTimedOut",
+    "__version__",
+]

@@ -1,0 +1,109 @@
+"""What the sync and the async client share: settings, how a call is built, when it is
+retried and how long to wait, and how an answer becomes a model or an exception."""
+
+from __future__ import annotations
+
+import os
+import random
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+import httpx
+from pydantic import BaseModel, ValidationError
+
+from client._exceptions import ServerError, error_for
+from client._models import GameState, Problem
+
+T = TypeVar("T")
+DEFAULT_URL = "http://127.0.0.1:8000"
+RETRY_STATUSES = frozenset({429, 500, 502, 503, 504})
+
+
+@dataclass(frozen=True)
+class Call(Generic[T]):
+    """One request: where, what, whether repeating it is safe, and how to read the answer."""
+
+    method: str
+    path: str
+    parse: Callable[[httpx.Response], T]
+    json: Any = None
+    params: dict[str, Any] | None = None
+    headers: dict[str, str] = field(default_factory=dict)
+    retryable: bool = True  # a repeat changes nothing (a read, or a keyed submission)
+
+
+def model(cls: type[BaseModel]) -> Callable[[httpx.Response], Any]:
+    return lambda response: cls.model_validate(response.json())
+
+
+def settings(base_url: str | None, token: str | None) -> tuple[str, str | None]:
+    """The service's URL and token: given, else `MOFQL_URL` / `MOFQL_TOKEN`."""
+    url = base_url or os.environ.get("MOFQL_URL") or DEFAULT_URL
+    return url.rstrip("/"), token if token is not None else os.environ.get("MOFQL_TOKEN")
+
+
+def headers(token: str | None) -> dict[str, str]:
+    from client import __version__
+
+    out = {"User-Agent": f"mofql-client/{__version__}", "Accept": "application/json"}
+    if token:
+        out["Authorization"] = f"Bearer {token}"
+    return out
+
+
+def backoff(attempt: int, retry_after: str | None, base: float, cap: float) -> float:
+    """Seconds before retry `attempt` (0-based): the server's `Retry-After` when it gave one,
+    else exponential backoff with full jitter."""
+    if retry_after is not None:
+        try:
+            return min(cap, max(0.0, float(retry_after)))
+        except ValueError:
+            pass
+    return random.uniform(0.0, min(cap, base * 2**attempt))
+
+
+def should_retry(call: Call, response: httpx.Response | None, attempt: int, limit: int) -> bool:
+    if not call.retryable or attempt >= limit:
+        return False
+    return response is None or response.status_code in RETRY_STATUSES
+
+
+def result(call: Call[T], response: httpx.Response) -> T:
+    """The parsed answer, or the `APIError` its problem document describes."""
+    if response.is_success:
+        return call.parse(response)
+    try:
+        problem = Problem.model_validate(response.json())
+    except (ValueError, ValidationError):
+        problem = Problem(
+            status=response.status_code,
+            title=response.reason_phrase,
+            detail=response.text[:200] or "no detail",
+        )
+    error = error_for(problem)
+    if response.status_code >= 500 and not isinstance(error, ServerError):
+        error = ServerError(problem)
+    raise error
+
+
+def idempotency_key(key: str | None) -> str:
+    return key or f"mofql-client-{uuid.uuid4().hex}"
+
+
+def game_state(state: Any) -> dict[str, Any]:
+    """A state as the service takes it, from a `GameState`, a mapping, or
+    `((ex, ey, eh), (px, py[, ph]))`."""
+    if isinstance(state, GameState):
+        return state.model_dump(exclude_none=True)
+    if isinstance(state, dict):
+        return GameState.model_validate(state).model_dump(exclude_none=True)
+    try:
+        evader, pursuer = state
+        return GameState.of(tuple(evader), tuple(pursuer)).model_dump(exclude_none=True)
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(
+            "a state is a GameState, a mapping {'evader': {...}, 'pursuer': {...}}, or "
+            f"((evader x, y, heading), (pursuer x, y[, heading])); got {state!r}"
+        ) from None

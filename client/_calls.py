@@ -1,0 +1,137 @@
+"""Every call of the API, built once for both clients."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import httpx
+
+from client import _models as m
+from client._base import Call, game_state, idempotency_key, model
+
+
+def _config(config: Any) -> dict[str, Any]:
+    """A config as a mapping: a dict, or anything with `to_dict()` (a `mofql.TrainConfig`)."""
+    if isinstance(config, Mapping):
+        return dict(config)
+    if hasattr(config, "to_dict"):
+        return config.to_dict()
+    raise ValueError(f"a config is a mapping of TrainConfig fields, got {type(config).__name__}")
+
+
+def _preference(theta: float, phi: float) -> dict[str, float]:
+    return {"theta": float(theta), "phi": float(phi)}
+
+
+# --- jobs ---
+def submit(config: Any, name: str | None, preset: str, key: str | None) -> Call[m.Job]:
+    body = m.JobCreate(config=_config(config), name=name, preset=preset)  # type: ignore[arg-type]
+    return Call(
+        "POST",
+        "/v1/jobs",
+        model(m.Job),
+        json=body.model_dump(exclude_none=True),
+        headers={"Idempotency-Key": idempotency_key(key)},
+    )
+
+
+def get_job(job_id: str) -> Call[m.Job]:
+    return Call("GET", f"/v1/jobs/{job_id}", model(m.Job))
+
+
+def list_jobs(status: str | None, cursor: str | None, limit: int) -> Call[m.JobList]:
+    params: dict[str, Any] = {"limit": limit}
+    if status is not None:
+        params["status"] = status
+    if cursor is not None:
+        params["cursor"] = cursor
+    return Call("GET", "/v1/jobs", model(m.JobList), params=params)
+
+
+def cancel(job_id: str) -> Call[m.Job]:
+    return Call("POST", f"/v1/jobs/{job_id}/cancel", model(m.Job), retryable=False)
+
+
+def metrics(job_id: str, cursor: str | None) -> Call[m.MetricList]:
+    params = {} if cursor is None else {"cursor": cursor}
+    return Call("GET", f"/v1/jobs/{job_id}/metrics", model(m.MetricList), params=params)
+
+
+# --- policies ---
+def act(
+    job_id: str, state: Any, theta: float, phi: float, observation: Any = None
+) -> Call[m.Action]:
+    if (state is None) == (observation is None):
+        raise ValueError("give exactly one of state and observation")
+    body: dict[str, Any] = _preference(theta, phi)
+    if state is not None:
+        body["state"] = game_state(state)
+    else:
+        body["observation"] = [float(v) for v in observation]
+    return Call("POST", f"/v1/policies/{job_id}/act", model(m.Action), json=body)
+
+
+def rollout(
+    job_id: str, state: Any, theta: float, phi: float, max_steps: int | None
+) -> Call[m.Rollout]:
+    body: dict[str, Any] = {"state": game_state(state), **_preference(theta, phi)}
+    if max_steps is not None:
+        body["max_steps"] = max_steps
+    return Call("POST", f"/v1/policies/{job_id}/rollout", model(m.Rollout), json=body)
+
+
+def front(job_id: str, state: Any) -> Call[m.Front]:
+    params: dict[str, Any] = {}
+    if state is not None:
+        s = game_state(state)
+        params = {f"evader_{k}": v for k, v in s["evader"].items()}
+        params |= {f"pursuer_{k}": v for k, v in s["pursuer"].items()}
+    return Call("GET", f"/v1/policies/{job_id}/front", model(m.Front), params=params)
+
+
+def q_sets(job_id: str, rule: int, action: int | None) -> Call[m.QSets]:
+    params: dict[str, Any] = {"rule": rule}
+    if action is not None:
+        params["action"] = action
+    return Call("GET", f"/v1/policies/{job_id}/q-sets", model(m.QSets), params=params)
+
+
+def _content(response: httpx.Response) -> bytes:
+    return response.content
+
+
+def download(job_id: str) -> Call[bytes]:
+    return Call("GET", f"/v1/policies/{job_id}/download", _content)
+
+
+# --- sweeps ---
+def create_sweep(
+    base: Any, grid: Mapping[str, list[Any]], name: str | None, preset: str
+) -> Call[m.Sweep]:
+    body = m.SweepCreate(
+        base=_config(base or {}),
+        grid=dict(grid),
+        name=name,
+        preset=preset,  # type: ignore[arg-type]
+    )
+    # not retried: the service has no idempotency key for sweeps, a repeat would make two
+    return Call(
+        "POST",
+        "/v1/sweeps",
+        model(m.Sweep),
+        json=body.model_dump(exclude_none=True),
+        retryable=False,
+    )
+
+
+def get_sweep(sweep_id: str) -> Call[m.Sweep]:
+    return Call("GET", f"/v1/sweeps/{sweep_id}", model(m.Sweep))
+
+
+def version() -> Call[m.Version]:
+    return Call("GET", "/v1/version", model(m.Version))
+
+
+def health() -> Call[dict[str, Any]]:
+    return Call("GET", "/readyz", lambda r: r.json())

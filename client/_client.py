@@ -1,0 +1,400 @@
+"""`Client` and `AsyncClient`: the same calls (`_calls`) and the same logic (`_flows`),
+driven with httpx synchronously or with asyncio. The two differ only in how a request is
+sent and how a wait is slept; their methods mirror each other one to one."""
+
+from __future__ import annotations
+
+import asyncio
+import builtins
+import time
+from collections.abc import AsyncIterator, Iterator, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, TypeVar
+
+import httpx
+
+from client import _calls as calls
+from client import _flows as flows
+from client import _models as m
+from client._base import Call, headers, settings
+from client._progress import Progress
+
+T = TypeVar("T")
+
+
+def _retries(max_retries: int, backoff_base: float, backoff_max: float) -> flows.Retries:
+    if max_retries < 0:
+        raise ValueError(f"max_retries must be at least 0, got {max_retries}")
+    return flows.Retries(max_retries, backoff_base, backoff_max)
+
+
+def _send(http: httpx.Client, call: Call) -> tuple[httpx.Response | None, Exception | None]:
+    try:
+        return http.request(
+            call.method, call.path, json=call.json, params=call.params, headers=call.headers
+        ), None
+    except httpx.TransportError as error:
+        return None, error
+
+
+async def _send_async(
+    http: httpx.AsyncClient, call: Call
+) -> tuple[httpx.Response | None, Exception | None]:
+    try:
+        return await http.request(
+            call.method, call.path, json=call.json, params=call.params, headers=call.headers
+        ), None
+    except httpx.TransportError as error:
+        return None, error
+
+
+class Client:
+    """A synchronous client of the mofql service.
+
+    `base_url` and `token` default to `MOFQL_URL` (else http://127.0.0.1:8000) and
+    `MOFQL_TOKEN`. Reads, policy queries and job submissions (each with its own
+    idempotency key, reused across retries) are retried `max_retries` times with
+    exponential backoff and jitter on connection errors, 429 and 5xx."""
+
+    def __init__(
+        self,
+        base_url: str | None = None,
+        token: str | None = None,
+        timeout: float = 30.0,
+        max_retries: int = 3,
+        *,
+        backoff_base: float = 0.25,
+        backoff_max: float = 8.0,
+        transport: httpx.BaseTransport | None = None,
+    ) -> None:
+        self._retries = _retries(max_retries, backoff_base, backoff_max)
+        self.base_url, token = settings(base_url, token)
+        self._http = httpx.Client(
+            base_url=self.base_url, headers=headers(token), timeout=timeout, transport=transport
+        )
+        self.jobs = Jobs(self)
+        self.policies = Policies(self)
+        self.sweeps = Sweeps(self)
+
+    def _drive(self, flow: flows.Flow[T]) -> T:
+        try:
+            step = next(flow)
+            while True:
+                if isinstance(step, flows.Sleep):
+                    time.sleep(step.seconds)
+                    step = flow.send(None)
+                else:
+                    step = flow.send(_send(self._http, step.call))
+        except StopIteration as done:
+            return done.value
+
+    def _call(self, call: Call[T]) -> T:
+        return self._drive(flows.request(self._retries, call))
+
+    def version(self) -> m.Version:
+        return self._call(calls.version())
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        value: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Jobs:
+    def __init__(self, client: Client) -> None:
+        self._client = client
+
+    def submit(
+        self,
+        config: Any = None,
+        *,
+        name: str | None = None,
+        preset: str = "default",
+        idempotency_key: str | None = None,
+    ) -> m.Job:
+        """Submit a training job; `config` is a mapping of `TrainConfig` fields (or a
+        `mofql.TrainConfig`), every other field its default."""
+        return self._client._call(calls.submit(config or {}, name, preset, idempotency_key))
+
+    def get(self, job_id: str) -> m.Job:
+        return self._client._call(calls.get_job(job_id))
+
+    def list(self, status: str | None = None, page_size: int = 50) -> Iterator[m.Job]:
+        """Every job (newest first), fetching page after page as the iteration goes."""
+        cursor = None
+        while True:
+            page = self._client._call(calls.list_jobs(status, cursor, page_size))
+            yield from page.items
+            if page.next_cursor is None:
+                return
+            cursor = page.next_cursor
+
+    def cancel(self, job_id: str) -> m.Job:
+        return self._client._call(calls.cancel(job_id))
+
+    def metrics(self, job_id: str) -> builtins.list[m.EpisodeMetric]:
+        """Every episode's metrics, in order."""
+        return self._client._drive(flows.metrics(self._client._retries, job_id))
+
+    def wait(
+        self,
+        job_id: str,
+        timeout: float | None = None,
+        progress: bool = True,
+        poll: float = 0.5,
+        file: IO[str] | None = None,
+    ) -> m.Job:
+        """Wait until the job succeeds (returned); `JobFailed`, `JobCancelled` or
+        `WaitTimedOut` otherwise. `progress` shows a bar on a terminal."""
+        flow = flows.wait_job(
+            self._client._retries, job_id, timeout, poll, Progress(progress, file)
+        )
+        return self._client._drive(flow)
+
+
+class Policies:
+    def __init__(self, client: Client) -> None:
+        self._client = client
+
+    def act(
+        self,
+        job_id: str,
+        state: Any = None,
+        theta: float = 0.0,
+        phi: float = 0.0,
+        *,
+        observation: Any = None,
+    ) -> m.Action:
+        """The steering angle of the policy of job `job_id` for a game state (or the
+        fuzzy inputs `observation`) and the preference `(theta, phi)`."""
+        return self._client._call(calls.act(job_id, state, theta, phi, observation))
+
+    def rollout(
+        self, job_id: str, state: Any, theta: float, phi: float, max_steps: int | None = None
+    ) -> m.Rollout:
+        """A greedy episode of the preference from `state`."""
+        return self._client._call(calls.rollout(job_id, state, theta, phi, max_steps))
+
+    def front(self, job_id: str, state: Any = None) -> m.Front:
+        """Global Q per ray at `state`, or at the policy's default start state."""
+        return self._client._call(calls.front(job_id, state))
+
+    def q_sets(self, job_id: str, rule: int, action: int | None = None) -> m.QSets:
+        return self._client._call(calls.q_sets(job_id, rule, action))
+
+    def download(self, job_id: str, path: str | Path) -> Path:
+        """Write the policy file (readable by `mofql.Policy.load`) to `path`."""
+        data: bytes = self._client._call(calls.download(job_id))
+        path = Path(path)
+        path.write_bytes(data)
+        return path
+
+
+class Sweeps:
+    def __init__(self, client: Client) -> None:
+        self._client = client
+
+    def create(
+        self,
+        base: Any,
+        grid: Mapping[str, list[Any]],
+        *,
+        name: str | None = None,
+        preset: str = "default",
+    ) -> m.Sweep:
+        """One job per combination of the `grid`'s values over the `base` settings."""
+        return self._client._call(calls.create_sweep(base, grid, name, preset))
+
+    def get(self, sweep_id: str) -> m.Sweep:
+        return self._client._call(calls.get_sweep(sweep_id))
+
+    def wait(
+        self,
+        sweep_id: str,
+        timeout: float | None = None,
+        progress: bool = True,
+        poll: float = 1.0,
+        file: IO[str] | None = None,
+    ) -> m.Sweep:
+        """Wait until every cell has finished (whatever its status) and return the sweep."""
+        flow = flows.wait_sweep(
+            self._client._retries, sweep_id, timeout, poll, Progress(progress, file)
+        )
+        return self._client._drive(flow)
+
+
+class AsyncClient:
+    """The asynchronous twin of `Client`: the same calls, awaited."""
+
+    def __init__(
+        self,
+        base_url: str | None = None,
+        token: str | None = None,
+        timeout: float = 30.0,
+        max_retries: int = 3,
+        *,
+        backoff_base: float = 0.25,
+        backoff_max: float = 8.0,
+        transport: httpx.AsyncBaseTransport | None = None,
+    ) -> None:
+        self._retries = _retries(max_retries, backoff_base, backoff_max)
+        self.base_url, token = settings(base_url, token)
+        self._http = httpx.AsyncClient(
+            base_url=self.base_url, headers=headers(token), timeout=timeout, transport=transport
+        )
+        self.jobs = AsyncJobs(self)
+        self.policies = AsyncPolicies(self)
+        self.sweeps = AsyncSweeps(self)
+
+    async def _drive(self, flow: flows.Flow[T]) -> T:
+        try:
+            step = next(flow)
+            while True:
+                if isinstance(step, flows.Sleep):
+                    await asyncio.sleep(step.seconds)
+                    step = flow.send(None)
+                else:
+                    step = flow.send(await _send_async(self._http, step.call))
+        except StopIteration as done:
+            return done.value
+
+    async def _call(self, call: Call[T]) -> T:
+        return await self._drive(flows.request(self._retries, call))
+
+    async def version(self) -> m.Version:
+        return await self._call(calls.version())
+
+    async def aclose(self) -> None:
+        await self._http.aclose()
+
+    async def __aenter__(self) -> AsyncClient:
+        return self
+
+    async def __aexit__(
+        self,
+        kind: type[BaseException] | None,
+        value: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        await self.aclose()
+
+
+class AsyncJobs:
+    def __init__(self, client: AsyncClient) -> None:
+        self._client = client
+
+    async def submit(
+        self,
+        config: Any = None,
+        *,
+        name: str | None = None,
+        preset: str = "default",
+        idempotency_key: str | None = None,
+    ) -> m.Job:
+        return await self._client._call(calls.submit(config or {}, name, preset, idempotency_key))
+
+    async def get(self, job_id: str) -> m.Job:
+        return await self._client._call(calls.get_job(job_id))
+
+    async def list(self, status: str | None = None, page_size: int = 50) -> AsyncIterator[m.Job]:
+        cursor = None
+        while True:
+            page = await self._client._call(calls.list_jobs(status, cursor, page_size))
+            for job in page.items:
+                yield job
+            if page.next_cursor is None:
+                return
+            cursor = page.next_cursor
+
+    async def cancel(self, job_id: str) -> m.Job:
+        return await self._client._call(calls.cancel(job_id))
+
+    async def metrics(self, job_id: str) -> builtins.list[m.EpisodeMetric]:
+        return await self._client._drive(flows.metrics(self._client._retries, job_id))
+
+    async def wait(
+        self,
+        job_id: str,
+        timeout: float | None = None,
+        progress: bool = True,
+        poll: float = 0.5,
+        file: IO[str] | None = None,
+    ) -> m.Job:
+        flow = flows.wait_job(
+            self._client._retries, job_id, timeout, poll, Progress(progress, file)
+        )
+        return await self._client._drive(flow)
+
+
+class AsyncPolicies:
+    def __init__(self, client: AsyncClient) -> None:
+        self._client = client
+
+    async def act(
+        self,
+        job_id: str,
+        state: Any = None,
+        theta: float = 0.0,
+        phi: float = 0.0,
+        *,
+        observation: Any = None,
+    ) -> m.Action:
+        return await self._client._call(calls.act(job_id, state, theta, phi, observation))
+
+    async def rollout(
+        self, job_id: str, state: Any, theta: float, phi: float, max_steps: int | None = None
+    ) -> m.Rollout:
+        return await self._client._call(calls.rollout(job_id, state, theta, phi, max_steps))
+
+    async def front(self, job_id: str, state: Any = None) -> m.Front:
+        return await self._client._call(calls.front(job_id, state))
+
+    async def q_sets(self, job_id: str, rule: int, action: int | None = None) -> m.QSets:
+        return await self._client._call(calls.q_sets(job_id, rule, action))
+
+    async def download(self, job_id: str, path: str | Path) -> Path:
+        data: bytes = await self._client._call(calls.download(job_id))
+        path = Path(path)
+        path.write_bytes(data)
+        return path
+
+
+class AsyncSweeps:
+    def __init__(self, client: AsyncClient) -> None:
+        self._client = client
+
+    async def create(
+        self,
+        base: Any,
+        grid: Mapping[str, list[Any]],
+        *,
+        name: str | None = None,
+        preset: str = "default",
+    ) -> m.Sweep:
+        return await self._client._call(calls.create_sweep(base, grid, name, preset))
+
+    async def get(self, sweep_id: str) -> m.Sweep:
+        return await self._client._call(calls.get_sweep(sweep_id))
+
+    async def wait(
+        self,
+        sweep_id: str,
+        timeout: float | None = None,
+        progress: bool = True,
+        poll: float = 1.0,
+        file: IO[str] | None = None,
+    ) -> m.Sweep:
+        flow = flows.wait_sweep(
+            self._client._retries, sweep_id, timeout, poll, Progress(progress, file)
+        )
+        return await self._client._drive(flow)

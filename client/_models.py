@@ -1,0 +1,232 @@
+"""The client's own models of what the service sends and takes.
+
+They mirror the service's OpenAPI document (a test checks them against it), but are not
+the server's classes: the client never imports `server`. Unknown fields that a newer
+server adds are ignored, so an old client keeps working."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="ignore", frozen=True, populate_by_name=True)
+
+
+# --- requests ---
+class EvaderState(_Model):
+    x: float
+    y: float
+    heading: float
+
+
+class PursuerState(_Model):
+    x: float
+    y: float
+    heading: float | None = None  # None: toward the evader
+
+
+class GameState(_Model):
+    """A game state: the evader's `(x, y, heading)` and the pursuer's `(x, y[, heading])`."""
+
+    evader: EvaderState
+    pursuer: PursuerState
+
+    @classmethod
+    def of(
+        cls,
+        evader: tuple[float, float, float],
+        pursuer: tuple[float, float] | tuple[float, float, float],
+    ) -> GameState:
+        heading = pursuer[2] if len(pursuer) == 3 else None
+        return cls(
+            evader=EvaderState(x=evader[0], y=evader[1], heading=evader[2]),
+            pursuer=PursuerState(x=pursuer[0], y=pursuer[1], heading=heading),
+        )
+
+
+class JobCreate(_Model):
+    config: dict[str, Any] = Field(default_factory=dict)
+    preset: Literal["default", "paper"] = "default"
+    name: str | None = None
+
+
+class ActRequest(_Model):
+    state: GameState | None = None
+    observation: tuple[float, float, float, float] | None = None
+    theta: float
+    phi: float
+
+
+class RolloutRequest(_Model):
+    state: GameState
+    theta: float
+    phi: float
+    max_steps: int | None = None
+
+
+class SweepCreate(_Model):
+    base: dict[str, Any] = Field(default_factory=dict)
+    grid: dict[str, list[Any]]
+    preset: Literal["default", "paper"] = "default"
+    name: str | None = None
+
+
+# --- responses ---
+class Progress(_Model):
+    episode: int
+    total: int
+    global_hypervolume: float | None
+
+
+class Job(_Model):
+    id: str
+    name: str | None
+    status: JobStatus
+    config: dict[str, Any]
+    progress: Progress
+    steps: int
+    wall_time: float
+    attempts: int
+    cancel_requested: bool
+    error: str | None
+    sweep_id: str | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    updated_at: datetime
+
+    @property
+    def done(self) -> bool:
+        return self.status in TERMINAL
+
+
+class JobList(_Model):
+    items: list[Job]
+    next_cursor: str | None
+
+
+class EpisodeMetric(_Model):
+    episode: int
+    steps: int
+    global_hypervolume: float
+    outcome: str
+    episode_return: tuple[float, float, float]
+
+
+class MetricList(_Model):
+    items: list[EpisodeMetric]
+    next_cursor: str | None
+
+
+class FiredRule(_Model):
+    rule: int
+    strength: float
+    action: int
+    action_steering: float
+
+
+class Action(_Model):
+    """What a policy answers for a state and a preference."""
+
+    steering: float
+    observation: tuple[float, float, float, float]
+    rules: list[FiredRule]
+
+
+class Player(_Model):
+    x: float
+    y: float
+    heading: float
+
+
+class GameStateRead(_Model):
+    evader: Player
+    pursuer: Player
+
+
+class Rollout(_Model):
+    outcome: str
+    steps: int
+    episode_return: tuple[float, float, float] = Field(alias="return")
+    min_obstacle_distance: float
+    trajectory: list[GameStateRead]
+
+
+class RayQ(_Model):
+    ray: int
+    theta: float
+    phi: float
+    q: tuple[float, float, float]
+    non_dominated: bool
+
+
+class Front(_Model):
+    state: GameStateRead
+    reference: tuple[float, float, float]
+    rays: list[RayQ]
+
+
+class QSet(_Model):
+    action: int
+    steering: float
+    points: list[tuple[float, float, float]]
+
+
+class QSets(_Model):
+    rule: int
+    sets: list[QSet]
+
+
+class SweepCell(_Model):
+    values: dict[str, Any]
+    job_id: str
+    status: JobStatus
+    episodes_done: int
+    final_global_hypervolume: float | None
+    wall_time: float
+
+
+class Sweep(_Model):
+    id: str
+    name: str | None
+    created_at: datetime
+    fields: list[str]
+    counts: dict[str, int]
+    done: bool
+    cells: list[SweepCell]
+
+
+class SweepList(_Model):
+    items: list[Sweep]
+    next_cursor: str | None
+
+
+class Version(_Model):
+    version: str
+    api: str
+    schema_revision: str | None
+    policy_format_version: int
+
+
+class FieldError(_Model):
+    field: str
+    message: str
+    type: str
+
+
+class Problem(_Model):
+    """An RFC 9457 problem document, as the service answers every error."""
+
+    type: str = "about:blank"
+    title: str = ""
+    status: int
+    detail: str = ""
+    instance: str | None = None
+    errors: list[FieldError] | None = None

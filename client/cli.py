@@ -1,0 +1,363 @@
+"""The remote verbs of the `mofql` command, over the client library: submit, list, status,
+wait, cancel, front, download, sweep create/status/wait; and `act` / `rollout` given a job
+id instead of a policy file ask the service.
+
+Output is a readable table by default, JSON with `--json`. An error of the service is one
+line naming the field that was wrong; the exit status is then 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from client import Client, MofqlError
+from client import _models as m
+from mofql.cli import UsageError, add_config_arguments, config_values, parse_state
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def _client(args: argparse.Namespace) -> Client:
+    return Client(args.url, args.token)
+
+
+def _print_json(value: Any) -> None:
+    if isinstance(value, m._Model):
+        value = value.model_dump(mode="json", by_alias=True)
+    elif isinstance(value, list):
+        value = [v.model_dump(mode="json", by_alias=True) for v in value]
+    print(json.dumps(value))
+
+
+def table(rows: Sequence[Sequence[Any]], header: Sequence[str]) -> str:
+    """Rows as aligned text columns."""
+    cells = [[str(h) for h in header], *[["" if v is None else str(v) for v in r] for r in rows]]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
+    lines = [
+        "  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip() for row in cells
+    ]
+    return "\n".join(lines)
+
+
+def _hv(value: float | None) -> str:
+    return "" if value is None else f"{value:.4f}"
+
+
+def _job_line(job: m.Job) -> list[Any]:
+    return [
+        job.id,
+        job.name or "",
+        job.status,
+        f"{job.progress.episode}/{job.progress.total}",
+        _hv(job.progress.global_hypervolume),
+        f"{job.created_at:%Y-%m-%d %H:%M:%S}",
+    ]
+
+
+JOB_HEADER = ["id", "name", "status", "episodes", "hypervolume", "created (UTC)"]
+
+
+def _show_job(job: m.Job, as_json: bool) -> None:
+    if as_json:
+        _print_json(job)
+        return
+    print(table([_job_line(job)], JOB_HEADER))
+    if job.error:
+        print(f"error: {job.error}")
+
+
+def _submit(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        job = client.jobs.submit(config_values(args), name=args.name, preset=args.preset)
+        if args.wait:
+            job = client.jobs.wait(
+                job.id, timeout=args.timeout, progress=not args.json, file=sys.stderr
+            )
+    _show_job(job, args.json)
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        jobs = []
+        for job in client.jobs.list(status=args.status):
+            jobs.append(job)
+            if len(jobs) >= args.limit:
+                break
+    if args.json:
+        _print_json(jobs)
+    else:
+        print(table([_job_line(j) for j in jobs], JOB_HEADER))
+    return 0
+
+
+def _status(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        _show_job(client.jobs.get(args.job), args.json)
+    return 0
+
+
+def _wait(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        job = client.jobs.wait(
+            args.job, timeout=args.timeout, progress=not args.json, file=sys.stderr
+        )
+    _show_job(job, args.json)
+    return 0
+
+
+def _cancel(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        _show_job(client.jobs.cancel(args.job), args.json)
+    return 0
+
+
+def _state_arg(values: list[float] | None) -> dict[str, Any] | None:
+    if values is None:
+        return None
+    state = parse_state(values)
+    pursuer = {"x": state[3], "y": state[4]}
+    if len(values) == 6:
+        pursuer["heading"] = state[5]
+    return {"evader": {"x": state[0], "y": state[1], "heading": state[2]}, "pursuer": pursuer}
+
+
+def _front(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        front = client.policies.front(args.job, _state_arg(args.state))
+    if args.json:
+        _print_json(front)
+        return 0
+    e, p = front.state.evader, front.state.pursuer
+    print(
+        f"at evader ({e.x:.3f}, {e.y:.3f}, {e.heading:.3f}), "
+        f"pursuer ({p.x:.3f}, {p.y:.3f}, {p.heading:.3f})"
+    )
+    rows = [
+        [
+            r.ray,
+            f"{r.theta:.4f}",
+            f"{r.phi:.4f}",
+            *(f"{q:.4f}" for q in r.q),
+            "yes" if r.non_dominated else "",
+        ]
+        for r in front.rays
+    ]
+    print(table(rows, ["ray", "theta", "phi", "Q_EP", "Q_ET", "Q_EO", "non-dominated"]))
+    return 0
+
+
+def _download(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        path = client.policies.download(args.job, args.out)
+    print(f"policy of {args.job} written to {path}")
+    return 0
+
+
+def _remote_act(args: argparse.Namespace) -> int:
+    state = _state_arg(args.state)
+    if (state is None) == (args.observation is None):
+        raise UsageError("give either --state or --observation")
+    with _client(args) as client:
+        action = client.policies.act(
+            args.policy, state, args.theta, args.phi, observation=args.observation
+        )
+    if args.json:
+        _print_json(action)
+        return 0
+    print(f"steering {action.steering:.6f} rad")
+    for r in action.rules:
+        print(
+            f"  rule {r.rule:5d}  strength {r.strength:.4f}  action {r.action} "
+            f"({r.action_steering:+.4f} rad)"
+        )
+    return 0
+
+
+def _remote_rollout(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        rollout = client.policies.rollout(args.policy, _state_arg(args.state), args.theta, args.phi)
+        config = client.jobs.get(args.policy).config if args.plot else None
+    if args.plot:
+        import numpy as np
+
+        from mofql.config import TrainConfig
+        from mofql.plots import save_trajectory
+
+        trajectory = np.array(
+            [
+                [
+                    s.evader.x,
+                    s.evader.y,
+                    s.evader.heading,
+                    s.pursuer.x,
+                    s.pursuer.y,
+                    s.pursuer.heading,
+                ]
+                for s in rollout.trajectory
+            ]
+        )
+        save_trajectory(args.plot, TrainConfig.from_dict(config or {}), trajectory, rollout.outcome)
+    if args.json:
+        _print_json(rollout)
+        return 0
+    ret = ", ".join(f"{v:.3f}" for v in rollout.episode_return)
+    print(
+        f"{rollout.outcome} after {rollout.steps} steps; return (EP, ET, EO) = ({ret}); "
+        f"least obstacle distance {rollout.min_obstacle_distance:.3f} m"
+    )
+    return 0
+
+
+def _grid(items: list[str] | None) -> dict[str, list[Any]]:
+    grid: dict[str, list[Any]] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--grid takes KEY=V1,V2,... or KEY=[JSON list], got {item!r}")
+        try:
+            values = (
+                json.loads(text)
+                if text.startswith("[")
+                else [json.loads(v) for v in text.split(",")]
+            )
+        except json.JSONDecodeError as error:
+            raise UsageError(f"--grid {key}: values must be JSON ({error})") from None
+        grid[key] = values if isinstance(values, list) else [values]
+    if not grid:
+        raise UsageError("give at least one --grid KEY=V1,V2,...")
+    return grid
+
+
+def _show_sweep(sweep: m.Sweep, as_json: bool) -> None:
+    if as_json:
+        _print_json(sweep)
+        return
+    counts = ", ".join(f"{n} {s}" for s, n in sweep.counts.items() if n)
+    print(f"sweep {sweep.id}{' ' + sweep.name if sweep.name else ''}: {counts}")
+    rows = [
+        [
+            *(c.values.get(f) for f in sweep.fields),
+            c.status,
+            c.episodes_done,
+            _hv(c.final_global_hypervolume),
+            f"{c.wall_time:.1f}",
+            c.job_id,
+        ]
+        for c in sweep.cells
+    ]
+    header = [*sweep.fields, "status", "episodes", "final HV", "wall (s)", "job"]
+    print(table(rows, header))
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        if args.sweep_command == "create":
+            sweep = client.sweeps.create(
+                config_values(args), _grid(args.grid), name=args.name, preset=args.preset
+            )
+            if args.wait:
+                sweep = client.sweeps.wait(
+                    sweep.id, timeout=args.timeout, progress=not args.json, file=sys.stderr
+                )
+        elif args.sweep_command == "status":
+            sweep = client.sweeps.get(args.sweep)
+        else:
+            sweep = client.sweeps.wait(
+                args.sweep, timeout=args.timeout, progress=not args.json, file=sys.stderr
+            )
+    _show_sweep(sweep, args.json)
+    return 0
+
+
+def _one_line_errors(handler: Handler) -> Handler:
+    """A client error becomes the command line's one readable line (exit status 2)."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return handler(args)
+        except MofqlError as error:
+            raise UsageError(str(error)) from None
+
+    return run
+
+
+def _remote_or_local(remote: Handler, local: Handler) -> Handler:
+    """`act` and `rollout` take a policy file, or the id of a job on the service."""
+
+    def run(args: argparse.Namespace) -> int:
+        if args.policy.startswith("job_") and not Path(args.policy).exists():
+            return _one_line_errors(remote)(args)
+        return local(args)
+
+    return run
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the remote verbs to the `mofql` command line."""
+    remote = argparse.ArgumentParser(add_help=False)
+    remote.add_argument("--url", help="the service (default: MOFQL_URL or http://127.0.0.1:8000)")
+    remote.add_argument("--token", help="bearer token (default: MOFQL_TOKEN)")
+    remote.add_argument("--json", action="store_true", help="print JSON, for scripts")
+
+    def verb(name: str, handler: Handler, help: str) -> argparse.ArgumentParser:
+        parser = sub.add_parser(name, parents=[remote], help=help)
+        parser.set_defaults(handler=_one_line_errors(handler))
+        return parser
+
+    submit = verb("submit", _submit, "submit a training job to the service")
+    add_config_arguments(submit)
+    submit.add_argument("--name")
+    submit.add_argument("--wait", action="store_true", help="wait for it, with a progress bar")
+    submit.add_argument("--timeout", type=float, help="seconds to wait at most")
+
+    listing = verb("list", _list, "list the service's jobs, newest first")
+    listing.add_argument("--status", choices=sorted(m.TERMINAL | {"queued", "running"}))
+    listing.add_argument("--limit", type=int, default=20, help="at most this many (default 20)")
+
+    for name, handler, text in (
+        ("status", _status, "a job's status and progress"),
+        ("cancel", _cancel, "cancel a job"),
+    ):
+        verb(name, handler, text).add_argument("job")
+    waiting = verb("wait", _wait, "wait for a job, with a progress bar")
+    waiting.add_argument("job")
+    waiting.add_argument("--timeout", type=float)
+
+    front = verb("front", _front, "a policy's global Q per ray (its Pareto front)")
+    front.add_argument("job")
+    front.add_argument("--state", type=float, nargs="+", metavar="V", help="EX EY EH PX PY [PH]")
+
+    download = verb("download", _download, "download a job's policy file")
+    download.add_argument("job")
+    download.add_argument("--out", default="policy.npz")
+
+    sweep = sub.add_parser("sweep", help="sweeps: one job per cell of a grid")
+    sweep_sub = sweep.add_subparsers(dest="sweep_command", required=True)
+    create = sweep_sub.add_parser("create", parents=[remote], help="create a sweep")
+    add_config_arguments(create)
+    create.add_argument(
+        "--grid",
+        action="append",
+        metavar="KEY=V1,V2",
+        help="a grid field and its values (repeat for more fields)",
+    )
+    create.add_argument("--name")
+    create.add_argument("--wait", action="store_true")
+    create.add_argument("--timeout", type=float)
+    for name in ("status", "wait"):
+        parser = sweep_sub.add_parser(name, parents=[remote], help=f"a sweep's table ({name})")
+        parser.add_argument("sweep")
+        if name == "wait":
+            parser.add_argument("--timeout", type=float)
+    sweep.set_defaults(handler=_one_line_errors(_sweep))
+
+    for name, handler in (("act", _remote_act), ("rollout", _remote_rollout)):
+        parser = sub.choices[name]
+        parser.add_argument("--url", help="with a job id: the service (default: MOFQL_URL)")
+        parser.add_argument("--token", help="with a job id: bearer token (default: MOFQL_TOKEN)")
+        parser.set_defaults(handler=_remote_or_local(handler, parser.get_default("handler")))

@@ -1,0 +1,201 @@
+"""The remote verbs of the `mofql` command end to end, and the quickstart example."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mofql.policy import Policy
+from tests.service import MOFQL, TINY
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def cli(service, tmp_path):
+    env = {**os.environ, "MOFQL_URL": service.url}
+
+    def run(*args: str, ok: bool = True) -> subprocess.CompletedProcess:
+        done = subprocess.run(
+            [MOFQL, *args], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120
+        )
+        if ok:
+            assert done.returncode == 0, done.stderr
+        return done
+
+    return run
+
+
+def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
+    (tmp_path / "tiny.toml").write_text(
+        "\n".join(f"{k} = {v}" for k, v in TINY.items()) + '\nmembership = "triangular"\n'
+    )
+    submitted = json.loads(
+        cli("submit", "--config", "tiny.toml", "--seed", "9", "--name", "cli-job", "--json").stdout
+    )
+    assert submitted["status"] == "queued" and submitted["config"]["seed"] == 9
+    job = submitted["id"]
+    waited = cli("wait", job, "--timeout", "120")
+    assert (
+        "succeeded" in waited.stdout and f"{TINY['episodes']}/{TINY['episodes']}" in waited.stdout
+    )
+    assert job in cli("status", job).stdout
+    listed = cli("list", "--status", "succeeded", "--limit", "200").stdout
+    assert job in listed and listed.splitlines()[0].split()[:3] == ["id", "name", "status"]
+
+    act = cli("act", job, "--state", "1", "5", "0", "3", "1", "--theta", "0.7", "--phi", "0.3")
+    assert act.stdout.startswith("steering ") and "rule" in act.stdout
+    act_json = json.loads(
+        cli(
+            "act",
+            job,
+            "--observation",
+            "6",
+            "3",
+            "2.5",
+            "0.2",
+            "--theta",
+            "0",
+            "--phi",
+            "0",
+            "--json",
+        ).stdout
+    )
+    cli("download", job, "--out", "p.npz")
+    policy = Policy.load(tmp_path / "p.npz")
+    import numpy as np
+
+    assert act_json["steering"] == pytest.approx(policy.act(np.array([6, 3, 2.5, 0.2]), 0, 0))
+    # the same verb on the downloaded file answers locally, the same steering
+    local = json.loads(
+        cli(
+            "act",
+            "p.npz",
+            "--observation",
+            "6",
+            "3",
+            "2.5",
+            "0.2",
+            "--theta",
+            "0",
+            "--phi",
+            "0",
+            "--json",
+        ).stdout
+    )
+    assert local["steering"] == pytest.approx(act_json["steering"])
+
+    rollout = cli(
+        "rollout",
+        job,
+        "--state",
+        "1",
+        "5",
+        "0",
+        "3",
+        "1",
+        "--theta",
+        "0.7",
+        "--phi",
+        "0.7",
+        "--plot",
+        "trajectory.png",
+    )
+    assert " after " in rollout.stdout and "steps" in rollout.stdout
+    assert (tmp_path / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    front = cli("front", job).stdout
+    assert "non-dominated" in front and len(front.splitlines()) == 2 + TINY["n_rays"]
+
+
+def test_cancel_and_sweeps(cli):
+    job = json.loads(
+        cli(
+            "submit",
+            "--set",
+            "episodes=100000",
+            "--set",
+            "n_rays=3",
+            "--set",
+            "eval_starts=2",
+            "--json",
+        ).stdout
+    )["id"]
+    cancelled = json.loads(cli("cancel", job, "--json").stdout)
+    assert cancelled["cancel_requested"] is True
+    again = cli("wait", job, "--timeout", "30", ok=False)
+    assert again.returncode == 2 and "was cancelled after" in again.stderr
+
+    made = cli(
+        "sweep",
+        "create",
+        "--set",
+        "episodes=3",
+        "--set",
+        "n_rays=2",
+        "--set",
+        "eval_starts=2",
+        "--grid",
+        "tau=1,5",
+        "--grid",
+        "seed=[1]",
+        "--wait",
+        "--timeout",
+        "120",
+    )
+    lines = made.stdout.splitlines()
+    assert lines[0].startswith("sweep sweep_") and "2 succeeded" in lines[0]
+    assert lines[1].split()[:4] == ["tau", "seed", "status", "episodes"]
+    assert len(lines) == 4
+    sweep_id = lines[0].split()[1].rstrip(":")
+    status = json.loads(cli("sweep", "status", sweep_id, "--json").stdout)
+    assert status["done"] and [c["values"] for c in status["cells"]] == [
+        {"tau": 1, "seed": 1},
+        {"tau": 5, "seed": 1},
+    ]
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["submit", "--set", "tau=-1"], "422 Unprocessable Content"),
+        (["submit", "--set", "tau=-1"], "config.tau: Input should be greater than or equal to 0"),
+        (["status", "job_nope"], "404 Not Found: no job with id 'job_nope'"),
+        (["sweep", "create", "--grid", "nope=1"], "grid.nope: not a training config field"),
+        (["sweep", "create"], "give at least one --grid"),
+        (
+            ["act", "job_nope", "--observation", "1", "1", "1", "0", "--theta", "0", "--phi", "0"],
+            "no job with id 'job_nope'",
+        ),
+    ],
+)
+def test_errors_are_one_readable_line(cli, args, expected):
+    done = cli(*args, ok=False)
+    assert done.returncode == 2
+    assert expected in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_an_unreachable_service_is_one_line(cli, tmp_path):
+    done = subprocess.run(
+        [MOFQL, "list", "--url", "http://127.0.0.1:9"], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2 and "cannot reach the service" in done.stderr
+
+
+def test_the_quickstart_example_runs(service, tmp_path):
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "quickstart.py")],
+        env={**os.environ, "MOFQL_URL": service.url},
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "succeeded" in done.stdout and "rays on the front" in done.stdout
+    assert Policy.load(tmp_path / "quickstart-policy.npz").config.n_rays == 5

@@ -1,0 +1,161 @@
+"""Every verb of the library against the real service, sync and async."""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import math
+
+import numpy as np
+import pytest
+
+from client import (
+    AsyncClient,
+    Client,
+    ConnectionFailed,
+    GameState,
+    JobCancelled,
+    NotFound,
+    ValidationFailed,
+    WaitTimedOut,
+)
+from mofql.policy import Policy, game_state
+from tests.service import TINY
+
+STATE = ((1.0, 5.0, 0.0), (3.0, 1.0))
+
+
+def test_submit_wait_and_read_a_job(mofql, trained):
+    assert trained.status == "succeeded" and trained.done
+    assert trained.progress.episode == trained.progress.total == TINY["episodes"]
+    again = mofql.jobs.get(trained.id)
+    assert again.id == trained.id and again.config["n_rays"] == TINY["n_rays"]
+    metrics = mofql.jobs.metrics(trained.id)
+    assert [e.episode for e in metrics] == list(range(TINY["episodes"]))
+    assert metrics[-1].global_hypervolume == trained.progress.global_hypervolume
+
+
+def test_list_iterates_every_page(mofql, trained):
+    for _ in range(3):
+        mofql.jobs.submit({**TINY, "episodes": 1})
+    everything = list(mofql.jobs.list(page_size=2))
+    assert len(everything) >= 4 and trained.id in [j.id for j in everything]
+    assert len({j.id for j in everything}) == len(everything)
+    succeeded = list(mofql.jobs.list(status="succeeded"))
+    assert all(j.status == "succeeded" for j in succeeded)
+
+
+def test_policy_queries_match_the_downloaded_policy(mofql, trained, tmp_path):
+    path = mofql.policies.download(trained.id, tmp_path / "p.npz")
+    policy = Policy.load(path)
+    x = policy.observe(game_state(*STATE))
+    for state in (STATE, GameState.of(*STATE)):
+        action = mofql.policies.act(trained.id, state, theta=0.7, phi=0.3)
+        assert action.steering == pytest.approx(policy.act(x, 0.7, 0.3), abs=1e-12)
+    by_observation = mofql.policies.act(trained.id, theta=0, phi=0, observation=[6, 3, 2.5, 0.2])
+    assert by_observation.steering == pytest.approx(policy.act(np.array([6, 3, 2.5, 0.2]), 0, 0))
+    rollout = mofql.policies.rollout(trained.id, STATE, theta=math.pi / 4, phi=math.pi / 4)
+    local = policy.rollout(game_state(*STATE), math.pi / 4, math.pi / 4)
+    assert (rollout.outcome, rollout.steps) == (local.outcome, local.steps)
+    assert rollout.episode_return == pytest.approx(tuple(local.episode_return))
+    front = mofql.policies.front(trained.id, STATE)
+    np.testing.assert_allclose([r.q for r in front.rays], policy.global_q(x), rtol=1e-12)
+    assert len(mofql.policies.front(trained.id).rays) == TINY["n_rays"]
+    rule = int(np.argmax(policy.tables.counts.sum(axis=1)))
+    sets = mofql.policies.q_sets(trained.id, rule)
+    assert len(sets.sets) == policy.config.n_actions
+    assert mofql.version().api == "v1"
+
+
+def test_errors_are_the_client_hierarchy(mofql, service):
+    with pytest.raises(NotFound, match="job_nope"):
+        mofql.jobs.get("job_nope")
+    with pytest.raises(ValidationFailed) as bad:
+        mofql.jobs.submit({"tau": -1, "oops": 1})
+    assert {e.field for e in bad.value.errors} == {"config.tau", "config.oops"}
+    assert "config.tau" in str(bad.value) and bad.value.status == 422
+    with pytest.raises(ValueError, match="exactly one of state and observation"):
+        mofql.policies.act("job_x", theta=0, phi=0)
+    with (
+        Client("http://127.0.0.1:9", max_retries=1, backoff_base=0.01) as closed,
+        pytest.raises(ConnectionFailed, match="cannot reach"),
+    ):
+        closed.jobs.get("job_x")
+
+
+def test_wait_raises_on_cancel_and_on_timeout(mofql):
+    job = mofql.jobs.submit({**TINY, "episodes": 100_000})
+    with pytest.raises(WaitTimedOut) as late:
+        mofql.jobs.wait(job.id, timeout=0.3, progress=False, poll=0.05)
+    assert late.value.job.id == job.id
+    mofql.jobs.cancel(job.id)
+    with pytest.raises(JobCancelled, match="cancelled after"):
+        mofql.jobs.wait(job.id, timeout=30, progress=False, poll=0.05)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_the_progress_bar_shows_on_a_terminal_only(mofql):
+    job = mofql.jobs.submit({**TINY, "episodes": 8}, name="bar")
+    terminal, pipe = _Terminal(), io.StringIO()
+    mofql.jobs.wait(job.id, timeout=60, file=terminal, poll=0.05)
+    mofql.jobs.wait(job.id, timeout=60, file=pipe, poll=0.05)
+    shown = terminal.getvalue()
+    assert "8/8" in shown and "HV" in shown and "bar" in shown
+    assert pipe.getvalue() == ""
+
+
+def test_sweeps_create_wait_and_tabulate(mofql):
+    sweep = mofql.sweeps.create(
+        {**TINY, "episodes": 3}, {"seed": [1, 2], "tau": [1.0]}, name="client-sweep"
+    )
+    assert len(sweep.cells) == 2
+    done = mofql.sweeps.wait(sweep.id, timeout=60, progress=False, poll=0.1)
+    assert done.done and done.counts["succeeded"] == 2
+    assert [c.values for c in done.cells] == [{"seed": 1, "tau": 1.0}, {"seed": 2, "tau": 1.0}]
+
+
+def test_the_async_client_has_every_verb(service, tmp_path):
+    async def scenario() -> None:
+        async with AsyncClient(service.url) as mofql:
+            job = await mofql.jobs.submit({**TINY, "episodes": 4}, name="async")
+            job = await mofql.jobs.wait(job.id, timeout=60, progress=False, poll=0.05)
+            assert job.status == "succeeded"
+            assert (await mofql.jobs.get(job.id)).id == job.id
+            assert len(await mofql.jobs.metrics(job.id)) == 4
+            ids = [j.id async for j in mofql.jobs.list(page_size=3)]
+            assert job.id in ids
+            action = await mofql.policies.act(job.id, STATE, theta=0.2, phi=1.0)
+            rollout = await mofql.policies.rollout(job.id, STATE, theta=0.2, phi=1.0)
+            front = await mofql.policies.front(job.id)
+            sets = await mofql.policies.q_sets(job.id, 0)
+            path = await mofql.policies.download(job.id, tmp_path / "a.npz")
+            policy = Policy.load(path)
+            x = policy.observe(game_state(*STATE))
+            assert action.steering == pytest.approx(policy.act(x, 0.2, 1.0), abs=1e-12)
+            assert rollout.steps >= 1 and len(front.rays) == TINY["n_rays"]
+            assert sets.rule == 0
+            sweep = await mofql.sweeps.create({**TINY, "episodes": 2}, {"seed": [5]})
+            sweep = await mofql.sweeps.wait(sweep.id, timeout=60, progress=False, poll=0.1)
+            assert sweep.done and (await mofql.sweeps.get(sweep.id)).id == sweep.id
+            long = await mofql.jobs.submit({**TINY, "episodes": 100_000})
+            await mofql.jobs.cancel(long.id)
+            with pytest.raises(JobCancelled):
+                await mofql.jobs.wait(long.id, timeout=30, progress=False, poll=0.05)
+            with pytest.raises(NotFound):
+                await mofql.sweeps.get("sweep_nope")
+            assert (await mofql.version()).api == "v1"
+
+    asyncio.run(scenario())
+
+
+def test_url_and_token_come_from_the_environment(monkeypatch, service):
+    monkeypatch.setenv("MOFQL_URL", service.url + "/")
+    monkeypatch.setenv("MOFQL_TOKEN", "mofql_abc")
+    with Client() as mofql:
+        assert mofql.base_url == service.url
+        assert mofql._http.headers["authorization"] == "Bearer mofql_abc"
+        assert mofql.version().api == "v1"  # no token exists on the service: not needed

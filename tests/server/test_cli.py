@@ -1,0 +1,32 @@
+"""The service's verbs of the command line: one readable line on bad settings."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.service import Service
+
+
+@pytest.mark.parametrize(
+    "verb, env, expected",
+    [
+        (["serve"], {"MOFQL_WORKERS": "many"}, "invalid setting MOFQL_WORKERS: Input should be"),
+        (["serve", "--port", "99999"], {}, "invalid setting MOFQL_PORT"),
+        (["worker", "--workers", "x"], {}, "argument --workers: invalid int value"),
+        (["db"], {}, "the following arguments are required"),
+    ],
+)
+def test_bad_settings_are_one_line_and_exit_2(tmp_path, verb, env, expected):
+    service = Service(tmp_path, **env)
+    done = service.command(*verb, check=False)
+    assert done.returncode == 2
+    assert expected in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in done.stderr
+
+
+def test_db_upgrade_downgrade_current(tmp_path):
+    service = Service(tmp_path)
+    assert "revision 0001" in service.command("db", "upgrade").stdout
+    assert "revision none" in service.command("db", "downgrade", "base").stdout
+    assert "revision none" in service.command("db", "current").stdout

@@ -1,0 +1,125 @@
+"""The real service for the tests: `mofql serve` as a process on a loopback port, with its
+own SQLite file and real worker processes, and helpers to drive it over HTTP."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+from sqlalchemy import create_engine, text
+
+MOFQL = str(Path(sys.executable).with_name("mofql"))  # the installed command line
+
+# a job that trains in well under a second once the kernels are loaded
+TINY = {"episodes": 20, "n_rays": 3, "eval_starts": 2, "max_steps": 150}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Service:
+    """One `mofql serve` process and the database file it owns."""
+
+    def __init__(self, directory: Path, workers: int = 2, **settings: str) -> None:
+        self.directory = directory
+        self.database = directory / "mofql.db"
+        self.database_url = f"sqlite:///{self.database}"
+        self.workers = workers
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.env = {
+            **os.environ,
+            "MOFQL_DATABASE_URL": self.database_url,
+            "MOFQL_LEASE_SECONDS": "3",
+            "MOFQL_POLL_SECONDS": "0.1",
+            "MOFQL_CHECKPOINT_EVERY": "10",
+            "MOFQL_TOKEN_CACHE_SECONDS": "0",
+            **settings,
+        }
+        self.process: subprocess.Popen | None = None
+        self.log = directory / "serve.log"
+
+    def command(self, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+        """`mofql <args>` against this service's database."""
+        return subprocess.run(
+            [MOFQL, *args],
+            env=self.env,
+            cwd=self.directory,
+            capture_output=True,
+            text=True,
+            check=check,
+            timeout=120,
+        )
+
+    def start(self, timeout: float = 90.0) -> None:
+        self.process = subprocess.Popen(
+            [MOFQL, "serve", "--port", str(self.port), "--workers", str(self.workers)],
+            env=self.env,
+            cwd=self.directory,
+            stdout=self.log.open("ab"),
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"mofql serve exited:\n{self.log.read_text()[-3000:]}")
+            try:
+                if httpx.get(f"{self.url}/readyz", timeout=1).status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.1)
+        raise RuntimeError(f"mofql serve not ready:\n{self.log.read_text()[-3000:]}")
+
+    def stop(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        self.process = None
+
+    def sql(self, query: str, **params) -> list[tuple]:
+        engine = create_engine(self.database_url)
+        try:
+            with engine.begin() as connection:
+                result = connection.execute(text(query), params)
+                return [tuple(row) for row in result] if result.returns_rows else []
+        finally:
+            engine.dispose()
+
+    def client(self, **kwargs) -> httpx.Client:
+        return httpx.Client(base_url=self.url, timeout=30, **kwargs)
+
+
+def wait_for(
+    client: httpx.Client,
+    job_id: str,
+    timeout: float = 120.0,
+    until: tuple[str, ...] = ("succeeded", "failed", "cancelled"),
+) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = client.get(f"/v1/jobs/{job_id}").json()
+        if job["status"] in until:
+            return job
+        time.sleep(0.1)
+    raise AssertionError(f"job {job_id} still {job['status']} after {timeout} s")
+
+
+def submit(client: httpx.Client, config: dict | None = None, **body) -> dict:
+    answer = client.post("/v1/jobs", json={"config": config or TINY, **body})
+    assert answer.status_code == 201, answer.text
+    return answer.json()
