@@ -312,10 +312,11 @@ def service_section(service: dict) -> list[str]:
             "uvicorn with h11 alone costs about 110-150 us of CPU per request here, FastAPI's "
             "middleware and routing to an async route about 60 us more, so /healthz is close "
             "to the floor of the stack. act adds a request body (read, JSON, pydantic "
-            "validation), a route one level deeper with the token dependency, and the policy "
-            "query itself (game state, observation, fired rules and each one's action: about "
-            "30 us in a tight loop, two to three times that interleaved with the server's "
-            "other work), which together cost about as much again as the whole of /healthz.",
+            "validation), the bearer-token check (ASGI middleware, answered from memory), "
+            "and the policy query itself (game state, observation, fired rules and each one's "
+            "action: about 30 us in a tight loop, two to three times that interleaved with "
+            "the server's other work), which together cost about as much again as the whole "
+            "of /healthz.",
             "",
         ]
     out += [

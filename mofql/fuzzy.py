@@ -42,7 +42,7 @@ class RuleGrid(NamedTuple):
     @property
     def max_fired(self) -> int:
         per_input = 2 if self.kind == TRIANGULAR else 4
-        return int(np.prod(np.minimum(self.n_sets, per_input)))
+        return math.prod(min(n, per_input) for n in self.n_sets.tolist())
 
     def peaks(self, i: int) -> np.ndarray:
         """The peaks (centres) of input `i`'s membership functions."""
@@ -173,7 +173,8 @@ def fire(grid: RuleGrid, x) -> tuple[np.ndarray, np.ndarray]:
         )
     if not np.all(np.isfinite(array)):
         raise ValueError("the input must be finite: found NaN or infinite values")
-    rules = np.empty(grid.max_fired, dtype=np.int64)
-    strengths = np.empty(grid.max_fired)
+    max_fired = grid.max_fired
+    rules = np.empty(max_fired, dtype=np.int64)
+    strengths = np.empty(max_fired)
     count = _fire(array, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
     return rules[:count], strengths[:count]

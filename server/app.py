@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import Depends, FastAPI
+from fastapi import FastAPI
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import mofql
 from server import problems
-from server.auth import TokenCache, require_token
+from server.auth import TokenAuth, TokenCache
 from server.db import Database
 from server.health import health, version
 from server.jobs.endpoints import router as jobs_router
@@ -59,21 +58,10 @@ class BodyLimit:
                 await self._too_large(scope, send)
 
     async def _too_large(self, scope: Scope, send: Send) -> None:
-        body = problems.Problem(
+        problem = problems.Problem(
             413, "Content Too Large", f"the request body is larger than {self.limit} bytes"
-        ).body(scope["path"])
-        payload = json.dumps(body).encode()
-        await send(
-            {
-                "type": "http.response.start",
-                "status": 413,
-                "headers": [
-                    (b"content-type", problems.MEDIA_TYPE.encode()),
-                    (b"content-length", str(len(payload)).encode()),
-                ],
-            }
         )
-        await send({"type": "http.response.body", "body": payload})
+        await problems.send_raw(send, problem, scope["path"])
 
 
 class _TooLarge(Exception):
@@ -107,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # then matched through one level of included routers, not two (measured: about 20 us
     # less per /v1 request); the routes, their order and the OpenAPI document are the same
     for router in (jobs_router, policies_router, sweeps_router, version):
-        app.include_router(router, prefix="/v1", dependencies=[Depends(require_token)])
+        app.include_router(router, prefix="/v1")
+    app.add_middleware(TokenAuth, prefix="/v1")
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     return app

@@ -6,6 +6,7 @@ an unknown route, 405), and anything unexpected (500, without internals)."""
 
 from __future__ import annotations
 
+import json
 import logging
 from typing import Any
 
@@ -106,6 +107,18 @@ def invalid(errors: list[dict[str, Any]]) -> Problem:
         "urn:mofql:validation",
         errors=errors,
     )
+
+
+async def send_raw(send: Any, problem: Problem, path: str) -> None:
+    """Answer `problem` straight on the ASGI channel (for middleware, outside the app)."""
+    payload = json.dumps(problem.body(path)).encode()
+    headers = [
+        (b"content-type", MEDIA_TYPE.encode()),
+        (b"content-length", str(len(payload)).encode()),
+        *((k.lower().encode(), v.encode()) for k, v in (problem.headers or {}).items()),
+    ]
+    await send({"type": "http.response.start", "status": problem.status, "headers": headers})
+    await send({"type": "http.response.body", "body": payload})
 
 
 def respond(request: Request, problem: Problem) -> JSONResponse:
