@@ -64,7 +64,9 @@ def backoff(attempt: int, retry_after: str | None, base: float, cap: float) -> f
     return random.uniform(0.0, min(cap, base * 2**attempt))
 
 
-def should_retry(call: Call, response: httpx.Response | None, attempt: int, limit: int) -> bool:
+def should_retry(
+    call: Call[Any], response: httpx.Response | None, attempt: int, limit: int
+) -> bool:
     if not call.retryable or attempt >= limit:
         return False
     return response is None or response.status_code in RETRY_STATUSES

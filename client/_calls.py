@@ -16,7 +16,7 @@ def _config(config: Any) -> dict[str, Any]:
     if isinstance(config, Mapping):
         return dict(config)
     if hasattr(config, "to_dict"):
-        return config.to_dict()
+        return dict(config.to_dict())
     raise ValueError(f"a config is a mapping of TrainConfig fields, got {type(config).__name__}")
 
 

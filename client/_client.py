@@ -29,7 +29,7 @@ def _retries(max_retries: int, backoff_base: float, backoff_max: float) -> flows
     return flows.Retries(max_retries, backoff_base, backoff_max)
 
 
-def _send(http: httpx.Client, call: Call) -> tuple[httpx.Response | None, Exception | None]:
+def _send(http: httpx.Client, call: Call[Any]) -> tuple[httpx.Response | None, Exception | None]:
     try:
         return http.request(
             call.method, call.path, json=call.json, params=call.params, headers=call.headers
@@ -39,7 +39,7 @@ def _send(http: httpx.Client, call: Call) -> tuple[httpx.Response | None, Except
 
 
 async def _send_async(
-    http: httpx.AsyncClient, call: Call
+    http: httpx.AsyncClient, call: Call[Any]
 ) -> tuple[httpx.Response | None, Exception | None]:
     try:
         return await http.request(
@@ -87,7 +87,7 @@ class Client:
                 else:
                     step = flow.send(_send(self._http, step.call))
         except StopIteration as done:
-            return done.value
+            return done.value  # type: ignore[no-any-return]
 
     def _call(self, call: Call[T]) -> T:
         return self._drive(flows.request(self._retries, call))
@@ -266,7 +266,7 @@ class AsyncClient:
                 else:
                     step = flow.send(await _send_async(self._http, step.call))
         except StopIteration as done:
-            return done.value
+            return done.value  # type: ignore[no-any-return]
 
     async def _call(self, call: Call[T]) -> T:
         return await self._drive(flows.request(self._retries, call))

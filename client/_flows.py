@@ -51,7 +51,11 @@ class Retries:
     backoff_max: float
 
     def delay(
-        self, call: Call, response: httpx.Response | None, error: Exception | None, attempt: int
+        self,
+        call: Call[Any],
+        response: httpx.Response | None,
+        error: Exception | None,
+        attempt: int,
     ) -> float | None:
         """Seconds before trying `call` again, or None to stop. A connection that was never
         made is retried for any call: the request did not reach the service."""
@@ -62,7 +66,7 @@ class Retries:
         return backoff(attempt, retry_after, self.backoff_base, self.backoff_max)
 
 
-def _transport_error(error: Exception, call: Call) -> TransportError:
+def _transport_error(error: Exception, call: Call[Any]) -> TransportError:
     where = f"{call.method} {call.path}"
     if isinstance(error, httpx.TimeoutException):
         return Timeout(f"{where}: no answer in time ({type(error).__name__})")

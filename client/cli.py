@@ -297,7 +297,7 @@ def _remote_or_local(remote: Handler, local: Handler) -> Handler:
     return run
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the remote verbs to the `mofql` command line."""
     remote = argparse.ArgumentParser(add_help=False)
     remote.add_argument("--url", help="the service (default: MOFQL_URL or http://127.0.0.1:8000)")
@@ -305,7 +305,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     remote.add_argument("--json", action="store_true", help="print JSON, for scripts")
 
     def verb(name: str, handler: Handler, help: str) -> argparse.ArgumentParser:
-        parser = sub.add_parser(name, parents=[remote], help=help)
+        parser: argparse.ArgumentParser = sub.add_parser(name, parents=[remote], help=help)
         parser.set_defaults(handler=_one_line_errors(handler))
         return parser
 

@@ -6,6 +6,7 @@ mode with a busy timeout, so a file locked for a moment makes a query wait, not 
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -83,7 +84,9 @@ def alembic_config(database_url: str) -> AlembicConfig:
     return config
 
 
+@functools.cache
 def head_revision() -> str | None:
+    """The migrations' head (read once: the scripts do not change while running)."""
     return ScriptDirectory.from_config(alembic_config("sqlite://")).get_current_head()
 
 
