@@ -229,6 +229,40 @@ def bench_service() -> dict:
     return run()
 
 
+def bench_executors() -> dict:
+    from benchmarks.executors import bench_executors as run
+
+    return run()
+
+
+def executors_section(result: dict) -> list[str]:
+    s = result["summary"]
+    cells = " x ".join(f"{k} ({len(v)})" for k, v in result["grid"].items())
+    lines = [
+        "## Executors: local processes against Ray",
+        "",
+        f"`benchmarks/executors.py`: one sweep of {s['local']['jobs']} cells ({cells}; "
+        f"base {result['base']}) through the API, on the local executor ({result['slots']} "
+        f"worker processes) and on Ray (`MOFQL_EXECUTOR=ray`, a local Ray instance of "
+        f"{result['slots']} CPUs, one dispatcher, each job a Ray task), the runs alternating; "
+        f"medians of {len(result['runs']['local'])} runs each. Overhead per job = "
+        f"({result['slots']} x wall - sum of the jobs' training time) / jobs.",
+        "",
+        "| executor | jobs succeeded | sweep wall (s) | training, summed (s) | "
+        "overhead per job (s) |",
+        "|---|---|---|---|---|",
+    ]
+    for name in ("local", "ray"):
+        r = s[name]
+        lines.append(
+            f"| {name} | {r['succeeded']} of {r['jobs']} | {r['wall_s']:.1f} | "
+            f"{r['training_s']:.1f} | {r['overhead_per_job_s']:.2f} |"
+        )
+    extra = s["ray"]["overhead_per_job_s"] - s["local"]["overhead_per_job_s"]
+    lines += ["", f"Ray costs {extra:+.2f} s per job more than the local executor here.", ""]
+    return lines
+
+
 # --- the report -----------------------------------------------------------------------
 
 SERVER_LABELS = {
@@ -414,6 +448,7 @@ def write_report() -> None:
     profile = _load("profile")
     protocol_meta = _load("protocol_meta")
     service = _load("service")
+    executors = _load("executors")
     cells = _protocol_cells()
     out = [
         "# Performance",
@@ -500,6 +535,8 @@ def write_report() -> None:
         out.append("")
     if service:
         out += service_section(service)
+    if executors:
+        out += executors_section(executors)
     table, totals = protocol_tables(cells, training)
     out += [
         "## The paper's 125-cell protocol",
@@ -557,8 +594,8 @@ def main() -> None:
     parser.add_argument(
         "--only",
         nargs="+",
-        choices=("kernels", "training", "cold_start", "profile", "service", "report"),
-        default=("kernels", "training", "cold_start", "profile", "service", "report"),
+        choices=("kernels", "training", "cold_start", "profile", "service", "executors", "report"),
+        default=("kernels", "training", "cold_start", "profile", "service", "executors", "report"),
     )
     args = parser.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -568,6 +605,7 @@ def main() -> None:
         "cold_start": bench_cold_start,
         "profile": bench_profile,
         "service": bench_service,
+        "executors": bench_executors,
     }
     for name in args.only:
         if name in sections:

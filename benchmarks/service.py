@@ -69,6 +69,7 @@ class Service:
         workers: int = 2,
         source: Path | None = None,
         args: tuple[str, ...] = (),
+        env: dict[str, str] | None = None,
     ) -> None:
         self.directory = directory
         self.port = free_port()
@@ -77,6 +78,7 @@ class Service:
         self.env = {
             **os.environ,
             "MOFQL_DATABASE_URL": f"sqlite:///{directory / 'mofql.db'}",
+            **(env or {}),
         }
         self.args = args
         self.command = [MOFQL]

@@ -50,7 +50,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from server.app import create_app
     from server.db import upgrade
-    from server.worker.executor import LocalExecutor
+    from server.worker.executor import make_executor
 
     settings = _settings(args, host=args.host, port=args.port, workers=args.workers)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
@@ -58,7 +58,7 @@ def _serve(args: argparse.Namespace) -> int:
         upgrade(settings.database_url)
     _check_schema(settings)
     logging.getLogger("alembic").setLevel(logging.WARNING)
-    executor = LocalExecutor(settings, settings.workers)
+    executor = make_executor(settings, settings.workers)
     # uvicorn re-raises the signal that stopped it once it has shut down; with a handler of
     # ours in place that re-raise is harmless, and the workers are stopped below
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -79,14 +79,14 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _worker(args: argparse.Namespace) -> int:
-    from server.worker.executor import LocalExecutor
+    from server.worker.executor import make_executor
 
     settings = _settings(args, workers=args.workers)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     _check_schema(settings)
     if settings.workers < 1:
         raise UsageError("--workers must be at least 1")
-    executor = LocalExecutor(settings, settings.workers)
+    executor = make_executor(settings, settings.workers)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -1,7 +1,9 @@
 """The database: engine, sessions, and the check that the schema is at the migrations' head.
 
 No engine exists at import time; `Database(settings)` makes one. SQLite files run in WAL
-mode with a busy timeout, so a file locked for a moment makes a query wait, not fail.
+mode with a busy timeout, so a file locked for a moment makes a query wait, not fail. Any
+other URL (PostgreSQL: `postgresql+psycopg://...`) gets a pooled engine that checks a
+connection before using it; the same migrations and queries run on both.
 """
 
 from __future__ import annotations

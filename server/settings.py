@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -32,6 +34,16 @@ class Settings(BaseSettings):
     poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for work")
     checkpoint_every: int = Field(25, ge=1, description="episodes between checkpoints")
     max_attempts: int = Field(3, ge=1, description="tries before a job ends failed")
+    # --- executor ---
+    executor: Literal["local", "ray"] = Field(
+        "local", description="local: worker processes here; ray: one dispatcher, jobs as Ray tasks"
+    )
+    ray_address: str | None = Field(
+        None, description="Ray cluster to submit to (e.g. ray://head:10001); unset: a local one"
+    )
+    ray_max_inflight: int | None = Field(
+        None, ge=1, description="Ray tasks running at once (default: the cluster's CPUs)"
+    )
     # --- API process ---
     policy_cache_size: int = Field(32, ge=1, description="policies kept in memory")
     token_cache_seconds: float = Field(

@@ -1,12 +1,17 @@
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 
 import pytest
 
 from mofql.config import TrainConfig
 from mofql.train import run
-from tests.service import Service
+from tests.service import POSTGRES_URL_VARIABLE, Service, fresh_postgres_database
+
+# the databases the service runs on; a test taking `database_url` or `backend_service` runs
+# once on each
+BACKENDS = ("sqlite", "postgresql")
 
 
 @pytest.fixture(scope="session")
@@ -27,3 +32,42 @@ def service(tmp_path_factory) -> Iterator[Service]:
     running.start()
     yield running
     running.stop()
+
+
+@pytest.fixture
+def postgres_url() -> Iterator[str]:
+    """A new, empty PostgreSQL database for this test alone, dropped after it, on the server
+    named by MOFQL_TEST_POSTGRES_URL. Without that variable the test is skipped; with it, a
+    server that cannot be reached fails the test (CI sets it, so there nothing is skipped)."""
+    admin_url = os.environ.get(POSTGRES_URL_VARIABLE)
+    if not admin_url:
+        pytest.skip(
+            f"{POSTGRES_URL_VARIABLE} is not set: no PostgreSQL server to test against "
+            "(see the README's Development section)"
+        )
+    with fresh_postgres_database(admin_url) as url:
+        yield url
+
+
+@pytest.fixture(params=BACKENDS)
+def database_url(request, tmp_path) -> str:
+    """A new, empty database of each backend: a SQLite file in `tmp_path`, then a fresh
+    PostgreSQL database (`postgres_url`)."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'mofql.db'}"
+    return request.getfixturevalue("postgres_url")
+
+
+@pytest.fixture(params=BACKENDS)
+def backend_service(request, tmp_path) -> Iterator[Service]:
+    """A running service on each backend: on SQLite the session's `service`, on PostgreSQL
+    one of its own (2 workers) on a fresh database."""
+    if request.param == "sqlite":
+        yield request.getfixturevalue("service")
+        return
+    running = Service(tmp_path, database_url=request.getfixturevalue("postgres_url"))
+    try:
+        running.start()
+        yield running
+    finally:
+        running.stop()

@@ -1,5 +1,6 @@
 """The real service for the tests: `mofql serve` as a process on a loopback port, with its
-own SQLite file and real worker processes, and helpers to drive it over HTTP."""
+own database (a SQLite file, or a PostgreSQL database) and real worker processes, and
+helpers to drive it over HTTP."""
 
 from __future__ import annotations
 
@@ -9,10 +10,14 @@ import socket
 import subprocess
 import sys
 import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
-from sqlalchemy import create_engine, text
+from sqlalchemy import create_engine, make_url, text
+from sqlalchemy.pool import NullPool
 
 MOFQL = str(Path(sys.executable).with_name("mofql"))  # the installed command line
 
@@ -26,13 +31,47 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-class Service:
-    """One `mofql serve` process and the database file it owns."""
+# the PostgreSQL server of the tests: a URL whose role may create databases (`.ci/run` sets it)
+POSTGRES_URL_VARIABLE = "MOFQL_TEST_POSTGRES_URL"
 
-    def __init__(self, directory: Path, workers: int = 2, **settings: str) -> None:
+
+@contextmanager
+def fresh_postgres_database(admin_url: str) -> Iterator[str]:
+    """The URL of a new, empty database on the server of `admin_url`, dropped afterwards
+    (with any connection still open to it)."""
+    name = f"test_{uuid.uuid4().hex}"
+    admin = create_engine(admin_url, isolation_level="AUTOCOMMIT", poolclass=NullPool)
+    try:
+        with admin.connect() as connection:
+            connection.exec_driver_sql(f'CREATE DATABASE "{name}"')
+        try:
+            yield make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+        finally:
+            with admin.connect() as connection:
+                connection.exec_driver_sql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    finally:
+        admin.dispose()
+
+
+class Service:
+    """One `mofql serve` process and the database it owns: `database_url` (or the setting
+    MOFQL_DATABASE_URL) if given, e.g. a fresh PostgreSQL database, else a SQLite file in
+    `directory`; `serve` migrates it."""
+
+    def __init__(
+        self, directory: Path, workers: int = 2, *, database_url: str | None = None, **settings: str
+    ) -> None:
         self.directory = directory
-        self.database = directory / "mofql.db"
-        self.database_url = f"sqlite:///{self.database}"
+        self.database_url = (
+            database_url
+            or settings.pop("MOFQL_DATABASE_URL", None)
+            or f"sqlite:///{directory / 'mofql.db'}"
+        )
+        url = make_url(self.database_url)
+        # the SQLite file (for the tests that lock it), None on another database
+        self.database = (
+            Path(url.database) if url.get_backend_name() == "sqlite" and url.database else None
+        )
         self.workers = workers
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -92,7 +131,7 @@ class Service:
         self.process = None
 
     def sql(self, query: str, **params) -> list[tuple]:
-        engine = create_engine(self.database_url)
+        engine = create_engine(self.database_url, poolclass=NullPool)
         try:
             with engine.begin() as connection:
                 result = connection.execute(text(query), params)

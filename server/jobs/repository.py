@@ -86,6 +86,10 @@ def list_jobs(session: Session, status: str | None, before_pk: int | None, limit
     return list(session.scalars(query))
 
 
+def get_job_by_pk(session: Session, job_pk: int) -> Job | None:
+    return session.get(Job, job_pk)
+
+
 def sweep_ids(session: Session, sweep_pks: set[int]) -> dict[int, str]:
     if not sweep_pks:
         return {}
@@ -135,13 +139,24 @@ def remember_answer(
 # --- the worker's side ---
 def claim(session: Session, worker_id: str, lease_seconds: float) -> Job | None:
     """Take the oldest queued job, or a running one whose lease expired, for `worker_id`.
-    The update is conditional on what was read, so two workers never both win a job."""
+
+    The update is conditional on the status and attempts that were read (every claim counts
+    an attempt, so they are a version): two workers never both win a job, on any database.
+    On PostgreSQL the candidate is also selected `FOR UPDATE SKIP LOCKED`, so a job another
+    worker's open claim has locked is passed over instead of waited for, and workers claiming
+    at once take different jobs. On SQLite a writing transaction holds the whole file
+    (`BEGIN IMMEDIATE`), so claims run one after another anyway."""
     now = utcnow()
     claimable = or_(
         Job.status == JobStatus.queued.value,
         (Job.status == JobStatus.running.value) & (Job.lease_expires_at < now),
     )
-    for job in session.scalars(select(Job).where(claimable).order_by(Job.pk).limit(8)):
+    candidates = select(Job).where(claimable).order_by(Job.pk)
+    if session.get_bind().dialect.name == "postgresql":
+        candidates = candidates.limit(1).with_for_update(skip_locked=True)
+    else:
+        candidates = candidates.limit(8)
+    for job in session.scalars(candidates):
         won = session.execute(
             update(Job)
             .where(
@@ -237,6 +252,15 @@ def record_episodes(
     if rows:
         session.execute(insert(EpisodeMetric), [{"job_pk": job_pk, **row} for row in rows])
     return bool(cancel)
+
+
+def expire_lease(session: Session, job_pk: int, owner: str) -> None:
+    """Let the job be claimed again now: its holder is known to be gone."""
+    session.execute(
+        update(Job)
+        .where(Job.pk == job_pk, Job.lease_owner == owner, Job.status == JobStatus.running.value)
+        .values(lease_expires_at=utcnow() - timedelta(seconds=1))
+    )
 
 
 def cancel_requested(session: Session, job_pk: int) -> bool:

@@ -1,8 +1,12 @@
-"""Executors: what runs the workers. `LocalExecutor` keeps N worker processes alive on this
-machine (a worker that dies is started again); a distributed executor comes with Ray.
+"""Executors: what runs the jobs, behind one interface (`start()`, `alive()`, `stop()`).
 
-Each executor offers `start()`, `alive()` and `stop()`; `mofql serve` and `mofql worker`
-use the one the settings name."""
+- `LocalExecutor` (the default, `MOFQL_EXECUTOR=local`) keeps N worker processes alive on
+  this machine; each claims jobs and trains them itself.
+- `RayExecutor` (`MOFQL_EXECUTOR=ray`) keeps one dispatcher process alive, which claims
+  jobs and runs each as a task on a Ray cluster (`server.worker.ray_dispatch`).
+
+Either way a process that dies is started again, and the database row stays the truth:
+a job whose process or task died is found by its expired lease and resumed."""
 
 from __future__ import annotations
 
@@ -12,6 +16,7 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from typing import Any, Protocol
 
 from server.settings import Settings
@@ -27,29 +32,46 @@ class Executor(Protocol):
     def stop(self, timeout: float = 30.0) -> None: ...
 
 
-def worker_main(settings_values: dict[str, Any]) -> None:
-    """The body of a worker process: SIGTERM or SIGINT ends it after the current episode,
-    with its job handed back (checkpointed) for another worker."""
-    from server.worker.runner import JobRunner
-
+def _stop_event() -> threading.Event:
+    """Set by SIGTERM or SIGINT, or when the parent process has died."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     threading.Thread(target=_stop_when_orphaned, args=(stop,), daemon=True).start()
+    return stop
+
+
+def worker_main(settings_values: dict[str, Any]) -> None:
+    """The body of a worker process: a signal ends it after the current episode, with its
+    job handed back (checkpointed) for another worker."""
+    from server.worker.runner import JobRunner
+
+    stop = _stop_event()
     JobRunner(Settings(**settings_values), stop).serve_forever()
 
 
+def dispatcher_main(settings_values: dict[str, Any]) -> None:
+    """The body of the Ray dispatcher process."""
+    from server.worker.ray_dispatch import Dispatcher
+
+    stop = _stop_event()
+    Dispatcher(Settings(**settings_values)).serve_forever(stop)
+
+
 def _stop_when_orphaned(stop: threading.Event) -> None:
-    """A worker whose parent died (killed without a chance to stop it) stops too."""
+    """A process whose parent died (killed without a chance to stop it) stops too."""
     parent = os.getppid()
     while not stop.wait(1.0):
         if os.getppid() != parent:
             stop.set()
 
 
-class LocalExecutor:
-    """`count` worker processes on this machine, restarted when one dies."""
+class ProcessExecutor:
+    """`count` processes running `target`, restarted when one dies."""
+
+    target: Callable[[dict[str, Any]], None] = staticmethod(worker_main)
+    name = "mofql-worker"
 
     def __init__(self, settings: Settings, count: int, restart_delay: float = 1.0) -> None:
         self.settings, self.count, self.restart_delay = settings, count, restart_delay
@@ -60,7 +82,7 @@ class LocalExecutor:
 
     def _spawn(self) -> multiprocessing.process.BaseProcess:
         process = self._context.Process(
-            target=worker_main, args=(self.settings.model_dump(),), name="mofql-worker"
+            target=type(self).target, args=(self.settings.model_dump(),), name=self.name
         )
         process.start()
         return process
@@ -74,7 +96,10 @@ class LocalExecutor:
             for i, process in enumerate(self._processes):
                 if not process.is_alive() and not self._stopping.is_set():
                     log.warning(
-                        "worker pid %s exited (%s); starting another", process.pid, process.exitcode
+                        "%s pid %s exited (%s); starting another",
+                        self.name,
+                        process.pid,
+                        process.exitcode,
                     )
                     self._processes[i] = self._spawn()
 
@@ -96,3 +121,24 @@ class LocalExecutor:
             if process.is_alive():
                 process.kill()
                 process.join()
+
+
+class LocalExecutor(ProcessExecutor):
+    """N worker processes on this machine."""
+
+
+class RayExecutor(ProcessExecutor):
+    """One dispatcher process that runs the jobs as Ray tasks (however many workers)."""
+
+    target = staticmethod(dispatcher_main)
+    name = "mofql-dispatcher"
+
+    def __init__(self, settings: Settings, count: int = 1, restart_delay: float = 1.0) -> None:
+        super().__init__(settings, 1, restart_delay)
+
+
+def make_executor(settings: Settings, workers: int) -> ProcessExecutor:
+    """The executor `MOFQL_EXECUTOR` names; `workers` is the local executor's processes."""
+    if settings.executor == "ray":
+        return RayExecutor(settings)
+    return LocalExecutor(settings, workers)

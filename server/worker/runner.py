@@ -117,14 +117,38 @@ class DatabaseReporter(Reporter):
         return self.cancel or self.stop.is_set()
 
 
+def new_worker_id(kind: str = "") -> str:
+    """A worker id unique across machines and time: host, pid, a random part."""
+    return f"{kind}{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
 class JobRunner:
     """The loop of one worker process."""
 
-    def __init__(self, settings: Settings, stop: threading.Event | None = None) -> None:
+    def __init__(
+        self,
+        settings: Settings,
+        stop: threading.Event | None = None,
+        worker_id: str | None = None,
+    ) -> None:
         self.settings = settings
         self.stop = stop or threading.Event()
-        self.worker_id = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        self.worker_id = worker_id or new_worker_id()
         self.db = Database(settings)
+
+    def run_claimed(self, job_pk: int) -> None:
+        """Run one job already claimed for this runner's worker id (how a task of a
+        distributed executor runs): the same code path as a claim of its own."""
+        self.db.transaction(
+            lambda s: workers.register(s, self.worker_id, socket.gethostname(), os.getpid())
+        )
+        try:
+            job = self.db.transaction(lambda s: jobs.get_job_by_pk(s, job_pk))
+            if job is not None and job.lease_owner == self.worker_id:
+                self._run_held(job)
+        finally:
+            self.db.transaction(lambda s: workers.stopped(s, self.worker_id))
+            self.db.dispose()
 
     def serve_forever(self) -> None:
         self.db.check_schema()
@@ -151,11 +175,14 @@ class JobRunner:
         )
         if job is None:
             return False
+        self._run_held(job)
+        return True
+
+    def _run_held(self, job: Job) -> None:
         try:
             self._run(job)
         except jobs.LeaseLost:
             log.warning("worker %s lost the lease of job %s", self.worker_id, job.id)
-        return True
 
     def _finish(self, job: Job, target: JobStatus, error: str | None = None) -> None:
         self.db.transaction(lambda s: jobs.finish(s, job.pk, self.worker_id, target, error))

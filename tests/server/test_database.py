@@ -1,4 +1,5 @@
-"""Migrations, the schema check, and the database under contention."""
+"""Migrations, the schema check, and the database under contention, on SQLite and on
+PostgreSQL (the `database_url` tests run once on each)."""
 
 from __future__ import annotations
 
@@ -8,33 +9,39 @@ import time
 
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from sqlalchemy import inspect
+from sqlalchemy import inspect, select, text
 
 from server.db import Base, Database, downgrade, head_revision, upgrade
 from server.jobs import repository
+from server.models import Job
 from server.settings import Settings
 from tests.service import TINY, Service, submit, wait_for
 
 
-def test_migrations_upgrade_downgrade_and_match_the_models(tmp_path):
-    url = f"sqlite:///{tmp_path / 'm.db'}"
-    upgrade(url)
-    db = Database(Settings(database_url=url))
-    try:
+def test_migrations_upgrade_downgrade_upgrade_and_match_the_models(database_url):
+    db = Database(Settings(database_url=database_url))
+
+    def at_head_as_the_models_say() -> None:
         db.check_schema()
         with db.engine.connect() as connection:
             assert compare_metadata(MigrationContext.configure(connection), Base.metadata) == []
-        downgrade(url, "base")
+
+    try:
+        upgrade(database_url)
+        at_head_as_the_models_say()
+        downgrade(database_url, "base")
         assert set(inspect(db.engine).get_table_names()) == {"alembic_version"}
-        upgrade(url)
-        assert "jobs" in inspect(db.engine).get_table_names()
-        assert db.engine.connect().exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+        upgrade(database_url)
+        at_head_as_the_models_say()
+        if db.engine.dialect.name == "sqlite":
+            with db.engine.connect() as connection:
+                assert connection.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
     finally:
         db.dispose()
 
 
-def test_serve_and_worker_refuse_a_schema_not_at_head(tmp_path):
-    service = Service(tmp_path)
+def test_serve_and_worker_refuse_a_schema_not_at_head(tmp_path, database_url):
+    service = Service(tmp_path, database_url=database_url)
     for verb in (["serve", "--no-upgrade", "--port", "0"], ["worker"]):
         refused = service.command(*verb, check=False)
         assert refused.returncode == 2
@@ -44,10 +51,10 @@ def test_serve_and_worker_refuse_a_schema_not_at_head(tmp_path):
     assert f"revision {head_revision()}" in upgraded.stdout
 
 
-def test_concurrent_claims_never_give_one_job_to_two_workers(tmp_path):
-    url = f"sqlite:///{tmp_path / 'claims.db'}"
-    upgrade(url)
-    settings = Settings(database_url=url)
+def test_concurrent_claims_never_give_one_job_to_two_workers(database_url):
+    """Six threads racing over forty jobs (on PostgreSQL: `FOR UPDATE SKIP LOCKED`)."""
+    upgrade(database_url)
+    settings = Settings(database_url=database_url)
     db = Database(settings)
     config = {**TINY, "episodes": 1}
     ids = db.transaction(lambda s: [repository.add_job(s, config, None).pk for _ in range(40)])
@@ -72,6 +79,29 @@ def test_concurrent_claims_never_give_one_job_to_two_workers(tmp_path):
     db.dispose()
     assert all(len(names) == 1 for names in won.values()), won
     assert len({n for names in won.values() for n in names}) > 1  # they really raced
+
+
+def test_a_claim_on_postgresql_passes_over_a_job_another_claim_holds(postgres_url):
+    upgrade(postgres_url)
+    settings = Settings(database_url=postgres_url)
+    db, other = Database(settings), Database(settings)
+    try:
+        first, second = db.transaction(
+            lambda s: [repository.add_job(s, TINY, None).pk for _ in range(2)]
+        )
+        with db.session() as holder:  # an open claim of the oldest job, as another worker's
+            holder.execute(select(Job).where(Job.pk == first).with_for_update())
+            with other.session() as session:
+                # were `first` waited for, this would fail after 2 s instead of hanging
+                session.execute(text("SET LOCAL lock_timeout = '2s'"))
+                job = repository.claim(session, "w1", 60)
+                assert job is not None and job.pk == second and job.lease_owner == "w1"
+        job = other.transaction(lambda s: repository.claim(s, "w2", 60))  # released now
+        assert job is not None and job.pk == first and job.status == "running"
+        assert other.transaction(lambda s: repository.claim(s, "w3", 60)) is None
+    finally:
+        db.dispose()
+        other.dispose()
 
 
 def test_a_locked_database_file_makes_requests_wait_not_fail(service, client):

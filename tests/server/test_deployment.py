@@ -15,10 +15,16 @@ ROOT = Path(__file__).resolve().parents[2]
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
 
 
+DEFAULT = {"migrate", "api", "worker"}
+SCALE = {"postgres", "ray-head", "ray-worker", "migrate-pg", "api-pg", "dispatcher"}
+
+
 def test_migrate_api_and_worker_share_the_database_volume():
     services = COMPOSE["services"]
-    assert set(services) == {"migrate", "api", "worker"}
-    for name, service in services.items():
+    assert set(services) == DEFAULT | SCALE
+    for name in DEFAULT:
+        service = services[name]
+        assert "profiles" not in service, name  # the embedded default starts by itself
         assert "data:/data" in service["volumes"], name
         assert service["environment"]["MOFQL_DATABASE_URL"] == "sqlite:////data/mofql.db"
     for name in ("api", "worker"):
@@ -27,7 +33,21 @@ def test_migrate_api_and_worker_share_the_database_volume():
     assert "data" in COMPOSE["volumes"]
 
 
-@pytest.mark.parametrize("name", ["migrate", "api", "worker"])
+def test_the_scale_profile_runs_the_service_on_postgres_and_ray():
+    services = COMPOSE["services"]
+    for name in SCALE:
+        assert services[name]["profiles"] == ["scale"], name
+    for name in ("migrate-pg", "api-pg", "dispatcher"):
+        url = services[name]["environment"]["MOFQL_DATABASE_URL"]
+        assert url.startswith("postgresql+psycopg://") and "@postgres:" in url
+    dispatcher = services["dispatcher"]["environment"]
+    assert dispatcher["MOFQL_EXECUTOR"] == "ray"
+    assert dispatcher["MOFQL_RAY_ADDRESS"].startswith("ray-head:")
+    assert services["migrate-pg"]["depends_on"]["postgres"]["condition"] == "service_healthy"
+    assert services["ray-worker"]["command"][:2] == ["ray", "start"]
+
+
+@pytest.mark.parametrize("name", ["migrate", "api", "worker", "migrate-pg", "api-pg", "dispatcher"])
 def test_each_service_command_is_a_valid_mofql_command(name):
     command = COMPOSE["services"][name]["command"]
     assert command[0] == "mofql"
@@ -47,7 +67,7 @@ def test_the_compose_tool_accepts_the_file():
     if tool is None:
         pytest.skip("neither `docker compose` nor `docker-compose` is installed")
     checked = subprocess.run(
-        [*tool, "-f", str(ROOT / "docker-compose.yml"), "config", "--quiet"],
+        [*tool, "-f", str(ROOT / "docker-compose.yml"), "--profile", "scale", "config", "--quiet"],
         capture_output=True,
         text=True,
     )

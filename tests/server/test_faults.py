@@ -1,4 +1,6 @@
-"""Faults: a worker killed mid-job, a damaged checkpoint, the whole service restarted."""
+"""Faults: a worker killed mid-job, a damaged checkpoint, the whole service restarted. The
+killed worker and the restart run on SQLite and on PostgreSQL (`backend_service`,
+`database_url`)."""
 
 from __future__ import annotations
 
@@ -22,6 +24,10 @@ def _wait_episode(client, job_id: str, episode: int) -> None:
         time.sleep(0.05)
 
 
+def _episodes(client, job_id: str) -> list[int]:
+    return [m["episode"] for m in client.get(f"/v1/jobs/{job_id}/metrics").json()["items"]]
+
+
 def _kill_worker_of(service: Service, job_id: str) -> int:
     (pid,) = service.sql(
         "SELECT w.pid FROM jobs j JOIN workers w ON w.id = j.lease_owner WHERE j.id = :id",
@@ -31,32 +37,32 @@ def _kill_worker_of(service: Service, job_id: str) -> int:
     return pid
 
 
-def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(service, client):
-    job = submit(client, LONG, name="killed")
-    _wait_episode(client, job["id"], 25)
-    _kill_worker_of(service, job["id"])
-    done = wait_for(client, job["id"], timeout=180)
-    assert done["status"] == "succeeded", done["error"]
-    assert done["attempts"] == 2
-    episodes = [m["episode"] for m in client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]]
-    assert episodes == list(range(150))  # contiguous: none lost, none twice
-    attempts = service.sql(
-        "SELECT a.result, a.resumed_from FROM job_attempts a JOIN jobs j ON j.pk = a.job_pk "
-        "WHERE j.id = :id ORDER BY a.attempt",
-        id=job["id"],
-    )
-    assert attempts[0][0] == "lost" and attempts[1][0] == "succeeded"
-    assert attempts[1][1] >= 20 and attempts[1][1] % 10 == 0  # from its last checkpoint
+def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_service):
+    service = backend_service
+    with service.client() as client:
+        job = submit(client, LONG, name="killed")
+        _wait_episode(client, job["id"], 25)
+        _kill_worker_of(service, job["id"])
+        done = wait_for(client, job["id"], timeout=180)
+        assert done["status"] == "succeeded", done["error"]
+        assert done["attempts"] == 2
+        assert _episodes(client, job["id"]) == list(range(150))  # contiguous: none lost, none twice
+        attempts = service.sql(
+            "SELECT a.result, a.resumed_from FROM job_attempts a JOIN jobs j ON j.pk = a.job_pk "
+            "WHERE j.id = :id ORDER BY a.attempt",
+            id=job["id"],
+        )
+        assert attempts[0][0] == "lost" and attempts[1][0] == "succeeded"
+        assert attempts[1][1] >= 20 and attempts[1][1] % 10 == 0  # from its last checkpoint
 
-    served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
-    uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"])).policy
-    np.testing.assert_array_equal(served.tables.counts, uninterrupted.tables.counts)
-    np.testing.assert_array_equal(served.tables.points, uninterrupted.tables.points)
-    local_metrics = mofql.run(mofql.TrainConfig.from_dict(done["config"])).metrics
-    served_metrics = client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]
-    assert [m["global_hypervolume"] for m in served_metrics] == [
-        m.global_hypervolume for m in local_metrics
-    ]
+        served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
+        uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"]))
+        np.testing.assert_array_equal(served.tables.counts, uninterrupted.policy.tables.counts)
+        np.testing.assert_array_equal(served.tables.points, uninterrupted.policy.tables.points)
+        served_metrics = client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]
+        assert [m["global_hypervolume"] for m in served_metrics] == [
+            m.global_hypervolume for m in uninterrupted.metrics
+        ]
 
 
 def test_a_job_that_keeps_failing_ends_failed_with_its_error(service, client):
@@ -73,12 +79,14 @@ def test_a_job_that_keeps_failing_ends_failed_with_its_error(service, client):
     assert done["attempts"] == 3  # the killed attempt, then two that failed on the damage
 
 
-def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_path):
-    service = Service(tmp_path, workers=1)
-    service.start()
+def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_path, database_url):
+    service = Service(tmp_path, workers=1, database_url=database_url)
     try:
+        service.start()
         with service.client() as client:
             finished = wait_for(client, submit(client)["id"])
+            assert finished["status"] == "succeeded", finished["error"]
+            assert _episodes(client, finished["id"]) == list(range(TINY["episodes"]))
             running = submit(client, {**LONG, "episodes": 100_000})
             queued = submit(client)
             _wait_episode(client, running["id"], 3)
@@ -90,6 +98,7 @@ def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_pat
         service.start()
         with service.client() as client:
             assert client.get(f"/v1/jobs/{finished['id']}").json()["status"] == "succeeded"
+            assert _episodes(client, finished["id"]) == list(range(TINY["episodes"]))
             act = client.post(
                 f"/v1/policies/{finished['id']}/act",
                 json={"observation": [5, 5, 5, 0], "theta": 0, "phi": 0},
@@ -106,11 +115,7 @@ def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_pat
             client.post(f"/v1/jobs/{running['id']}/cancel")
             cancelled = wait_for(client, running["id"])
             assert cancelled["status"] == "cancelled"
-            episodes = [
-                m["episode"]
-                for m in client.get(f"/v1/jobs/{running['id']}/metrics").json()["items"]
-            ]
-            assert episodes == list(range(cancelled["progress"]["episode"]))
+            assert _episodes(client, running["id"]) == list(range(cancelled["progress"]["episode"]))
             assert wait_for(client, queued["id"])["status"] == "succeeded"
     finally:
         service.stop()

@@ -1,0 +1,110 @@
+"""The Ray dispatcher: one long-lived process that claims jobs from the database and runs
+each as a Ray task (never the API's request handlers).
+
+A task is `JobRunner.run_claimed`: the same training code as a local worker, holding the
+job by the lease the dispatcher took for it (a worker id of its own), renewing it, writing
+metrics and checkpoints, and reading the cancel flag, so a cancel reaches the running task
+within an episode. The database row stays the truth: a task whose worker or node died
+stops renewing its lease; the dispatcher, told by Ray that the task failed, expires that
+lease at once (otherwise it expires by itself) and the job is claimed again and resumed
+from its last checkpoint. Ray's own task retries are off: resumption is the database's.
+
+`ray` is the optional `ray` extra; nothing else in the service imports it."""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+from typing import Any
+
+from server.db import Database
+from server.jobs import repository as jobs
+from server.settings import Settings
+from server.worker import repository as workers
+from server.worker.runner import JobRunner, new_worker_id
+
+log = logging.getLogger("server.worker")
+
+
+def run_task(settings_values: dict[str, Any], job_pk: int, worker_id: str) -> None:
+    """The body of one Ray task: train the claimed job `job_pk` as `worker_id`."""
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    JobRunner(Settings(**settings_values), worker_id=worker_id).run_claimed(job_pk)
+
+
+def _ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("MOFQL_EXECUTOR=ray needs Ray: pip install 'mofql[ray]'") from None
+    return ray
+
+
+class Dispatcher:
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.id = new_worker_id("dispatcher-")
+        self.db = Database(settings)
+
+    def serve_forever(self, stop: threading.Event) -> None:
+        ray = _ray()
+        self.db.check_schema()
+        ray.init(
+            address=self.settings.ray_address,
+            include_dashboard=False,
+            namespace="mofql",
+            log_to_driver=False,
+        )
+        task = ray.remote(max_retries=0, num_cpus=1)(run_task)
+        capacity = self.settings.ray_max_inflight or max(
+            1, int(ray.cluster_resources().get("CPU", 1))
+        )
+        self.db.transaction(
+            lambda s: workers.register(s, self.id, socket.gethostname(), os.getpid())
+        )
+        log.info("dispatcher %s ready: up to %d Ray tasks at once", self.id, capacity)
+        running: dict[Any, tuple[int, str]] = {}  # task ref -> (job pk, lease owner)
+        last_beat = 0.0
+        try:
+            while not stop.is_set():
+                if time.monotonic() - last_beat > 1.0:
+                    self.db.transaction(lambda s: workers.heartbeat(s, self.id, None))
+                    last_beat = time.monotonic()
+                self._collect(ray, running)
+                while len(running) < capacity and not stop.is_set():
+                    owner = f"{self.id}-task-{os.urandom(4).hex()}"
+                    job = self.db.transaction(
+                        lambda s, owner=owner: jobs.claim(s, owner, self.settings.lease_seconds)
+                    )
+                    if job is None:
+                        break
+                    running[task.remote(self.settings.model_dump(), job.pk, owner)] = (
+                        job.pk,
+                        owner,
+                    )
+                    log.info("job %s runs as a Ray task (%s)", job.id, owner)
+                stop.wait(self.settings.poll_seconds)
+        finally:
+            self.db.transaction(lambda s: workers.stopped(s, self.id))
+            self.db.dispose()
+            ray.shutdown()
+
+    def _collect(self, ray: Any, running: dict[Any, tuple[int, str]]) -> None:
+        """Forget finished tasks; a task that failed has its job's lease expired now."""
+        if not running:
+            return
+        done, _ = ray.wait(list(running), num_returns=len(running), timeout=0)
+        for ref in done:
+            job_pk, owner = running.pop(ref)
+            try:
+                ray.get(ref)
+            except Exception as error:  # the task's worker or node died, or it raised
+                log.warning(
+                    "Ray task of job %d ended badly (%s); it will resume",
+                    job_pk,
+                    type(error).__name__,
+                )
+                self.db.transaction(lambda s, p=job_pk, o=owner: jobs.expire_lease(s, p, o))
