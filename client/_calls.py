@@ -82,12 +82,7 @@ def rollout(
 
 
 def front(job_id: str, state: Any) -> Call[m.Front]:
-    params: dict[str, Any] = {}
-    if state is not None:
-        s = game_state(state)
-        params = {f"evader_{k}": v for k, v in s["evader"].items()}
-        params |= {f"pursuer_{k}": v for k, v in s["pursuer"].items()}
-    return Call("GET", f"/v1/policies/{job_id}/front", model(m.Front), params=params)
+    return Call("GET", f"/v1/policies/{job_id}/front", model(m.Front), params=_state_params(state))
 
 
 def q_sets(job_id: str, rule: int, action: int | None) -> Call[m.QSets]:
@@ -99,6 +94,29 @@ def q_sets(job_id: str, rule: int, action: int | None) -> Call[m.QSets]:
 
 def _content(response: httpx.Response) -> bytes:
     return response.content
+
+
+def _state_params(state: Any) -> dict[str, Any]:
+    if state is None:
+        return {}
+    s = game_state(state)
+    params = {f"evader_{k}": v for k, v in s["evader"].items()}
+    return params | {f"pursuer_{k}": v for k, v in s["pursuer"].items()}
+
+
+FIGURES = {  # kind -> route template; {id} is a job id, or a sweep id for "sweep"
+    "trajectories": "/v1/policies/{id}/trajectories.png",
+    "front": "/v1/policies/{id}/front.png",
+    "curve": "/v1/jobs/{id}/curve.png",
+    "sweep": "/v1/sweeps/{id}/figure.png",
+}
+
+
+def figure(kind: str, identifier: str, state: Any = None) -> Call[bytes]:
+    """A figure as PNG bytes (`state` only for trajectories and front)."""
+    if kind not in FIGURES:
+        raise ValueError(f"a figure is one of {', '.join(FIGURES)}, got {kind!r}")
+    return Call("GET", FIGURES[kind].format(id=identifier), _content, params=_state_params(state))
 
 
 def download(job_id: str) -> Call[bytes]:

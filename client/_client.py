@@ -95,6 +95,14 @@ class Client:
     def version(self) -> m.Version:
         return self._call(calls.version())
 
+    def figure(self, kind: str, identifier: str, path: str | Path, state: Any = None) -> Path:
+        """Write a figure PNG: `trajectories` or `front` of a job's policy (at `state`, by
+        default its default start), `curve` of a job, or `sweep` of a sweep."""
+        data: bytes = self._call(calls.figure(kind, identifier, state))
+        path = Path(path)
+        path.write_bytes(data)
+        return path
+
     def close(self) -> None:
         self._http.close()
 
@@ -273,6 +281,12 @@ class AsyncClient:
 
     async def version(self) -> m.Version:
         return await self._call(calls.version())
+
+    async def figure(self, kind: str, identifier: str, path: str | Path, state: Any = None) -> Path:
+        data: bytes = await self._call(calls.figure(kind, identifier, state))
+        path = Path(path)
+        path.write_bytes(data)
+        return path
 
     async def aclose(self) -> None:
         await self._http.aclose()

@@ -1,5 +1,5 @@
 """The remote verbs of the `mofql` command, over the client library: submit, list, status,
-wait, cancel, front, download, sweep create/status/wait; and `act` / `rollout` given a job
+wait, cancel, front, download, figure, sweep create/status/wait; and `act` / `rollout` given a job
 id instead of a policy file ask the service.
 
 Output is a readable table by default, JSON with `--json`. An error of the service is one
@@ -155,6 +155,13 @@ def _download(args: argparse.Namespace) -> int:
     with _client(args) as client:
         path = client.policies.download(args.job, args.out)
     print(f"policy of {args.job} written to {path}")
+    return 0
+
+
+def _figure(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        path = client.figure(args.kind, args.id, args.out, _state_arg(args.state))
+    print(f"{args.kind} figure of {args.id} written to {path}")
     return 0
 
 
@@ -335,6 +342,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     download = verb("download", _download, "download a job's policy file")
     download.add_argument("job")
     download.add_argument("--out", default="policy.npz")
+
+    figure = verb("figure", _figure, "a figure as PNG (trajectories, front, curve, sweep)")
+    figure.add_argument("kind", choices=["trajectories", "front", "curve", "sweep"])
+    figure.add_argument("id", help="a job id (a sweep id for `sweep`)")
+    figure.add_argument("--out", required=True, help="the PNG file to write")
+    figure.add_argument(
+        "--state",
+        type=float,
+        nargs="+",
+        metavar="V",
+        help="EX EY EH PX PY [PH] (trajectories, front)",
+    )
 
     sweep = sub.add_parser("sweep", help="sweeps: one job per cell of a grid")
     sweep_sub = sweep.add_subparsers(dest="sweep_command", required=True)

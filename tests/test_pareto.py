@@ -25,6 +25,7 @@ from mofql.pareto import (
     ray_direction,
     ray_directions,
 )
+from mofql.synthetic import KINDS, synthetic_points
 
 # --- brute-force definitions ---
 
@@ -254,33 +255,10 @@ def test_an_adversarial_staircase_front_stays_exact():
 # --- synthetic fronts of the paper (SPEC section 9) ---
 
 
-def _surface(kind: str, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    if kind == "convex":  # the sphere x^2 + y^2 + z^2 = 1, bulging away from the origin
-        return np.sqrt(1 - x**2 - y**2)
-    if kind == "plane":  # x + y + z = 1
-        return 1 - x - y
-    # concave: the sphere around (1, 1, 1), bulging toward the origin
-    return 1 - np.sqrt(1 - (1 - x) ** 2 - (1 - y) ** 2)
-
-
-@pytest.mark.parametrize("kind", ["convex", "plane", "concave"])
+@pytest.mark.parametrize("kind", KINDS)
 def test_front_of_500_points_under_a_surface_is_the_surface_part(kind):
-    rng = np.random.default_rng(9)
-    surface = []
-    while len(surface) < 150:
-        x, y = rng.uniform(0.02, 0.98, size=2)
-        if kind == "plane" and x + y >= 0.98:
-            continue
-        if kind == "convex" and x**2 + y**2 >= 0.96:
-            continue
-        if kind == "concave" and (1 - x) ** 2 + (1 - y) ** 2 >= 0.96:
-            continue
-        z = _surface(kind, np.array(x), np.array(y))
-        if z > 0.01:
-            surface.append([x, y, float(z)])
-    surface = np.array(surface)
-    below = surface[rng.integers(0, 150, size=350)] * rng.uniform(0.2, 0.97, size=(350, 1))
-    points = np.vstack([surface, below])[rng.permutation(500)]
+    points, surface = synthetic_points(kind)
+    assert len(points) == 500 and len(surface) == 150
     front = non_dominated(points)
     assert len(front) == 150
     assert {tuple(p) for p in front} == {tuple(p) for p in surface}

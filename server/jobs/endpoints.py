@@ -5,9 +5,10 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 
 from server.deps import DatabaseDep, JobID, SettingsDep
+from server.figures import PNG, figure_response
 from server.jobs import service
 from server.jobs.schemas import JobCreate, JobList, JobRead, MetricList
 from server.jobs.states import JobStatus
@@ -75,3 +76,10 @@ def job_metrics(
     limit = min(limit, max(10_000, settings.max_page_size))
     items, next_cursor = service.metrics(db, job_id, cursor, limit)
     return MetricList(items=items, next_cursor=next_cursor)
+
+
+@router.get("/{job_id}/curve.png", summary="Learning curve", response_class=Response, responses=PNG)
+def job_curve(job_id: JobID, db: DatabaseDep) -> Response:
+    """Global hypervolume per episode so far (a running job too)."""
+    name, values = service.hypervolume_series(db, job_id)
+    return figure_response(lambda plots: plots.curve_figure(values, f"Learning curve of {name}"))

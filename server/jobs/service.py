@@ -206,3 +206,13 @@ def metrics(
         for m in page
     ]
     return items, encode_cursor(page[-1].episode + 1) if more else None
+
+
+def hypervolume_series(db: Database, job_id: str) -> tuple[str, list[float]]:
+    """The job's name (or id) and its global hypervolume per episode so far."""
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        rows = repository.metrics(session, job.pk, 0, job.total_episodes)
+    if not rows:
+        raise conflict(f"job {job_id} has no finished episode yet")
+    return job.name or job.id, [m.global_hypervolume for m in rows]

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
 from server.deps import DatabaseDep, JobID, SettingsDep
+from server.figures import PNG, figure_response
 from server.policies import service
 from server.policies.schemas import (
     ActRequest,
@@ -50,22 +51,16 @@ async def rollout(
 Coordinate = Annotated[float | None, Query(allow_inf_nan=False)]
 
 
-@router.get("/{job_id}/front", response_model=FrontResponse, summary="Global Q per ray")
-async def front(
-    job_id: JobID,
-    request: Request,
-    db: DatabaseDep,
+def state_query(
     evader_x: Coordinate = None,
     evader_y: Coordinate = None,
     evader_heading: Coordinate = None,
     pursuer_x: Coordinate = None,
     pursuer_y: Coordinate = None,
     pursuer_heading: Coordinate = None,
-) -> FrontResponse:
-    """At the given state (all of evader_x, evader_y, evader_heading, pursuer_x, pursuer_y;
-    pursuer_heading optional), or else at the policy's default start state (the first of
-    its fixed evaluation starts)."""
-    policy = await _policy(request, job_id)
+) -> GameState | None:
+    """A game state from the query (all of evader_x, evader_y, evader_heading, pursuer_x,
+    pursuer_y; pursuer_heading optional), or None when none is given."""
     required = {
         "evader_x": evader_x,
         "evader_y": evader_y,
@@ -75,7 +70,7 @@ async def front(
     }
     given = {k for k, v in required.items() if v is not None}
     if not given and pursuer_heading is None:
-        return await run_in_threadpool(service.stored_front, db, policy, job_id)
+        return None
     missing = sorted(set(required) - given)
     if missing:
         raise invalid(
@@ -84,11 +79,54 @@ async def front(
                 for m in missing
             ]
         )
-    state = GameState(
+    return GameState(
         evader=EvaderState(x=evader_x, y=evader_y, heading=evader_heading),
         pursuer=PursuerState(x=pursuer_x, y=pursuer_y, heading=pursuer_heading),
     )
+
+
+StateQuery = Annotated[GameState | None, Depends(state_query)]
+
+
+@router.get("/{job_id}/front", response_model=FrontResponse, summary="Global Q per ray")
+async def front(
+    job_id: JobID, request: Request, db: DatabaseDep, state: StateQuery
+) -> FrontResponse:
+    """At the given state, or else at the policy's default start state (the first of its
+    fixed evaluation starts)."""
+    policy = await _policy(request, job_id)
+    if state is None:
+        return await run_in_threadpool(service.stored_front, db, policy, job_id)
     return service.front_at(policy, state)
+
+
+@router.get(
+    "/{job_id}/trajectories.png",
+    summary="Rollouts for the paper's preference grid",
+    response_class=Response,
+    responses=PNG,
+)
+def trajectories_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
+    """Greedy rollouts from the state (default: the policy's default start) for phi in
+    {pi/2, 3pi/8, pi/4, pi/8, 0} (rows) and theta in {pi/4, 3pi/16, pi/8, pi/16, 0}
+    (columns); target green, obstacle grey."""
+    policy = request.app.state.policies.get(job_id)
+    start = service.start_of(policy, state)
+    return figure_response(lambda plots: plots.trajectories_figure(policy, start))
+
+
+@router.get(
+    "/{job_id}/front.png",
+    summary="The learned front in 3-D",
+    response_class=Response,
+    responses=PNG,
+)
+def front_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
+    """The fired rules' front points at the state (default: the default start), coloured
+    by action, and each ray's global Q."""
+    policy = request.app.state.policies.get(job_id)
+    observation = service.observe_state(policy, service.start_of(policy, state))
+    return figure_response(lambda plots: plots.front_figure(policy, observation))
 
 
 @router.get("/{job_id}/q-sets", response_model=QSetsResponse, summary="A rule's Q-sets")

@@ -150,6 +150,15 @@ def _front(policy: Policy, state: np.ndarray, q: np.ndarray) -> FrontResponse:
     )
 
 
+def start_of(policy: Policy, state: GameState | None) -> np.ndarray:
+    """The game state given, or the policy's default start state."""
+    return evaluation_starts(policy.config)[0] if state is None else _state(state)
+
+
+def observe_state(policy: Policy, state: np.ndarray) -> np.ndarray:
+    return _observe(policy, state)
+
+
 def front_at(policy: Policy, state: GameState) -> FrontResponse:
     start = _state(state)
     return _front(policy, start, policy.global_q(_observe(policy, start)))

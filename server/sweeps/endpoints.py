@@ -5,8 +5,10 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query
+from fastapi.responses import Response
 
 from server.deps import DatabaseDep, SettingsDep, SweepID
+from server.figures import PNG, figure_response
 from server.jobs.endpoints import Cursor, _limit
 from server.sweeps import service
 from server.sweeps.schemas import SweepCreate, SweepList, SweepRead
@@ -32,3 +34,13 @@ def list_sweeps(
 @router.get("/{sweep_id}", response_model=SweepRead, summary="Every cell's status and result")
 def get_sweep(sweep_id: SweepID, db: DatabaseDep) -> SweepRead:
     return service.get(db, sweep_id)
+
+
+@router.get(
+    "/{sweep_id}/figure.png", summary="The sweep's figures", response_class=Response, responses=PNG
+)
+def sweep_figure(sweep_id: SweepID, db: DatabaseDep) -> Response:
+    """Final global hypervolume against H for each tau and for each gamma (mean and spread
+    over the other fields, e.g. seeds), and the mean wall time per (H, tau)."""
+    cells = service.figure_cells(db, sweep_id)
+    return figure_response(lambda plots: plots.sweep_figure(cells))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from collections import Counter
+from typing import Any
 
 from pydantic import ValidationError
 from sqlalchemy.orm import Session
@@ -16,7 +17,7 @@ from server.jobs.schemas import TrainConfigBody
 from server.jobs.service import decode_cursor, encode_cursor, make_config
 from server.jobs.states import TERMINAL, JobStatus
 from server.models import Sweep, aware
-from server.problems import field_error, invalid, not_found
+from server.problems import conflict, field_error, invalid, not_found
 from server.settings import Settings
 from server.sweeps import repository
 from server.sweeps.schemas import SweepCell, SweepCreate, SweepList, SweepRead
@@ -119,3 +120,19 @@ def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:
         page, more = rows[:limit], len(rows) > limit
         items = [_read(session, s) for s in page]
     return SweepList(items=items, next_cursor=encode_cursor(page[-1].pk) if more else None)
+
+
+def figure_cells(db: Database, sweep_id: str) -> list[dict[str, Any]]:
+    """Each succeeded cell's config, final global hypervolume and wall time."""
+    with db.read() as session:
+        sweep = repository.get(session, sweep_id)
+        if sweep is None:
+            raise not_found("sweep", sweep_id)
+        cells = [
+            {"config": job.config, "hv": job.latest_global_hypervolume, "wall": job.wall_time}
+            for job in repository.cells(session, sweep.pk)
+            if job.status == JobStatus.succeeded
+        ]
+    if not cells:
+        raise conflict(f"sweep {sweep_id} has no succeeded cell yet")
+    return cells

@@ -199,3 +199,14 @@ def test_the_quickstart_example_runs(service, tmp_path):
     assert done.returncode == 0, done.stderr
     assert "succeeded" in done.stdout and "rays on the front" in done.stdout
     assert Policy.load(tmp_path / "quickstart-policy.npz").config.n_rays == 5
+
+
+def test_figures_are_written_as_png(cli, tmp_path, trained):
+    for kind in ("trajectories", "front", "curve"):
+        done = cli("figure", kind, trained.id, "--out", f"{kind}.png")
+        assert f"{kind} figure of {trained.id} written" in done.stdout
+        assert (tmp_path / f"{kind}.png").read_bytes()[:4] == b"\x89PNG"
+    at = cli("figure", "front", trained.id, "--out", "at.png", "--state", "1", "5", "0", "3", "1")
+    assert at.returncode == 0 and (tmp_path / "at.png").stat().st_size > 0
+    missing = cli("figure", "sweep", "sweep_nope", "--out", "s.png", ok=False)
+    assert missing.returncode == 2 and "no sweep with id 'sweep_nope'" in missing.stderr

@@ -148,6 +148,8 @@ def test_the_async_client_has_every_verb(service, tmp_path):
             with pytest.raises(NotFound):
                 await mofql.sweeps.get("sweep_nope")
             assert (await mofql.version()).api == "v1"
+            curve = await mofql.figure("curve", job.id, tmp_path / "curve.png")
+            assert curve.read_bytes()[:4] == b"\x89PNG"
 
     asyncio.run(scenario())
 

@@ -1,0 +1,145 @@
+"""Reproduce the paper's experiments through the service (issue: reproduction).
+
+Against a running service (`make run`; MOFQL_URL, MOFQL_TOKEN), this submits the paper's
+protocol as one sweep — H x tau x gamma (the paper's 125 cells) x seeds, 1000 episodes
+each, the paper preset — waits with a progress bar, and writes into `--out`:
+
+- `sweep.png`: final global hypervolume against H for each tau and for each gamma (mean and
+  min-max spread over the seeds) and the wall-time table (GET /v1/sweeps/{id}/figure.png);
+- `trajectories.png`, `front.png`, `curve.png`: the paper's grid of preferences, the
+  learned front and the learning curve of the representative cell (`--show`), from
+  GET /v1/policies/{id}/trajectories.png, /front.png and /v1/jobs/{id}/curve.png;
+- `synthetic.png`: the convex / plane / concave fronts (mofql.plots.synthetic_figure);
+- `cells.csv`: every cell's H, tau, gamma, seed, final global hypervolume, wall time;
+- `time_table.md`: mean wall time per (H, tau, gamma) beside the paper's, with the ratio;
+- `summary.json`: the sweep id, the settings of this run, and the per-cell numbers.
+
+    .venv/bin/python experiments/reproduce.py                  # the full protocol, 3 seeds
+    .venv/bin/python experiments/reproduce.py --quick          # a few minutes: a smoke run
+The sweep is resumable: `--sweep ID` waits for (and reports) an existing sweep."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES  # noqa: E402
+from client import Client  # noqa: E402
+from mofql import plots  # noqa: E402
+
+QUICK = {"hs": [3, 5], "taus": [1.0, 2.0], "gammas": [0.9], "seeds": [0, 1], "episodes": 5}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "reproduction")
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--hs", type=int, nargs="+", default=list(H_VALUES))
+    parser.add_argument("--taus", type=float, nargs="+", default=list(TAU_VALUES))
+    parser.add_argument("--gammas", type=float, nargs="+", default=list(GAMMA_VALUES))
+    parser.add_argument(
+        "--show",
+        type=float,
+        nargs=3,
+        default=[10, 2.0, 0.9],
+        metavar=("H", "TAU", "GAMMA"),
+        help="the cell whose policy is drawn",
+    )
+    parser.add_argument("--quick", action="store_true", help="a tiny grid, for a smoke run")
+    parser.add_argument("--sweep", help="report an existing sweep instead of creating one")
+    parser.add_argument("--url")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.hs, args.taus, args.gammas = QUICK["hs"], QUICK["taus"], QUICK["gammas"]
+        args.seeds, args.episodes = QUICK["seeds"], QUICK["episodes"]
+        args.show = [QUICK["hs"][-1], QUICK["taus"][-1], QUICK["gammas"][-1]]
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    with Client(args.url, timeout=120) as mofql:
+        if args.sweep is None:
+            grid = {"n_rays": args.hs, "tau": args.taus, "gamma": args.gammas, "seed": args.seeds}
+            sweep = mofql.sweeps.create(
+                {"episodes": args.episodes}, grid, preset="paper", name="paper protocol"
+            )
+            print(f"sweep {sweep.id}: {len(sweep.cells)} jobs", flush=True)
+        else:
+            sweep = mofql.sweeps.get(args.sweep)
+        sweep = mofql.sweeps.wait(sweep.id)
+        jobs = {cell.job_id: mofql.jobs.get(cell.job_id) for cell in sweep.cells}
+
+        rows = []
+        for cell in sweep.cells:
+            config = jobs[cell.job_id].config
+            rows.append(
+                {
+                    "job": cell.job_id,
+                    "H": config["n_rays"],
+                    "tau": config["tau"],
+                    "gamma": config["gamma"],
+                    "seed": config["seed"],
+                    "status": cell.status,
+                    "final_global_hypervolume": cell.final_global_hypervolume,
+                    "wall_time_s": cell.wall_time,
+                }
+            )
+        with (args.out / "cells.csv").open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        (args.out / "time_table.md").write_text(time_table(rows))
+
+        mofql.figure("sweep", sweep.id, args.out / "sweep.png")
+        shown = [
+            r
+            for r in rows
+            if (r["H"], r["tau"], r["gamma"]) == tuple(args.show) and r["status"] == "succeeded"
+        ]
+        if shown:
+            job = min(shown, key=lambda r: r["seed"])["job"]
+            for kind in ("trajectories", "front", "curve"):
+                mofql.figure(kind, job, args.out / f"{kind}.png")
+    (args.out / "synthetic.png").write_bytes(plots.png(plots.synthetic_figure()))
+    summary = {
+        "sweep": sweep.id,
+        "episodes": args.episodes,
+        "seeds": args.seeds,
+        "hs": args.hs,
+        "taus": args.taus,
+        "gammas": args.gammas,
+        "show": args.show,
+        "cells": rows,
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def time_table(rows: list[dict]) -> str:
+    """Mean wall time per (H, tau, gamma) over the seeds, beside the paper's seconds."""
+    times: dict[tuple, list[float]] = defaultdict(list)
+    for r in rows:
+        if r["status"] == "succeeded":
+            times[(r["H"], r["tau"], r["gamma"])].append(r["wall_time_s"])
+    lines = [
+        "| H | tau | gamma | ours (s) | paper (s) | paper / ours |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (h, tau, gamma), values in sorted(times.items()):
+        ours = statistics.mean(values)
+        paper = PAPER_SECONDS.get((h, tau, gamma))
+        ratio = f"{paper / ours:.0f}x" if paper and ours > 0 else ""
+        lines.append(f"| {h} | {tau:g} | {gamma:g} | {ours:.1f} | {paper or ''} | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""Figures over HTTP: PNGs equal to the core's own rendering of the same policy."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from mofql import plots
+from mofql.policy import Policy, game_state
+from mofql.starts import evaluation_starts
+from tests.service import TINY, submit
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def policy(service, finished_job) -> Policy:
+    with service.client() as c:
+        return Policy.from_bytes(c.get(f"/v1/policies/{finished_job['id']}/download").content)
+
+
+def _png(answer) -> bytes:
+    assert answer.status_code == 200, answer.text
+    assert answer.headers["content-type"] == "image/png"
+    assert answer.content.startswith(PNG_SIGNATURE)
+    return answer.content
+
+
+def test_trajectories_png_is_the_paper_grid_of_the_policy(client, finished_job, policy):
+    served = _png(client.get(f"/v1/policies/{finished_job['id']}/trajectories.png"))
+    start = evaluation_starts(policy.config)[0]
+    assert served == plots.png(plots.trajectories_figure(policy, start))
+    params = {"evader_x": 1, "evader_y": 5, "evader_heading": 0, "pursuer_x": 3, "pursuer_y": 1}
+    at_state = _png(
+        client.get(f"/v1/policies/{finished_job['id']}/trajectories.png", params=params)
+    )
+    expected = plots.png(plots.trajectories_figure(policy, game_state((1, 5, 0), (3, 1))))
+    assert at_state == expected and at_state != served
+
+
+def test_front_png(client, finished_job, policy):
+    served = _png(client.get(f"/v1/policies/{finished_job['id']}/front.png"))
+    x = policy.observe(evaluation_starts(policy.config)[0])
+    assert served == plots.png(plots.front_figure(policy, x))
+    partial = client.get(f"/v1/policies/{finished_job['id']}/front.png", params={"evader_x": 1})
+    assert partial.status_code == 422
+
+
+def test_curve_png_of_a_job_and_of_one_without_episodes(client, finished_job):
+    metrics = client.get(f"/v1/jobs/{finished_job['id']}/metrics").json()["items"]
+    served = _png(client.get(f"/v1/jobs/{finished_job['id']}/curve.png"))
+    values = [m["global_hypervolume"] for m in metrics]
+    assert served == plots.png(plots.curve_figure(values, "Learning curve of shared"))
+    assert client.get("/v1/jobs/job_nope/curve.png").status_code == 404
+
+
+def test_sweep_figure_png(client):
+    sweep = client.post(
+        "/v1/sweeps",
+        json={"base": {**TINY, "episodes": 3}, "grid": {"n_rays": [2, 3], "tau": [1.0, 5.0]}},
+    ).json()
+    early = client.get(f"/v1/sweeps/{sweep['id']}/figure.png")
+    assert early.status_code in (200, 409)  # 409 until a cell has succeeded
+    deadline = time.monotonic() + 60
+    while not sweep["done"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+        sweep = client.get(f"/v1/sweeps/{sweep['id']}").json()
+    served = _png(client.get(f"/v1/sweeps/{sweep['id']}/figure.png"))
+    cells = []
+    for cell in sweep["cells"]:
+        job = client.get(f"/v1/jobs/{cell['job_id']}").json()
+        cells.append(
+            {
+                "config": job["config"],
+                "hv": job["progress"]["global_hypervolume"],
+                "wall": job["wall_time"],
+            }
+        )
+    assert served == plots.png(plots.sweep_figure(cells))
+    assert client.get("/v1/sweeps/sweep_nope/figure.png").status_code == 404
+
+
+def test_a_job_without_a_policy_has_no_figures(client):
+    job = submit(client, {**TINY, "episodes": 100_000})
+    try:
+        answer = client.get(f"/v1/policies/{job['id']}/trajectories.png")
+        assert answer.status_code == 409
+        assert answer.headers["content-type"] == "application/problem+json"
+    finally:
+        client.post(f"/v1/jobs/{job['id']}/cancel")
