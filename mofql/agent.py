@@ -356,11 +356,12 @@ def _update_rule(
     _refresh_front(q, agent, rule, work)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _run_episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, uniforms):
     """One training episode from game state `start`; `uniforms[t, c]` is the random number
     that picks the action of the `c`-th fired rule at step `t`. Returns
-    `(steps, outcome, return vector)`."""
+    `(steps, outcome, return vector)`. It releases the GIL, so other threads of the process
+    (a service worker's lease keeper) run during a long episode."""
     n_rays = agent.directions.shape[0]
     state = start.copy()
     next_state = np.empty(6)

@@ -164,6 +164,20 @@ class TrainConfig:
             errors.append("start_evader_x must lie in the arena [0, arena_width]")
         if self.start_evader_y_min < 0 or self.start_evader_y_max > self.arena_height:
             errors.append("the evader's start y range must lie in the arena [0, arena_height]")
+        if not errors:
+            # the pursuer starts in the left half of the arena; for the evader start whose
+            # farthest such point is nearest, that point must be beyond start_min_distance
+            y = min(max(self.arena_height / 2, self.start_evader_y_min), self.start_evader_y_max)
+            farthest = max(
+                math.hypot(cx - self.start_evader_x, cy - y)
+                for cx in (0.0, self.arena_width / 2)
+                for cy in (0.0, self.arena_height)
+            )
+            if self.start_min_distance >= farthest:
+                errors.append(
+                    f"start_min_distance ({self.start_min_distance:g} m) must be less than "
+                    f"{farthest:.3f} m, the farthest a pursuer can start from the evader"
+                )
         return errors
 
     # --- derived quantities ---

@@ -161,6 +161,8 @@ def _radix_sort(values, n, order, descending, keys, work_order, work_keys, histo
     sign = np.uint64(0x8000000000000000)
     for t in range(n):
         b = bits[order[t]]
+        if b == sign:  # -0.0 sorts as the +0.0 it equals
+            b = np.uint64(0)
         # ascending image: negative floats flip every bit, positive ones set the sign bit
         key = ~b if b & sign else b | sign
         if descending:

@@ -67,6 +67,7 @@ def test_every_setting_is_documented():
         ({"start_evader_y_min": 8.0, "start_evader_y_max": 2.0}, "must not exceed"),
         ({"distance_sets": 20, "angle_sets": 20}, "160000 rules; at most 50000"),
         ({"n_rays": 201}, "n_rays must be at most 200"),
+        ({"start_min_distance": 50.0}, "farthest a pursuer can start from the evader"),
     ],
 )
 def test_bad_settings_are_refused_naming_the_field(changes, message):
@@ -87,6 +88,13 @@ def test_unknown_fields_and_bad_json_are_refused():
         TrainConfig.from_json("{episodes: 3")
     with pytest.raises(ValueError, match="must be a mapping"):
         TrainConfig.from_json("[1, 2]")
+
+
+def test_the_start_distance_limit_is_the_farthest_reachable_start():
+    # evader at (1, 5): the left half's farthest corners (5, 0) and (5, 10) are sqrt(41) away
+    assert TrainConfig(start_min_distance=6.4).start_min_distance == 6.4
+    with pytest.raises(ValueError, match=r"less than 6\.403 m"):
+        TrainConfig(start_min_distance=6.41)
 
 
 def test_config_is_frozen():

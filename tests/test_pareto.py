@@ -320,3 +320,14 @@ def test_bad_input_raises_value_error_saying_what_is_wrong(call, message):
 def test_non_dominated_of_an_empty_set_is_empty():
     assert non_dominated(np.zeros((0, 3))).shape == (0, 3)
     assert hypervolume(np.zeros((0, 3)), [0, 0, 0]) == 0.0
+
+
+def test_negative_zero_is_zero_for_the_large_set_kernels():
+    # found by hypothesis: -0.0 == 0.0, but the radix sort's bit image once told them apart
+    rng = np.random.default_rng(0)
+    n = rng.integers(SMALL_HV, SMALL_HV + 100)
+    points = rng.integers(-4, 1, size=(n, 3)).astype(float)
+    points[(points == 0) & (rng.random(points.shape) < 0.5)] = -0.0
+    front = non_dominated(points)
+    np.testing.assert_array_equal(front, vectorised_non_dominated(points))
+    assert np.array_equal(np.signbit(front), np.signbit(vectorised_non_dominated(points)))

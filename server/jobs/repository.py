@@ -254,6 +254,16 @@ def record_episodes(
     return bool(cancel)
 
 
+def renew_lease(session: Session, job_pk: int, owner: str, lease_seconds: float) -> bool:
+    """Extend `owner`'s lease of a running job; False when it no longer holds it."""
+    renewed = session.execute(
+        update(Job)
+        .where(Job.pk == job_pk, Job.lease_owner == owner, Job.status == JobStatus.running.value)
+        .values(lease_expires_at=utcnow() + timedelta(seconds=lease_seconds))
+    )
+    return renewed.rowcount == 1
+
+
 def expire_lease(session: Session, job_pk: int, owner: str) -> None:
     """Let the job be claimed again now: its holder is known to be gone."""
     session.execute(

@@ -4,8 +4,11 @@ each as a Ray task (never the API's request handlers).
 A task is `JobRunner.run_claimed`: the same training code as a local worker, holding the
 job by the lease the dispatcher took for it (a worker id of its own), renewing it, writing
 metrics and checkpoints, and reading the cancel flag, so a cancel reaches the running task
-within an episode. The database row stays the truth: a task whose worker or node died
-stops renewing its lease; the dispatcher, told by Ray that the task failed, expires that
+within an episode. While a task is in flight the dispatcher renews that lease too (a task
+may wait for a Ray worker to start).
+
+The database row stays the truth: a task whose worker or node died stops renewing its
+lease; the dispatcher, told by Ray that the task failed, expires that
 lease at once (otherwise it expires by itself) and the job is claimed again and resumed
 from its last checkpoint. Ray's own task retries are off: resumption is the database's.
 
@@ -70,8 +73,8 @@ class Dispatcher:
         last_beat = 0.0
         try:
             while not stop.is_set():
-                if time.monotonic() - last_beat > 1.0:
-                    self.db.transaction(lambda s: workers.heartbeat(s, self.id, None))
+                if time.monotonic() - last_beat > min(1.0, self.settings.lease_seconds / 3):
+                    self.db.transaction(lambda s: self._beat(s, running))
                     last_beat = time.monotonic()
                 self._collect(ray, running)
                 while len(running) < capacity and not stop.is_set():
@@ -91,6 +94,14 @@ class Dispatcher:
             self.db.transaction(lambda s: workers.stopped(s, self.id))
             self.db.dispose()
             ray.shutdown()
+
+    def _beat(self, session: Any, running: dict[Any, tuple[int, str]]) -> None:
+        """The dispatcher's heartbeat, and the leases of its tasks' jobs: a task may wait
+        for a Ray worker (and its imports) longer than a lease, and holds the job from
+        the moment it is submitted. A task that dies is reported by Ray (`_collect`)."""
+        workers.heartbeat(session, self.id, None)
+        for job_pk, owner in running.values():
+            jobs.renew_lease(session, job_pk, owner, self.settings.lease_seconds)
 
     def _collect(self, ray: Any, running: dict[Any, tuple[int, str]]) -> None:
         """Forget finished tasks; a task that failed has its job's lease expired now."""

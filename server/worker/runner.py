@@ -117,6 +117,40 @@ class DatabaseReporter(Reporter):
         return self.cancel or self.stop.is_set()
 
 
+class LeaseKeeper:
+    """Renews a job's lease from a thread every third of the lease time, so the lease holds
+    however long one episode (or the first one's compilation) takes: the episode kernel
+    releases the GIL. Stops when the worker loses the lease or the job ends."""
+
+    def __init__(self, db: Database, settings: Settings, job_pk: int, worker_id: str) -> None:
+        self.db, self.settings, self.job_pk, self.worker_id = db, settings, job_pk, worker_id
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._keep, daemon=True, name="lease-keeper")
+
+    def _keep(self) -> None:
+        period = self.settings.lease_seconds / 3
+        while not self._done.wait(period):
+            try:
+                held = self.db.transaction(
+                    lambda s: jobs.renew_lease(
+                        s, self.job_pk, self.worker_id, self.settings.lease_seconds
+                    )
+                )
+            except Exception:  # a database hiccup: the next renewal (or write) tries again
+                log.warning("could not renew the lease of job %d", self.job_pk, exc_info=True)
+                continue
+            if not held:
+                return
+
+    def __enter__(self) -> LeaseKeeper:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self._done.set()
+        self._thread.join()
+
+
 def new_worker_id(kind: str = "") -> str:
     """A worker id unique across machines and time: host, pid, a random part."""
     return f"{kind}{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
@@ -198,7 +232,8 @@ class JobRunner:
             )
             return
         try:
-            self._train(job)
+            with LeaseKeeper(self.db, self.settings, job.pk, self.worker_id):
+                self._train(job)
         except jobs.LeaseLost:
             raise
         except Exception as error:

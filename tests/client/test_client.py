@@ -15,6 +15,7 @@ from client import (
     ConnectionFailed,
     GameState,
     JobCancelled,
+    JobFailed,
     NotFound,
     ValidationFailed,
     WaitTimedOut,
@@ -161,3 +162,25 @@ def test_url_and_token_come_from_the_environment(monkeypatch, service):
         assert mofql.base_url == service.url
         assert mofql._http.headers["authorization"] == "Bearer mofql_abc"
         assert mofql.version().api == "v1"  # no token exists on the service: not needed
+
+
+def test_wait_raises_job_failed_with_the_jobs_error(mofql, service):
+    import os
+    import signal
+    import time
+
+    job = mofql.jobs.submit({**TINY, "episodes": 150, "n_rays": 5, "max_steps": 400})
+    while mofql.jobs.get(job.id).progress.episode < 12:  # past its first checkpoint
+        time.sleep(0.05)
+    ((pid,),) = service.sql(
+        "SELECT w.pid FROM jobs j JOIN workers w ON w.id = j.lease_owner WHERE j.id = :id",
+        id=job.id,
+    )
+    os.kill(pid, signal.SIGKILL)
+    service.sql(
+        "UPDATE checkpoints SET data = X'00' WHERE job_pk = (SELECT pk FROM jobs WHERE id = :id)",
+        id=job.id,
+    )
+    with pytest.raises(JobFailed, match="not a mofql checkpoint") as failed:
+        mofql.jobs.wait(job.id, timeout=90, progress=False, poll=0.1)
+    assert failed.value.job.status == "failed" and failed.value.job.attempts == 3

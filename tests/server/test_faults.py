@@ -119,3 +119,36 @@ def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_pat
             assert wait_for(client, queued["id"])["status"] == "succeeded"
     finally:
         service.stop()
+
+
+# one episode of 10,000 steps at H = 50: seconds, far longer than a 1 s lease
+SLOW_EPISODE = {
+    "episodes": 1,
+    "n_rays": 50,
+    "eval_starts": 2,
+    "max_steps": 10_000,
+    "arena_width": 2000.0,
+    "arena_height": 2000.0,
+    "target_x": 1900.0,
+    "target_y": 1000.0,
+    "obstacle_x": 1500.0,
+    "obstacle_y": 1500.0,
+    "pursuer": "straight",
+    "start_evader_y_min": 1000.0,
+    "start_evader_y_max": 1000.0,
+}
+
+
+def test_an_episode_longer_than_the_lease_keeps_its_job(tmp_path):
+    service = Service(tmp_path, workers=2, MOFQL_LEASE_SECONDS="1")
+    service.start()
+    try:
+        with service.client() as client:
+            job = submit(client, SLOW_EPISODE)
+            done = wait_for(client, job["id"], timeout=120)
+            assert done["status"] == "succeeded", done["error"]
+            assert done["wall_time"] > 1.0  # the episode did outlast the lease
+            assert done["attempts"] == 1  # and no other worker took the job meanwhile
+            assert _episodes(client, job["id"]) == [0]
+    finally:
+        service.stop()
