@@ -16,7 +16,14 @@ from typing import Any
 
 from client import Client, MofqlError
 from client import _models as m
-from mofql.cli import UsageError, add_config_arguments, config_values, parse_state
+from mofql.cli import (
+    UsageError,
+    add_config_arguments,
+    config_values,
+    parse_state,
+    print_action,
+    print_rollout,
+)
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -176,12 +183,9 @@ def _remote_act(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(action)
         return 0
-    print(f"steering {action.steering:.6f} rad")
-    for r in action.rules:
-        print(
-            f"  rule {r.rule:5d}  strength {r.strength:.4f}  action {r.action} "
-            f"({r.action_steering:+.4f} rad)"
-        )
+    print_action(
+        action.steering, [(r.rule, r.strength, r.action, r.action_steering) for r in action.rules]
+    )
     return 0
 
 
@@ -212,10 +216,8 @@ def _remote_rollout(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(rollout)
         return 0
-    ret = ", ".join(f"{v:.3f}" for v in rollout.episode_return)
-    print(
-        f"{rollout.outcome} after {rollout.steps} steps; return (EP, ET, EO) = ({ret}); "
-        f"least obstacle distance {rollout.min_obstacle_distance:.3f} m"
+    print_rollout(
+        rollout.outcome, rollout.steps, rollout.episode_return, rollout.min_obstacle_distance
     )
     return 0
 

@@ -206,8 +206,8 @@ def _act(args: argparse.Namespace) -> int:
     policy = Policy.load(args.policy)
     _, observation = _state_or_observation(args, policy)
     explanation = policy.explain(observation, args.theta, args.phi)
-    rules = [
-        {"rule": int(r), "strength": float(s), "action": int(a), "steering": float(v)}
+    fired = [
+        (int(r), float(s), int(a), float(v))
         for r, s, a, v in zip(
             explanation.rules,
             explanation.strengths,
@@ -217,15 +217,27 @@ def _act(args: argparse.Namespace) -> int:
         )
     ]
     if args.json:
+        rules = [{"rule": r, "strength": s, "action": a, "steering": v} for r, s, a, v in fired]
         print(json.dumps({"steering": explanation.steering, "rules": rules}))
         return 0
-    print(f"steering {explanation.steering:.6f} rad")
-    for r in rules:
-        print(
-            f"  rule {r['rule']:5d}  strength {r['strength']:.4f}  action {r['action']} "
-            f"({r['steering']:+.4f} rad)"
-        )
+    print_action(explanation.steering, fired)
     return 0
+
+
+def print_action(steering: float, rules: list[tuple[int, float, int, float]]) -> None:
+    """The steering and each fired `(rule, strength, action, action steering)`, readably."""
+    print(f"steering {steering:.6f} rad")
+    for rule, strength, action, value in rules:
+        print(f"  rule {rule:5d}  strength {strength:.4f}  action {action} ({value:+.4f} rad)")
+
+
+def print_rollout(outcome: str, steps: int, episode_return, least_distance: float) -> None:
+    """One rollout's outcome, length, vector return and least obstacle distance."""
+    ret = ", ".join(f"{v:.3f}" for v in episode_return)
+    print(
+        f"{outcome} after {steps} steps; return (EP, ET, EO) = ({ret}); "
+        f"least obstacle distance {least_distance:.3f} m"
+    )
 
 
 def _rollout(args: argparse.Namespace) -> int:
@@ -248,10 +260,8 @@ def _rollout(args: argparse.Namespace) -> int:
             )
         )
         return 0
-    ret = ", ".join(f"{v:.3f}" for v in rollout.episode_return)
-    print(
-        f"{rollout.outcome} after {rollout.steps} steps; return (EP, ET, EO) = ({ret}); "
-        f"least obstacle distance {rollout.min_obstacle_distance:.3f} m"
+    print_rollout(
+        rollout.outcome, rollout.steps, rollout.episode_return, rollout.min_obstacle_distance
     )
     return 0
 

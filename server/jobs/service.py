@@ -146,10 +146,7 @@ def submit(
 
 def get(db: Database, job_id: str) -> JobRead:
     with db.read() as session:
-        job = repository.get_job(session, job_id)
-        if job is None:
-            raise not_found("job", job_id)
-        return _read(session, job)
+        return _read(session, job_or_404(session, job_id))
 
 
 def job_or_404(session: Session, job_id: str) -> Job:
