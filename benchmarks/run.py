@@ -48,6 +48,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 REPORT = ROOT / "docs" / "performance.md"
 KERNEL_SIZES = (25, 50, 500, 2500, 10000)
 TRAIN_EPISODES = {5: 200, 10: 150, 20: 80, 30: 50, 50: 30}
+TRAIN_THREADS = 2  # the cores of the machine the targets are for
 
 
 # --- inputs -------------------------------------------------------------------------
@@ -131,10 +132,10 @@ _TRAIN_CHILD = """
 import json, os, resource, sys, tempfile, time
 from mofql.config import TrainConfig
 from mofql.train import run
-h, episodes = int(sys.argv[1]), int(sys.argv[2])
+h, episodes, threads = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 config = TrainConfig.preset("paper", n_rays=h, episodes=episodes, seed=0)
-run(config.replace(episodes=1))  # compiled kernels loaded
-result = run(config)
+run(config.replace(episodes=1), threads=threads)  # compiled kernels loaded
+result = run(config, threads=threads)
 with tempfile.TemporaryDirectory() as folder:
     path = os.path.join(folder, "policy.npz")
     result.policy.save(path)
@@ -147,25 +148,35 @@ print(json.dumps({
 """
 
 
+def _train_child(h: int, threads: int) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", _TRAIN_CHILD, str(h), str(TRAIN_EPISODES[h]), str(threads)],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=ROOT,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def bench_training() -> list[dict]:
+    """Per H one process on one thread, then one on TRAIN_THREADS threads (each step's
+    rule updates spread over them), side by side."""
     rows = []
     for h in H_VALUES:
-        out = subprocess.run(
-            [sys.executable, "-c", _TRAIN_CHILD, str(h), str(TRAIN_EPISODES[h])],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=ROOT,
-        )
-        row = json.loads(out.stdout.strip().splitlines()[-1])
+        row = _train_child(h, 1)
         row["us_per_step"] = 1e6 * row["seconds"] / row["steps"]
         row["seconds_per_episode"] = row["seconds"] / row["episodes"]
         row["steps_per_episode"] = row["steps"] / row["episodes"]
+        threaded = _train_child(h, TRAIN_THREADS)
+        row["threads"] = TRAIN_THREADS
+        row["us_per_step_threads"] = 1e6 * threaded["seconds"] / threaded["steps"]
         rows.append(row)
         print(
-            f"H={h:2d}: {row['us_per_step']:8.1f} us/step, {row['seconds_per_episode']:.4f} "
-            f"s/episode, {row['steps_per_episode']:.1f} steps/episode, peak "
-            f"{row['peak_rss_mb']:.0f} MB, policy file {row['policy_file_mb']:.2f} MB",
+            f"H={h:2d}: {row['us_per_step']:8.1f} us/step ({row['us_per_step_threads']:.1f} on "
+            f"{TRAIN_THREADS} threads), {row['seconds_per_episode']:.4f} s/episode, "
+            f"{row['steps_per_episode']:.1f} steps/episode, peak {row['peak_rss_mb']:.0f} MB, "
+            f"policy file {row['policy_file_mb']:.2f} MB",
             flush=True,
         )
     return rows
@@ -487,18 +498,27 @@ def write_report() -> None:
             "## Training throughput",
             "",
             "The paper preset (alpha 0.01, tau 2, gamma 0.9, 7 actions, 1080 rules) at each "
-            "H, one process per H, after one warm-up episode; peak memory is the process's "
-            "peak resident set (Python, numpy and numba included).",
+            "H, one process per H on one thread, after one warm-up episode; then the same run "
+            f"in another process with `threads={TRAIN_THREADS}` (`run(config, threads=...)`, "
+            "`mofql train --threads`: each step's rule updates spread over the threads, the "
+            "same Q-sets exactly). Peak memory is the one-thread process's peak resident set "
+            "(Python, numpy and numba included).",
             "",
-            "| H | us / step | s / episode | steps / episode | episodes timed | "
-            "peak memory (MB) | policy file (MB) |",
-            "|---|---|---|---|---|---|---|",
+            f"| H | us / step | us / step, {TRAIN_THREADS} threads | speed-up | s / episode | "
+            "steps / episode | episodes timed | peak memory (MB) | policy file (MB) |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in training:
+            threaded = r.get("us_per_step_threads")
             out.append(
-                f"| {r['H']} | {r['us_per_step']:.1f} | {r['seconds_per_episode']:.4f} | "
-                f"{r['steps_per_episode']:.1f} | {r['episodes']} | {r['peak_rss_mb']:.0f} | "
-                f"{r['policy_file_mb']:.2f} |"
+                f"| {r['H']} | {r['us_per_step']:.1f} | "
+                + (
+                    f"{threaded:.1f} | {r['us_per_step'] / threaded:.2f}x | "
+                    if threaded
+                    else "- | - | "
+                )
+                + f"{r['seconds_per_episode']:.4f} | {r['steps_per_episode']:.1f} | "
+                f"{r['episodes']} | {r['peak_rss_mb']:.0f} | {r['policy_file_mb']:.2f} |"
             )
         out.append("")
     if cold:

@@ -15,7 +15,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+from numba.typed import List
 
 from mofql.fuzzy import _fire
 from mofql.game import (
@@ -356,12 +357,50 @@ def _update_rule(
     _refresh_front(q, agent, rule, work)
 
 
+@njit(cache=True)
+def _update_fired(
+    q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, work, first, stride
+) -> None:
+    """The updates of the fired rules `first, first + stride, ...` of a step."""
+    for c in range(first, n_fired, stride):
+        _update_rule(q, agent, rules[c], chosen[c], strengths[c], reward, q_next, bootstrap, work)
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def _update_fired_threads(
+    q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works
+) -> None:
+    """The fired rules' updates spread over `len(works)` threads, thread `t` updating the
+    rules `t, t + threads, ...` with its own scratch. The updates of one step touch
+    distinct rules and read the same `Q*(x')`, so the result is the serial one exactly."""
+    threads = len(works)
+    for t in prange(threads):
+        first = np.int64(t)
+        _update_fired(
+            q,
+            agent,
+            rules,
+            chosen,
+            strengths,
+            n_fired,
+            reward,
+            q_next,
+            bootstrap,
+            works[first],
+            first,
+            threads,
+        )
+
+
 @njit(cache=True, nogil=True)
-def _run_episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, uniforms):
+def _run_episode(
+    q: QTables, agent: AgentParams, game, grid: GridParams, start, uniforms, threads=1
+):
     """One training episode from game state `start`; `uniforms[t, c]` is the random number
     that picks the action of the `c`-th fired rule at step `t`. Returns
     `(steps, outcome, return vector)`. It releases the GIL, so other threads of the process
-    (a service worker's lease keeper) run during a long episode."""
+    (a service worker's lease keeper) run during a long episode. With `threads` > 1 the
+    updates of each step run on that many threads (numba's, set by the caller)."""
     n_rays = agent.directions.shape[0]
     state = start.copy()
     next_state = np.empty(6)
@@ -375,7 +414,9 @@ def _run_episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, 
     q_next = np.empty((n_rays, 3))
     reward = np.empty(3)
     episode_return = np.zeros(3)
-    work = new_scratch(agent.action_values.shape[0], n_rays)
+    works = List()
+    for _ in range(threads):
+        works.append(new_scratch(agent.action_values.shape[0], n_rays))
 
     _observation(state, game, x)
     n_fired = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
@@ -398,17 +439,24 @@ def _run_episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, 
         # a time-limit truncation still bootstraps
         _global_q(q, next_rules, next_strengths, n_next, q_next)
         bootstrap = outcome in (RUNNING, TIMEOUT)
-        for c in range(n_fired):
-            _update_rule(
+        if threads > 1:
+            _update_fired_threads(
+                q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works
+            )
+        else:
+            _update_fired(
                 q,
                 agent,
-                rules[c],
-                chosen[c],
-                strengths[c],
+                rules,
+                chosen,
+                strengths,
+                n_fired,
                 reward,
                 q_next,
                 bootstrap,
-                work,
+                works[0],
+                0,
+                1,
             )
         state, next_state = next_state, state
         rules, next_rules = next_rules, rules

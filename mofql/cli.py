@@ -116,7 +116,7 @@ def _train(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
     progress = _ProgressReporter(config.episodes, enabled=not args.quiet)
     try:
-        result = run(config, progress)
+        result = run(config, progress, threads=args.threads)
     finally:
         progress.close()
     result.policy.save(args.out)
@@ -275,6 +275,12 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", default="policy.npz", help="policy file (default policy.npz)")
     train.add_argument("--metrics", help="write per-episode metrics as JSON lines")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="threads for each step's rule updates (default 1; the same result, sooner at large H)",
+    )
     train.add_argument("--json", action="store_true", help="print the summary as JSON")
     train.set_defaults(handler=_train)
 

@@ -12,6 +12,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 
+import numba
 import numpy as np
 
 from mofql.agent import (
@@ -123,10 +124,36 @@ def run(
     config: TrainConfig,
     reporter: Reporter | None = None,
     resume: Checkpoint | None = None,
+    threads: int = 1,
 ) -> TrainResult:
-    """Train an MO-FQL policy with `config`; deterministic for a config (and its seed)."""
+    """Train an MO-FQL policy with `config`; deterministic for a config (and its seed).
+    `threads` > 1 spreads each step's rule updates over that many threads (at most the
+    cores numba sees): the same result, sooner at large H."""
     if not isinstance(config, TrainConfig):
         raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
+    check_threads(threads)
+    previous_threads = numba.get_num_threads()
+    if threads > 1:
+        numba.set_num_threads(threads)
+    try:
+        return _run(config, reporter, resume, threads)
+    finally:
+        numba.set_num_threads(previous_threads)
+
+
+def check_threads(threads) -> int:
+    """`threads` if it is a usable thread count, else a ValueError naming the limit."""
+    most = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009 (set at import)
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= most:
+        raise ValueError(
+            f"threads must be an integer from 1 to {most} (the cores), got {threads!r}"
+        )
+    return threads
+
+
+def _run(
+    config: TrainConfig, reporter: Reporter | None, resume: Checkpoint | None, threads: int
+) -> TrainResult:
     reporter = reporter or Reporter()
     agent = agent_params(config)
     grid = grid_params(config)
@@ -148,7 +175,9 @@ def run(
     episode = first
     while episode < config.episodes:
         start, uniforms = training_episode(config, episode, grid.max_fired)
-        steps, outcome, episode_return = _run_episode(tables, agent, game, grid, start, uniforms)
+        steps, outcome, episode_return = _run_episode(
+            tables, agent, game, grid, start, uniforms, threads
+        )
         hv = _mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)
         record = EpisodeMetrics(
             episode=episode,

@@ -33,6 +33,15 @@ def _settings(args: argparse.Namespace, **flags: Any) -> Settings:
         raise UsageError(f"invalid setting {problems}") from None
 
 
+def _check_threads(settings: Settings) -> None:
+    from mofql.train import check_threads
+
+    try:
+        check_threads(settings.worker_threads)
+    except ValueError as error:
+        raise UsageError(f"invalid setting MOFQL_WORKER_THREADS: {error}") from None
+
+
 def _check_schema(settings: Settings) -> None:
     from server.db import Database, SchemaNotAtHead
 
@@ -53,6 +62,7 @@ def _serve(args: argparse.Namespace) -> int:
     from server.worker.executor import make_executor
 
     settings = _settings(args, host=args.host, port=args.port, workers=args.workers)
+    _check_threads(settings)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     if not args.no_upgrade:
         upgrade(settings.database_url)
@@ -82,6 +92,7 @@ def _worker(args: argparse.Namespace) -> int:
     from server.worker.executor import make_executor
 
     settings = _settings(args, workers=args.workers)
+    _check_threads(settings)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     _check_schema(settings)
     if settings.workers < 1:

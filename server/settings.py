@@ -34,6 +34,9 @@ class Settings(BaseSettings):
     poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for work")
     checkpoint_every: int = Field(25, ge=1, description="episodes between checkpoints")
     max_attempts: int = Field(3, ge=1, description="tries before a job ends failed")
+    worker_threads: int = Field(
+        1, ge=1, le=256, description="threads a worker trains one job on (at most the cores)"
+    )
     # --- executor ---
     executor: Literal["local", "ray"] = Field(
         "local", description="local: worker processes here; ray: one dispatcher, jobs as Ray tasks"

@@ -145,6 +145,7 @@ def test_rollout_prints_the_outcome(policy_file, capsys):
     [
         (["train", "--episodes", "many"], "invalid int value"),
         (["train", "--alpha", "2"], "alpha must be at most 1"),
+        (["train", "--threads", "0"], "threads must be an integer from 1 to"),
         (["train", "--set", "colour=red"], "unknown field(s) colour"),
         (["train", "--set", "novalue"], "KEY=VALUE"),
         (["train", "--config", "/no/such.json"], "cannot read config file"),

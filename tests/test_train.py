@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -92,6 +93,28 @@ def test_paper_alpha_learns_more_slowly_than_the_default():
         policy = run(config.replace(alpha=alpha)).policy
         moved[alpha] = np.abs(policy.tables.points).max()
     assert 0 < moved[0.01] < moved[config.alpha]
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="a machine of one core")
+def test_threads_give_exactly_the_serial_q_sets():
+    # large enough that each step's updates build hundreds of candidates per rule
+    config = TrainConfig(n_rays=20, alpha=0.3, episodes=4, seed=5)
+    serial = run(config)
+    threaded = run(config, threads=2)
+    assert serial.policy.tables.counts.max() > 10
+    for name in serial.policy.tables._fields:
+        np.testing.assert_array_equal(
+            getattr(threaded.policy.tables, name), getattr(serial.policy.tables, name), name
+        )
+    assert [m.global_hypervolume for m in threaded.metrics] == [
+        m.global_hypervolume for m in serial.metrics
+    ]
+
+
+@pytest.mark.parametrize("threads", [0, -1, 2.0, True, 10_000])
+def test_run_refuses_a_thread_count_it_cannot_use(small_config, threads):
+    with pytest.raises(ValueError, match="threads must be an integer from 1 to"):
+        run(small_config, threads=threads)
 
 
 def test_run_refuses_what_is_not_a_config():

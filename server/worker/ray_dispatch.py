@@ -61,9 +61,10 @@ class Dispatcher:
             namespace="mofql",
             log_to_driver=False,
         )
-        task = ray.remote(max_retries=0, num_cpus=1)(run_task)
+        threads = self.settings.worker_threads
+        task = ray.remote(max_retries=0, num_cpus=threads)(run_task)
         capacity = self.settings.ray_max_inflight or max(
-            1, int(ray.cluster_resources().get("CPU", 1))
+            1, int(ray.cluster_resources().get("CPU", 1)) // threads
         )
         self.db.transaction(
             lambda s: workers.register(s, self.id, socket.gethostname(), os.getpid())

@@ -249,7 +249,7 @@ class JobRunner:
         first = 0 if resume is None else resume.episodes_done
         self.db.transaction(lambda s: jobs.begin_attempt(s, job, self.worker_id, first))
         reporter = DatabaseReporter(self.db, self.settings, job, self.worker_id, self.stop)
-        result = run(config, reporter, resume)
+        result = run(config, reporter, resume, threads=self.settings.worker_threads)
         if result.stopped and reporter.cancel:
             reporter.commit(lambda s: jobs.finish(s, job.pk, self.worker_id, JobStatus.cancelled))
         elif result.stopped:  # this worker is shutting down: hand the job back, resumable

@@ -12,6 +12,11 @@ from tests.service import Service
     [
         (["serve"], {"MOFQL_WORKERS": "many"}, "invalid setting MOFQL_WORKERS: Input should be"),
         (["serve", "--port", "99999"], {}, "invalid setting MOFQL_PORT"),
+        (
+            ["worker"],
+            {"MOFQL_WORKER_THREADS": "200"},
+            "invalid setting MOFQL_WORKER_THREADS: threads must be an integer from 1 to",
+        ),
         (["worker", "--workers", "x"], {}, "argument --workers: invalid int value"),
         (["db"], {}, "the following arguments are required"),
     ],

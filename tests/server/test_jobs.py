@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import time
 
+import numba
+import pytest
+
 from tests.service import TINY, submit, wait_for
 
 
@@ -161,3 +164,27 @@ def test_one_key_submitted_at_once_from_many_clients_creates_one_job(service):
             if j["name"] == "racing"
         ]
     assert len(named) == 1
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="a machine of one core")
+def test_a_worker_on_two_threads_trains_the_serial_policy(tmp_path):
+    import numpy as np
+
+    import mofql
+    from mofql.policy import Policy
+    from tests.service import Service
+
+    config = {**TINY, "episodes": 4, "n_rays": 12, "alpha": 0.3}
+    service = Service(tmp_path, workers=1, MOFQL_WORKER_THREADS="2")
+    service.start()
+    try:
+        with service.client() as c:
+            done = wait_for(c, submit(c, config)["id"])
+            assert done["status"] == "succeeded", done["error"]
+            served = Policy.from_bytes(c.get(f"/v1/policies/{done['id']}/download").content)
+    finally:
+        service.stop()
+    local = mofql.run(mofql.TrainConfig.from_dict(done["config"])).policy
+    assert local.tables.counts.max() > 1
+    np.testing.assert_array_equal(served.tables.counts, local.tables.counts)
+    np.testing.assert_array_equal(served.tables.points, local.tables.points)
