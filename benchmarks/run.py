@@ -49,6 +49,7 @@ REPORT = ROOT / "docs" / "performance.md"
 KERNEL_SIZES = (25, 50, 500, 2500, 10000)
 TRAIN_EPISODES = {5: 200, 10: 150, 20: 80, 30: 50, 50: 30}
 TRAIN_THREADS = 2  # the cores of the machine the targets are for
+TRAIN_REPEATS = 3
 
 
 # --- inputs -------------------------------------------------------------------------
@@ -160,17 +161,26 @@ def _train_child(h: int, threads: int) -> dict:
 
 
 def bench_training() -> list[dict]:
-    """Per H one process on one thread, then one on TRAIN_THREADS threads (each step's
-    rule updates spread over them), side by side."""
+    """Per H, TRAIN_REPEATS rounds of one process on one thread then one on TRAIN_THREADS
+    threads (each step's rule updates spread over them), alternating; medians."""
     rows = []
     for h in H_VALUES:
-        row = _train_child(h, 1)
-        row["us_per_step"] = 1e6 * row["seconds"] / row["steps"]
-        row["seconds_per_episode"] = row["seconds"] / row["episodes"]
+        serial, threaded = [], []
+        for _ in range(TRAIN_REPEATS):
+            serial.append(_train_child(h, 1))
+            threaded.append(_train_child(h, TRAIN_THREADS))
+        row = dict(serial[0])
+        row["us_per_step"] = statistics.median(1e6 * r["seconds"] / r["steps"] for r in serial)
+        row["seconds_per_episode"] = (
+            statistics.median(r["seconds"] for r in serial) / row["episodes"]
+        )
         row["steps_per_episode"] = row["steps"] / row["episodes"]
-        threaded = _train_child(h, TRAIN_THREADS)
+        row["peak_rss_mb"] = max(r["peak_rss_mb"] for r in serial)
         row["threads"] = TRAIN_THREADS
-        row["us_per_step_threads"] = 1e6 * threaded["seconds"] / threaded["steps"]
+        row["us_per_step_threads"] = statistics.median(
+            1e6 * r["seconds"] / r["steps"] for r in threaded
+        )
+        row["repeats"] = TRAIN_REPEATS
         rows.append(row)
         print(
             f"H={h:2d}: {row['us_per_step']:8.1f} us/step ({row['us_per_step_threads']:.1f} on "
@@ -501,8 +511,9 @@ def write_report() -> None:
             "H, one process per H on one thread, after one warm-up episode; then the same run "
             f"in another process with `threads={TRAIN_THREADS}` (`run(config, threads=...)`, "
             "`mofql train --threads`: each step's rule updates spread over the threads, the "
-            "same Q-sets exactly). Peak memory is the one-thread process's peak resident set "
-            "(Python, numpy and numba included).",
+            f"same Q-sets exactly); {TRAIN_REPEATS} rounds alternating, medians. Peak memory is "
+            "the one-thread processes' largest peak resident set (Python, numpy and numba "
+            "included).",
             "",
             f"| H | us / step | us / step, {TRAIN_THREADS} threads | speed-up | s / episode | "
             "steps / episode | episodes timed | peak memory (MB) | policy file (MB) |",

@@ -12,11 +12,15 @@ each, the paper preset — waits with a progress bar, and writes into `--out`:
 - `synthetic.png`: the convex / plane / concave fronts (mofql.plots.synthetic_figure);
 - `cells.csv`: every cell's H, tau, gamma, seed, final global hypervolume, wall time;
 - `time_table.md`: mean wall time per (H, tau, gamma) beside the paper's, with the ratio;
+- `trends.md`: the paper's three trends as paired comparisons (same other settings, same
+  seed): global hypervolume at each tau against tau = 2, at each H against the H before,
+  at each gamma against the gamma before;
 - `summary.json`: the sweep id, the settings of this run, and the per-cell numbers.
 
     .venv/bin/python experiments/reproduce.py                  # the full protocol, 3 seeds
     .venv/bin/python experiments/reproduce.py --quick          # a few minutes: a smoke run
-The sweep is resumable: `--sweep ID` waits for (and reports) an existing sweep."""
+The sweep is resumable: `--sweep ID` waits for (and reports) an existing sweep;
+`--sweep ID --no-wait` reports the cells finished so far."""
 
 from __future__ import annotations
 
@@ -56,6 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--quick", action="store_true", help="a tiny grid, for a smoke run")
     parser.add_argument("--sweep", help="report an existing sweep instead of creating one")
+    parser.add_argument(
+        "--no-wait", action="store_true", help="with --sweep: report the cells finished so far"
+    )
     parser.add_argument("--url")
     args = parser.parse_args(argv)
     if args.quick:
@@ -73,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"sweep {sweep.id}: {len(sweep.cells)} jobs", flush=True)
         else:
             sweep = mofql.sweeps.get(args.sweep)
-        sweep = mofql.sweeps.wait(sweep.id)
+        if not args.no_wait:
+            sweep = mofql.sweeps.wait(sweep.id)
         jobs = {cell.job_id: mofql.jobs.get(cell.job_id) for cell in sweep.cells}
 
         rows = []
@@ -96,6 +104,7 @@ def main(argv: list[str] | None = None) -> int:
             writer.writeheader()
             writer.writerows(rows)
         (args.out / "time_table.md").write_text(time_table(rows))
+        (args.out / "trends.md").write_text(trends(rows))
 
         mofql.figure("sweep", sweep.id, args.out / "sweep.png")
         shown = [
@@ -138,6 +147,55 @@ def time_table(rows: list[dict]) -> str:
         paper = PAPER_SECONDS.get((h, tau, gamma))
         ratio = f"{paper / ours:.0f}x" if paper and ours > 0 else ""
         lines.append(f"| {h} | {tau:g} | {gamma:g} | {ours:.1f} | {paper or ''} | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
+def paired(rows: list[dict], axis: str, baseline) -> list[tuple]:
+    """Per value of `axis` other than its baseline (a value, or "previous"), the relative
+    differences `(hv - hv_base) / |hv_base|` of the cells that agree on everything else
+    (the other two settings and the seed); `[(value, base, differences), ...]`."""
+    keys = ("H", "tau", "gamma", "seed")
+    hv = {
+        tuple(r[k] for k in keys): r["final_global_hypervolume"]
+        for r in rows
+        if r["status"] == "succeeded" and r["final_global_hypervolume"] is not None
+    }
+    values = sorted({r[axis] for r in rows})
+    at = keys.index(axis)
+    out = []
+    for i, value in enumerate(values):
+        base = values[i - 1] if baseline == "previous" else baseline
+        if value == base or (baseline == "previous" and i == 0):
+            continue
+        differences = []
+        for key, v in hv.items():
+            if key[at] != value:
+                continue
+            other = (*key[:at], base, *key[at + 1 :])
+            if other in hv and hv[other] != 0:
+                differences.append((v - hv[other]) / abs(hv[other]))
+        out.append((value, base, differences))
+    return out
+
+
+def trends(rows: list[dict]) -> str:
+    """The paper's trends of the final global hypervolume as paired comparisons."""
+    lines = [
+        "Relative difference of the final global hypervolume, `(hv - hv_base) / |hv_base|`, "
+        "over the pairs of cells that agree on the other two settings and the seed.",
+        "",
+        "| comparison | pairs | mean | min | max | larger in |",
+        "|---|---|---|---|---|---|",
+    ]
+    for axis, baseline in (("tau", 2.0), ("H", "previous"), ("gamma", "previous")):
+        for value, base, d in paired(rows, axis, baseline):
+            if not d:
+                continue
+            lines.append(
+                f"| {axis} = {value:g} vs {base:g} | {len(d)} | {100 * statistics.mean(d):+.3f}% "
+                f"| {100 * min(d):+.3f}% | {100 * max(d):+.3f}% | "
+                f"{sum(x > 0 for x in d)} of {len(d)} |"
+            )
     return "\n".join(lines) + "\n"
 
 

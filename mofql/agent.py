@@ -12,6 +12,7 @@ A whole episode runs in compiled code (`_run_episode`); Python only sees episode
 
 from __future__ import annotations
 
+import types
 from typing import NamedTuple
 
 import numpy as np
@@ -392,15 +393,22 @@ def _update_fired_threads(
         )
 
 
-@njit(cache=True, nogil=True)
-def _run_episode(
-    q: QTables, agent: AgentParams, game, grid: GridParams, start, uniforms, threads=1
-):
+@njit(cache=True)
+def _update_fired_serial(
+    q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works
+) -> None:
+    """The fired rules' updates one after another, with the scratch `works[0]`."""
+    _update_fired(
+        q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works[0], 0, 1
+    )
+
+
+def _episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, uniforms, threads=1):
     """One training episode from game state `start`; `uniforms[t, c]` is the random number
     that picks the action of the `c`-th fired rule at step `t`. Returns
     `(steps, outcome, return vector)`. It releases the GIL, so other threads of the process
-    (a service worker's lease keeper) run during a long episode. With `threads` > 1 the
-    updates of each step run on that many threads (numba's, set by the caller)."""
+    (a service worker's lease keeper) run during a long episode. `_run_episode_threads`
+    runs each step's updates on `threads` threads (numba's, set by the caller)."""
     n_rays = agent.directions.shape[0]
     state = start.copy()
     next_state = np.empty(6)
@@ -439,30 +447,28 @@ def _run_episode(
         # a time-limit truncation still bootstraps
         _global_q(q, next_rules, next_strengths, n_next, q_next)
         bootstrap = outcome in (RUNNING, TIMEOUT)
-        if threads > 1:
-            _update_fired_threads(
-                q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works
-            )
-        else:
-            _update_fired(
-                q,
-                agent,
-                rules,
-                chosen,
-                strengths,
-                n_fired,
-                reward,
-                q_next,
-                bootstrap,
-                works[0],
-                0,
-                1,
-            )
+        update_fired(q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works)  # noqa: F821 (bound by _episode_kernel)
         state, next_state = next_state, state
         rules, next_rules = next_rules, rules
         strengths, next_strengths = next_strengths, strengths
         n_fired = n_next
     return steps, outcome, episode_return
+
+
+def _episode_kernel(name: str, update_fired):
+    """`_episode` compiled with `update_fired` as the update of a step's fired rules: one
+    body, two kernels, each cached under its own name, so that a serial run never compiles
+    (nor loads) the threaded update, whose compilation is slow."""
+    function = types.FunctionType(
+        _episode.__code__, {**globals(), "update_fired": update_fired}, name, _episode.__defaults__
+    )
+    function.__qualname__ = name
+    function.__doc__ = _episode.__doc__
+    return njit(cache=True, nogil=True)(function)
+
+
+_run_episode = _episode_kernel("_run_episode", _update_fired_serial)
+_run_episode_threads = _episode_kernel("_run_episode_threads", _update_fired_threads)
 
 
 @njit(cache=True)

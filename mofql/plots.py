@@ -182,9 +182,11 @@ def curve_figure(hypervolumes: Sequence[float], title: str = "") -> Any:
 
 def sweep_figure(cells: Sequence[dict[str, Any]]) -> Any:
     """From sweep cells (`values` with n_rays, tau, gamma; a final hypervolume; a wall
-    time): final global hypervolume against H for each tau (at the most common gamma) and
-    for each gamma (at the most common tau), mean over the other fields (seeds) with their
-    min-max spread, and the mean wall time per (H, tau) as a table."""
+    time): final global hypervolume against H for each tau (at the default gamma, 0.9, as
+    in the paper's figure, or the most common gamma when the sweep has no such cell) and
+    for each gamma (at the default tau, 2, likewise; on a log scale when the values span
+    more than a decade), mean over the other fields (seeds) with their min-max spread, and
+    the mean wall time per (H, tau) as a table."""
     plt = _pyplot()
     rows = [
         (c["config"]["n_rays"], c["config"]["tau"], c["config"]["gamma"], c["hv"], c["wall"])
@@ -195,14 +197,17 @@ def sweep_figure(cells: Sequence[dict[str, Any]]) -> Any:
         raise ValueError("no finished cell to draw")
     figure, axes = plt.subplots(1, 3, figsize=(15, 4.2))
 
-    def common(index: int) -> float:
+    defaults = TrainConfig()
+
+    def fixed_value(index: int, default: float) -> float:
         counts: dict[float, int] = defaultdict(int)
         for row in rows:
             counts[row[index]] += 1
-        return max(counts, key=lambda k: counts[k])
+        return default if default in counts else max(counts, key=lambda k: counts[k])
 
-    for ax, (vary, fixed, label) in zip(axes[:2], ((1, 2, "tau"), (2, 1, "gamma")), strict=True):
-        keep = common(fixed)
+    panels = ((1, 2, "tau", defaults.gamma), (2, 1, "gamma", defaults.tau))
+    for ax, (vary, fixed, label, default) in zip(axes[:2], panels, strict=True):
+        keep = fixed_value(fixed, default)
         groups: dict[tuple[float, int], list[float]] = defaultdict(list)
         for row in rows:
             if row[fixed] == keep:
@@ -214,6 +219,9 @@ def sweep_figure(cells: Sequence[dict[str, Any]]) -> Any:
             high = [np.max(groups[(value, h)]) for h in hs]
             ax.plot(hs, means, marker="o", label=f"{label} = {value:g}")
             ax.fill_between(hs, low, high, alpha=0.15)
+        drawn = [v for vs in groups.values() for v in vs]
+        if min(drawn) > 0 and max(drawn) > 10 * min(drawn):
+            ax.set_yscale("log")
         other = "gamma" if label == "tau" else "tau"
         ax.set_title(f"Final global HV against H, per {label} ({other} = {keep:g})", fontsize=9)
         ax.set_xlabel("H (rays)")

@@ -19,6 +19,7 @@ from mofql.agent import (
     QTables,
     _mean_global_hypervolume,
     _run_episode,
+    _run_episode_threads,
     agent_params,
     grid_params,
     initial_tables,
@@ -166,6 +167,7 @@ def _run(
     else:
         tables, first, total_steps = initial_tables(config), 0, 0
     eval_rules, eval_strengths, eval_counts = evaluation_firing(config)
+    run_episode = _run_episode_threads if threads > 1 else _run_episode
 
     metrics: list[EpisodeMetrics] = []
     outcome_counts = dict.fromkeys(OUTCOMES[1:], 0)
@@ -175,7 +177,7 @@ def _run(
     episode = first
     while episode < config.episodes:
         start, uniforms = training_episode(config, episode, grid.max_fired)
-        steps, outcome, episode_return = _run_episode(
+        steps, outcome, episode_return = run_episode(
             tables, agent, game, grid, start, uniforms, threads
         )
         hv = _mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)

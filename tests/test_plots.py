@@ -36,6 +36,19 @@ def test_the_sweep_figure_plots_means_over_seeds():
     by_tau = {line.get_label(): line.get_ydata() for line in figure.axes[0].lines}
     np.testing.assert_allclose(by_tau["tau = 1"], [5 + 1 + 0.5, 10 + 1 + 0.5])
     np.testing.assert_allclose(by_tau["tau = 2"], [5 + 2 + 0.5, 10 + 2 + 0.5])
+    # a full grid draws the paper's slices: per tau at gamma = 0.9, per gamma at tau = 2
+    grid = [
+        {"config": {"n_rays": h, "tau": tau, "gamma": gamma}, "hv": 10**gamma * h * tau, "wall": 1}
+        for h in (5, 10)
+        for tau in (1.0, 2.0)
+        for gamma in (0.1, 0.9, 3.0)
+    ]
+    figure = plots.sweep_figure(grid)
+    assert "(gamma = 0.9)" in figure.axes[0].get_title()
+    assert "(tau = 2)" in figure.axes[1].get_title()
+    by_gamma = {line.get_label(): line.get_ydata() for line in figure.axes[1].lines}
+    np.testing.assert_allclose(by_gamma["gamma = 3"], [1000 * 5 * 2, 1000 * 10 * 2])
+    assert figure.axes[1].get_yscale() == "log" and figure.axes[0].get_yscale() == "linear"
     with pytest.raises(ValueError, match="no finished cell"):
         plots.sweep_figure(
             [{"config": {"n_rays": 5, "tau": 1, "gamma": 0.9}, "hv": None, "wall": 0}]

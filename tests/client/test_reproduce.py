@@ -42,5 +42,43 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
     paper_row = next(line for line in table if line.startswith("| 5 | 1 | 0.9 |"))
     assert paper_row.split("|")[5].strip() == "1702.0"  # the paper's seconds for that cell
     assert paper_row.rstrip(" |").endswith("x")
+    trends = (out / "trends.md").read_text()
+    assert "| tau = 1 vs 2 | 4 |" in trends and "| H = 5 vs 3 | 4 |" in trends
+    assert "gamma =" not in trends  # one gamma: nothing to compare
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sweep"].startswith("sweep_") and len(summary["cells"]) == 8
+
+
+def test_trends_pair_cells_that_differ_in_one_setting_only():
+    sys.path.insert(0, str(ROOT / "experiments"))
+    try:
+        import reproduce
+    finally:
+        sys.path.remove(str(ROOT / "experiments"))
+
+    def hv(h, tau, gamma, seed):  # grows with H, peaks at tau = 2, seed noise
+        return (1 + 0.01 * h) * (2 - abs(tau - 2) / 10) * gamma + 0.001 * seed
+
+    rows = [
+        {
+            "H": h,
+            "tau": t,
+            "gamma": g,
+            "seed": s,
+            "status": "succeeded",
+            "final_global_hypervolume": hv(h, t, g, s),
+        }
+        for h in (5, 10)
+        for t in (1.0, 2.0, 5.0)
+        for g in (0.5, 0.9)
+        for s in (0, 1)
+    ]
+    rows.append({**rows[0], "seed": 7, "status": "running", "final_global_hypervolume": None})
+    by_tau = {value: d for value, base, d in reproduce.paired(rows, "tau", 2.0)}
+    assert sorted(by_tau) == [1.0, 5.0] and all(len(d) == 8 for d in by_tau.values())
+    assert all(x < 0 for d in by_tau.values() for x in d)  # tau = 2 is the best everywhere
+    ((value, base, d),) = reproduce.paired(rows, "H", "previous")
+    assert (value, base) == (10, 5) and len(d) == 12 and all(x > 0 for x in d)
+    table = reproduce.trends(rows)
+    assert "| tau = 1 vs 2 | 8 |" in table and "| 0 of 8 |" in table
+    assert "| H = 10 vs 5 | 12 |" in table and "| 12 of 12 |" in table
