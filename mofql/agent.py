@@ -447,7 +447,7 @@ def _episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, unif
         # a time-limit truncation still bootstraps
         _global_q(q, next_rules, next_strengths, n_next, q_next)
         bootstrap = outcome in (RUNNING, TIMEOUT)
-        update_fired(q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works)  # noqa: F821 (bound by _episode_kernel)
+        update_fired(q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works)  # type: ignore[name-defined]  # noqa: F821 (bound by _episode_kernel)
         state, next_state = next_state, state
         rules, next_rules = next_rules, rules
         strengths, next_strengths = next_strengths, strengths
