@@ -9,6 +9,8 @@ each, the paper preset — waits with a progress bar, and writes into `--out`:
 - `trajectories.png`, `front.png`, `curve.png`: the paper's grid of preferences, the
   learned front and the learning curve of the representative cell (`--show`), from
   GET /v1/policies/{id}/trajectories.png, /front.png and /v1/jobs/{id}/curve.png;
+- `trajectories_obstacle.png`: the same grid from `OBSTACLE_START`, where the obstacle
+  lies between the evader and the target (the theta trend needs the obstacle in the way);
 - `synthetic.png`: the convex / plane / concave fronts (mofql.plots.synthetic_figure);
 - `cells.csv`: every cell's H, tau, gamma, seed, final global hypervolume, wall time;
 - `time_table.md`: mean wall time per (H, tau, gamma) beside the paper's, with the ratio;
@@ -39,6 +41,8 @@ from benchmarks.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES  
 from client import Client  # noqa: E402
 from mofql import plots  # noqa: E402
 
+# evader west of the obstacle, heading east at it and the target behind it; pursuer north
+OBSTACLE_START = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 1.0, "y": 9.0}}
 QUICK = {"hs": [3, 5], "taus": [1.0, 2.0], "gammas": [0.9], "seeds": [0, 1], "episodes": 5}
 
 
@@ -116,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
             job = min(shown, key=lambda r: r["seed"])["job"]
             for kind in ("trajectories", "front", "curve"):
                 mofql.figure(kind, job, args.out / f"{kind}.png")
+            mofql.figure(
+                "trajectories", job, args.out / "trajectories_obstacle.png", OBSTACLE_START
+            )
     (args.out / "synthetic.png").write_bytes(plots.png(plots.synthetic_figure()))
     summary = {
         "sweep": sweep.id,

@@ -30,7 +30,7 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
         timeout=300,
     )
     assert done.returncode == 0, done.stderr
-    for name in ("sweep", "trajectories", "front", "curve", "synthetic"):
+    for name in ("sweep", "trajectories", "trajectories_obstacle", "front", "curve", "synthetic"):
         assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG", name
     with (out / "cells.csv").open() as f:
         rows = list(csv.DictReader(f))
