@@ -129,7 +129,9 @@ def run(
 ) -> TrainResult:
     """Train an MO-FQL policy with `config`; deterministic for a config (and its seed).
     `threads` > 1 spreads each step's rule updates over that many threads (at most the
-    cores numba sees): the same result, sooner at large H."""
+    cores numba sees): the same result, sooner at large H. Run threaded trainings from one
+    Python thread at a time: numba's `workqueue` layer (its fallback without OpenMP or
+    TBB) does not allow concurrent use."""
     if not isinstance(config, TrainConfig):
         raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
     check_threads(threads)
