@@ -134,10 +134,10 @@ def run(
     TBB) does not allow concurrent use."""
     if not isinstance(config, TrainConfig):
         raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
-    check_threads(threads)
+    if check_threads(threads) == 1:
+        return _run(config, reporter, resume, threads)
     previous_threads = numba.get_num_threads()
-    if threads > 1:
-        numba.set_num_threads(threads)
+    numba.set_num_threads(threads)
     try:
         return _run(config, reporter, resume, threads)
     finally:

@@ -6,9 +6,12 @@ from __future__ import annotations
 import time
 
 import numba
+import numpy as np
 import pytest
 
-from tests.service import TINY, submit, wait_for
+import mofql
+from mofql.policy import Policy
+from tests.service import TINY, Service, submit, wait_for
 
 
 def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
@@ -168,12 +171,6 @@ def test_one_key_submitted_at_once_from_many_clients_creates_one_job(service):
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="a machine of one core")
 def test_a_worker_on_two_threads_trains_the_serial_policy(tmp_path):
-    import numpy as np
-
-    import mofql
-    from mofql.policy import Policy
-    from tests.service import Service
-
     config = {**TINY, "episodes": 4, "n_rays": 12, "alpha": 0.3}
     service = Service(tmp_path, workers=1, MOFQL_WORKER_THREADS="2")
     service.start()
