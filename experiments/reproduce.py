@@ -140,20 +140,44 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def time_table(rows: list[dict]) -> str:
-    """Mean wall time per (H, tau, gamma) over the seeds, beside the paper's seconds."""
+    """Mean wall time per (H, tau, gamma) over the seeds, beside the paper's seconds; first
+    the totals per H (and over all) of the cells the paper has a number for."""
     times: dict[tuple, list[float]] = defaultdict(list)
     for r in rows:
         if r["status"] == "succeeded":
             times[(r["H"], r["tau"], r["gamma"])].append(r["wall_time_s"])
+    cells = [
+        (h, tau, gamma, statistics.mean(values), PAPER_SECONDS.get((h, tau, gamma)))
+        for (h, tau, gamma), values in sorted(times.items())
+    ]
+
+    def ratio(paper, ours):
+        return f"{paper / ours:.0f}x" if paper and ours > 0 else ""
+
+    priced = [(h, ours, paper) for h, _, _, ours, paper in cells if paper]
+    groups = [(h, [c for c in priced if c[0] == h]) for h in sorted({c[0] for c in priced})]
+    if len(groups) > 1:
+        groups.append(("all", priced))
     lines = [
+        "Totals over the cells, each cell the mean wall time of its seeds:",
+        "",
+        "| H | cells | ours (s) | paper (s) | paper / ours |",
+        "|---|---|---|---|---|",
+    ]
+    for key, group in groups:
+        ours, paper = sum(c[1] for c in group), sum(c[2] for c in group)
+        lines.append(
+            f"| {key} | {len(group)} | {ours:,.0f} | {paper:,.0f} | {ratio(paper, ours)} |"
+        )
+    lines += [
+        "",
         "| H | tau | gamma | ours (s) | paper (s) | paper / ours |",
         "|---|---|---|---|---|---|",
     ]
-    for (h, tau, gamma), values in sorted(times.items()):
-        ours = statistics.mean(values)
-        paper = PAPER_SECONDS.get((h, tau, gamma))
-        ratio = f"{paper / ours:.0f}x" if paper and ours > 0 else ""
-        lines.append(f"| {h} | {tau:g} | {gamma:g} | {ours:.1f} | {paper or ''} | {ratio} |")
+    for h, tau, gamma, ours, paper in cells:
+        lines.append(
+            f"| {h} | {tau:g} | {gamma:g} | {ours:.1f} | {paper or ''} | {ratio(paper, ours)} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -12,6 +12,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _reproduce():
+    """experiments/reproduce.py as a module (it is a script, not a package)."""
+    sys.path.insert(0, str(ROOT / "experiments"))
+    try:
+        import reproduce
+    finally:
+        sys.path.remove(str(ROOT / "experiments"))
+    return reproduce
+
+
 def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path):
     out = tmp_path / "reproduction"
     done = subprocess.run(
@@ -50,11 +60,7 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
 
 
 def test_trends_pair_cells_that_differ_in_one_setting_only():
-    sys.path.insert(0, str(ROOT / "experiments"))
-    try:
-        import reproduce
-    finally:
-        sys.path.remove(str(ROOT / "experiments"))
+    reproduce = _reproduce()
 
     def hv(h, tau, gamma, seed):  # grows with H, peaks at tau = 2, seed noise
         return (1 + 0.01 * h) * (2 - abs(tau - 2) / 10) * gamma + 0.001 * seed
@@ -82,3 +88,29 @@ def test_trends_pair_cells_that_differ_in_one_setting_only():
     table = reproduce.trends(rows)
     assert "| tau = 1 vs 2 | 8 |" in table and "| 0 of 8 |" in table
     assert "| H = 10 vs 5 | 12 |" in table and "| 12 of 12 |" in table
+
+
+def test_time_table_gives_each_cells_mean_over_seeds_and_the_totals_beside_the_paper():
+    reproduce = _reproduce()
+    from benchmarks.paper import PAPER_SECONDS
+
+    def row(h, tau, seed, wall, status="succeeded"):
+        return {
+            "H": h,
+            "tau": tau,
+            "gamma": 0.9,
+            "seed": seed,
+            "status": status,
+            "wall_time_s": wall,
+        }
+
+    rows = [row(5, 1.0, 0, 10.0), row(5, 1.0, 1, 20.0), row(10, 2.0, 0, 30.0)]
+    rows.append(row(10, 2.0, 1, 999.0, status="failed"))  # not counted
+    lines = reproduce.time_table(rows).splitlines()
+    paper5, paper10 = PAPER_SECONDS[(5, 1.0, 0.9)], PAPER_SECONDS[(10, 2.0, 0.9)]
+    assert f"| 5 | 1 | 15 | {paper5:,.0f} | {paper5 / 15:.0f}x |" in lines
+    assert f"| 10 | 1 | 30 | {paper10:,.0f} | {paper10 / 30:.0f}x |" in lines
+    total = paper5 + paper10
+    assert f"| all | 2 | 45 | {total:,.0f} | {total / 45:.0f}x |" in lines
+    assert f"| 5 | 1 | 0.9 | 15.0 | {paper5} | {paper5 / 15:.0f}x |" in lines
+    assert f"| 10 | 2 | 0.9 | 30.0 | {paper10} | {paper10 / 30:.0f}x |" in lines
