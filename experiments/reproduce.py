@@ -17,6 +17,8 @@ each, the paper preset — waits with a progress bar, and writes into `--out`:
 - `trends.md`: the paper's three trends as paired comparisons (same other settings, same
   seed): global hypervolume at each tau against tau = 2, at each H against the H before,
   at each gamma against the gamma before;
+- `selection.md`: how far the Boltzmann action selection of the representative cell's
+  policy is from uniform (its actions' hypervolume spreads, the top probability per tau);
 - `summary.json`: the sweep id, the settings of this run, and the per-cell numbers.
 
     .venv/bin/python experiments/reproduce.py                  # the full protocol, 3 seeds
@@ -31,15 +33,19 @@ import csv
 import json
 import statistics
 import sys
+import tempfile
 from collections import defaultdict
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES  # noqa: E402
 from client import Client  # noqa: E402
-from mofql import plots  # noqa: E402
+from mofql import Policy, plots  # noqa: E402
+from mofql.selection import action_probabilities  # noqa: E402
 
 # evader west of the obstacle, heading east at it and the target behind it; pursuer north
 OBSTACLE_START = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 1.0, "y": 9.0}}
@@ -123,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
             mofql.figure(
                 "trajectories", job, args.out / "trajectories_obstacle.png", OBSTACLE_START
             )
+            with tempfile.TemporaryDirectory() as tmp:
+                policy = Policy.load(mofql.policies.download(job, Path(tmp) / "policy.npz"))
+            (args.out / "selection.md").write_text(selection_table(policy, job, args.taus))
     (args.out / "synthetic.png").write_bytes(plots.png(plots.synthetic_figure()))
     summary = {
         "sweep": sweep.id,
@@ -178,6 +187,39 @@ def time_table(rows: list[dict]) -> str:
         lines.append(
             f"| {h} | {tau:g} | {gamma:g} | {ours:.1f} | {paper or ''} | {ratio(paper, ours)} |"
         )
+    return "\n".join(lines) + "\n"
+
+
+def selection_table(policy: Policy, job: str, taus: list[float]) -> str:
+    """How far the Boltzmann selection is from uniform in a trained policy: the spread of
+    each rule's action hypervolumes, and the most probable action's probability at each
+    tau, over the rules whose actions' hypervolumes differ."""
+    hv = policy.tables.hypervolumes
+    spread = hv.max(axis=1) - hv.min(axis=1)
+    differ = np.nonzero(spread > 0)[0]
+    config = policy.config
+    lines = [
+        f"Policy of {job} (H = {config.n_rays}, tau = {config.tau:g}, gamma = {config.gamma:g}, "
+        f"seed {config.seed}, {config.episodes} episodes): the actions' hypervolumes "
+        f"HV(l, a) differ in {len(differ)} of its {hv.shape[0]} rules."
+    ]
+    if len(differ) == 0:
+        return lines[0] + "\n"
+    relative = spread[differ] / hv[differ].mean(axis=1)
+    lines += [
+        f"Over those rules, max - min of HV(l, a): median {np.median(spread[differ]):.4g} "
+        f"(at most {spread[differ].max():.4g}), relative to the rule's mean HV: median "
+        f"{np.median(relative):.3g} (at most {relative.max():.3g}).",
+        "",
+        "The most probable action's probability, softmax(tau * HV / sum HV), over those rules "
+        f"(uniform: 1/{hv.shape[1]} = {1 / hv.shape[1]:.5f}):",
+        "",
+        "| tau | median | max |",
+        "|---|---|---|",
+    ]
+    for tau in taus:
+        best = np.array([action_probabilities(hv[rule], tau).max() for rule in differ])
+        lines.append(f"| {tau:g} | {np.median(best):.5f} | {best.max():.5f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -55,6 +55,8 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
     trends = (out / "trends.md").read_text()
     assert "| tau = 1 vs 2 | 4 |" in trends and "| H = 5 vs 3 | 4 |" in trends
     assert "gamma =" not in trends  # one gamma: nothing to compare
+    selection = (out / "selection.md").read_text()
+    assert "| 1 |" in selection and "| 2 |" in selection
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sweep"].startswith("sweep_") and len(summary["cells"]) == 8
 
@@ -114,3 +116,21 @@ def test_time_table_gives_each_cells_mean_over_seeds_and_the_totals_beside_the_p
     assert f"| all | 2 | 45 | {total:,.0f} | {total / 45:.0f}x |" in lines
     assert f"| 5 | 1 | 0.9 | 15.0 | {paper5} | {paper5 / 15:.0f}x |" in lines
     assert f"| 10 | 2 | 0.9 | 30.0 | {paper10} | {paper10 / 30:.0f}x |" in lines
+
+
+def test_selection_table_reports_how_far_the_action_choice_is_from_uniform():
+    from mofql import Policy, TrainConfig
+    from mofql.agent import initial_tables
+    from mofql.selection import action_probabilities
+
+    reproduce = _reproduce()
+    config = TrainConfig(n_rays=3)
+    tables = initial_tables(config)
+    table_1 = [72.0, 315.0, 78.0, 432.0, 160.0, 14.0, 100.0]  # the paper's Table 1, and one
+    tables.hypervolumes[:] = 1.0
+    tables.hypervolumes[5] = table_1
+    lines = reproduce.selection_table(Policy(config, tables), "job_x", [1.0, 20.0]).splitlines()
+    assert "differ in 1 of its" in lines[0]
+    top = action_probabilities(table_1, 20.0).max()
+    assert top > 0.8 and f"| 20 | {top:.5f} | {top:.5f} |" in lines
+    assert "uniform: 1/7 = 0.14286" in "\n".join(lines)
