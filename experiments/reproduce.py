@@ -12,11 +12,11 @@ each, the paper preset — waits with a progress bar, and writes into `--out`:
 - `trajectories_obstacle.png`: the same grid from `OBSTACLE_START`, where the obstacle
   lies between the evader and the target (the theta trend needs the obstacle in the way);
 - `synthetic.png`: the convex / plane / concave fronts (mofql.plots.synthetic_figure);
-- `cells.csv`: every cell's H, tau, gamma, seed, final global hypervolume, wall time;
+- `cells.csv`: every cell's H, tau, gamma, seed, final global hypervolume, wall time, steps;
 - `time_table.md`: mean wall time per (H, tau, gamma) beside the paper's, with the ratio;
-- `trends.md`: the paper's three trends as paired comparisons (same other settings, same
-  seed): global hypervolume at each tau against tau = 2, at each H against the H before,
-  at each gamma against the gamma before;
+- `trends.md`: the paper's trends as paired comparisons (same other settings, same seed):
+  global hypervolume, training steps and wall time at each tau against tau = 2, at each H
+  against the H before, at each gamma against the gamma before;
 - `selection.md`: how far the Boltzmann action selection of the representative cell's
   policy is from uniform (its actions' hypervolume spreads, the top probability per tau);
 - `summary.json`: the sweep id, the settings of this run, and the per-cell numbers.
@@ -107,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
                     "status": cell.status,
                     "final_global_hypervolume": cell.final_global_hypervolume,
                     "wall_time_s": cell.wall_time,
+                    "steps": jobs[cell.job_id].steps,
                 }
             )
         with (args.out / "cells.csv").open("w", newline="") as f:
@@ -223,15 +224,17 @@ def selection_table(policy: Policy, job: str, taus: list[float]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def paired(rows: list[dict], axis: str, baseline) -> list[tuple]:
+def paired(
+    rows: list[dict], axis: str, baseline, field: str = "final_global_hypervolume"
+) -> list[tuple]:
     """Per value of `axis` other than its baseline (a value, or "previous"), the relative
-    differences `(hv - hv_base) / |hv_base|` of the cells that agree on everything else
-    (the other two settings and the seed); `[(value, base, differences), ...]`."""
+    differences `(v - v_base) / |v_base|` of `field` between the cells that agree on
+    everything else (the other two settings and the seed); `[(value, base, differences)]`."""
     keys = ("H", "tau", "gamma", "seed")
-    hv = {
-        tuple(r[k] for k in keys): r["final_global_hypervolume"]
+    measured = {
+        tuple(r[k] for k in keys): r[field]
         for r in rows
-        if r["status"] == "succeeded" and r["final_global_hypervolume"] is not None
+        if r["status"] == "succeeded" and r.get(field) is not None
     }
     values = sorted({r[axis] for r in rows})
     at = keys.index(axis)
@@ -241,34 +244,51 @@ def paired(rows: list[dict], axis: str, baseline) -> list[tuple]:
         if value == base or (baseline == "previous" and i == 0):
             continue
         differences = []
-        for key, v in hv.items():
+        for key, v in measured.items():
             if key[at] != value:
                 continue
             other = (*key[:at], base, *key[at + 1 :])
-            if other in hv and hv[other] != 0:
-                differences.append((v - hv[other]) / abs(hv[other]))
+            if other in measured and measured[other] != 0:
+                differences.append((v - measured[other]) / abs(measured[other]))
         out.append((value, base, differences))
     return out
 
 
+# what trends.md compares: the hypervolume (the paper's sweep figures) and the cost of a
+# job (the paper's time table: its text says time is least at tau = 2 and grows with gamma)
+TREND_FIELDS = (
+    ("final_global_hypervolume", "Final global hypervolume"),
+    ("steps", "Training steps of the job (1000 episodes; the machine's load does not enter)"),
+    ("wall_time_s", "Wall time of the job (noisy: jobs ran beside other work)"),
+)
+
+
 def trends(rows: list[dict]) -> str:
-    """The paper's trends of the final global hypervolume as paired comparisons."""
+    """The paper's trends as paired comparisons: per measured field, each tau against
+    tau = 2, each H and each gamma against the one before."""
     lines = [
-        "Relative difference of the final global hypervolume, `(hv - hv_base) / |hv_base|`, "
-        "over the pairs of cells that agree on the other two settings and the seed.",
-        "",
-        "| comparison | pairs | mean | min | max | larger in |",
-        "|---|---|---|---|---|---|",
+        "Relative differences `(v - v_base) / |v_base|` over the pairs of cells that agree on "
+        "the other two settings and the seed."
     ]
-    for axis, baseline in (("tau", 2.0), ("H", "previous"), ("gamma", "previous")):
-        for value, base, d in paired(rows, axis, baseline):
-            if not d:
-                continue
-            lines.append(
-                f"| {axis} = {value:g} vs {base:g} | {len(d)} | {100 * statistics.mean(d):+.3f}% "
-                f"| {100 * min(d):+.3f}% | {100 * max(d):+.3f}% | "
-                f"{sum(x > 0 for x in d)} of {len(d)} |"
-            )
+    for field, title in TREND_FIELDS:
+        table = [
+            "",
+            f"{title}:",
+            "",
+            "| comparison | pairs | mean | min | max | larger in |",
+            "|---|---|---|---|---|---|",
+        ]
+        for axis, baseline in (("tau", 2.0), ("H", "previous"), ("gamma", "previous")):
+            for value, base, d in paired(rows, axis, baseline, field):
+                if not d:
+                    continue
+                table.append(
+                    f"| {axis} = {value:g} vs {base:g} | {len(d)} "
+                    f"| {100 * statistics.mean(d):+.3f}% | {100 * min(d):+.3f}% "
+                    f"| {100 * max(d):+.3f}% | {sum(x > 0 for x in d)} of {len(d)} |"
+                )
+        if len(table) > 5:
+            lines += table
     return "\n".join(lines) + "\n"
 
 

@@ -75,6 +75,7 @@ def test_trends_pair_cells_that_differ_in_one_setting_only():
             "seed": s,
             "status": "succeeded",
             "final_global_hypervolume": hv(h, t, g, s),
+            "steps": 50_000 + 1000 * h,  # grows with H only
         }
         for h in (5, 10)
         for t in (1.0, 2.0, 5.0)
@@ -88,8 +89,12 @@ def test_trends_pair_cells_that_differ_in_one_setting_only():
     ((value, base, d),) = reproduce.paired(rows, "H", "previous")
     assert (value, base) == (10, 5) and len(d) == 12 and all(x > 0 for x in d)
     table = reproduce.trends(rows)
-    assert "| tau = 1 vs 2 | 8 |" in table and "| 0 of 8 |" in table
-    assert "| H = 10 vs 5 | 12 |" in table and "| 12 of 12 |" in table
+    assert "Wall time" not in table  # no row has one
+    hv_part, steps_part = table.split("Training steps")
+    assert "| tau = 1 vs 2 | 8 |" in hv_part and "| 0 of 8 |" in hv_part
+    assert "| H = 10 vs 5 | 12 |" in hv_part and "| 12 of 12 |" in hv_part
+    assert "| tau = 1 vs 2 | 8 | +0.000% |" in steps_part and "| 0 of 8 |" in steps_part
+    assert "| H = 10 vs 5 | 12 | +9.091% |" in steps_part  # 60000 / 55000 - 1
 
 
 def test_time_table_gives_each_cells_mean_over_seeds_and_the_totals_beside_the_paper():
