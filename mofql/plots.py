@@ -226,7 +226,8 @@ def sweep_figure(cells: Sequence[dict[str, Any]]) -> Any:
         ax.set_title(f"Final global HV against H, per {label} ({other} = {keep:g})", fontsize=9)
         ax.set_xlabel("H (rays)")
         ax.set_ylabel("global hypervolume")
-        ax.legend(fontsize=7)
+        # below the axes: the lines span the panel's width, a legend inside would cover one
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=5)
     times: dict[tuple[int, float], list[float]] = defaultdict(list)
     for h, tau, _, _, wall in rows:
         times[(h, tau)].append(wall)
