@@ -45,6 +45,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES  # noqa: E402
 from client import Client  # noqa: E402
 from mofql import Policy, plots  # noqa: E402
+from mofql.pareto import hypervolume  # noqa: E402
 from mofql.selection import action_probabilities  # noqa: E402
 
 # evader west of the obstacle, heading east at it and the target behind it; pursuer north
@@ -191,36 +192,56 @@ def time_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+NEARER = (0.5, 0.2, 0.15)  # selection.md: reference points this fraction of the policy's
+
+
 def selection_table(policy: Policy, job: str, taus: list[float]) -> str:
-    """How far the Boltzmann selection is from uniform in a trained policy: the spread of
-    each rule's action hypervolumes, and the most probable action's probability at each
-    tau, over the rules whose actions' hypervolumes differ."""
-    hv = policy.tables.hypervolumes
-    spread = hv.max(axis=1) - hv.min(axis=1)
-    differ = np.nonzero(spread > 0)[0]
+    """How far the Boltzmann selection `softmax(tau * HV / sum HV)` is from uniform in a
+    trained policy: over the rules whose actions' hypervolumes differ, the spread of those
+    hypervolumes and the most probable action's probability at each tau; from the policy's
+    reference point R and, recomputed on the same Q-sets, from points nearer the values."""
     config = policy.config
+    q = policy.tables
+    n_rules, n_actions = q.hypervolumes.shape
+    header = "| R | rules whose actions differ | spread / mean HV: median (max) | "
     lines = [
         f"Policy of {job} (H = {config.n_rays}, tau = {config.tau:g}, gamma = {config.gamma:g}, "
-        f"seed {config.seed}, {config.episodes} episodes): the actions' hypervolumes "
-        f"HV(l, a) differ in {len(differ)} of its {hv.shape[0]} rules."
-    ]
-    if len(differ) == 0:
-        return lines[0] + "\n"
-    relative = spread[differ] / hv[differ].mean(axis=1)
-    lines += [
-        f"Over those rules, max - min of HV(l, a): median {np.median(spread[differ]):.4g} "
-        f"(at most {spread[differ].max():.4g}), relative to the rule's mean HV: median "
-        f"{np.median(relative):.3g} (at most {relative.max():.3g}).",
+        f"seed {config.seed}, {config.episodes} episodes, {n_rules} rules). Per rule, the "
+        "spread (max - min) of its actions' hypervolumes HV(l, a) relative to their mean, and "
+        "the most probable action's probability, median (max) over the rules whose actions "
+        f"differ (uniform: 1/{n_actions} = {1 / n_actions:.5f}). The first row is the "
+        "policy's own R; the others recompute HV(l, a) of the same Q-sets from a point nearer "
+        "them (points that do not dominate it add nothing).",
         "",
-        "The most probable action's probability, softmax(tau * HV / sum HV), over those rules "
-        f"(uniform: 1/{hv.shape[1]} = {1 / hv.shape[1]:.5f}):",
-        "",
-        "| tau | median | max |",
-        "|---|---|---|",
+        header + " | ".join(f"tau = {tau:g}" for tau in taus) + " |",
+        "|---" * (3 + len(taus)) + "|",
     ]
-    for tau in taus:
-        best = np.array([action_probabilities(hv[rule], tau).max() for rule in differ])
-        lines.append(f"| {tau:g} | {np.median(best):.5f} | {best.max():.5f} |")
+    for scale in (1.0, *NEARER):
+        reference = scale * policy.reference
+        if scale == 1.0:
+            hv = q.hypervolumes
+        else:
+            hv = np.array(
+                [
+                    [
+                        hypervolume(q.points[rule, a, : q.counts[rule, a]], reference)
+                        for a in range(n_actions)
+                    ]
+                    for rule in range(n_rules)
+                ]
+            )
+        spread = hv.max(axis=1) - hv.min(axis=1)
+        differ = np.nonzero(spread > 0)[0]
+        cells = [", ".join(f"{x:.3g}" for x in reference), str(len(differ))]
+        if len(differ) == 0:
+            lines.append("| " + " | ".join(cells + [""] * (1 + len(taus))) + " |")
+            continue
+        relative = spread[differ] / hv[differ].mean(axis=1)
+        cells.append(f"{np.median(relative):.3g} ({relative.max():.3g})")
+        for tau in taus:
+            best = np.array([action_probabilities(hv[rule], tau).max() for rule in differ])
+            cells.append(f"{np.median(best):.5f} ({best.max():.5f})")
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -56,7 +56,7 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
     assert "| tau = 1 vs 2 | 4 |" in trends and "| H = 5 vs 3 | 4 |" in trends
     assert "gamma =" not in trends  # one gamma: nothing to compare
     selection = (out / "selection.md").read_text()
-    assert "| 1 |" in selection and "| 2 |" in selection
+    assert "| tau = 1 | tau = 2 |" in selection and selection.count("\n| -") == 4
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sweep"].startswith("sweep_") and len(summary["cells"]) == 8
 
@@ -130,12 +130,17 @@ def test_selection_table_reports_how_far_the_action_choice_is_from_uniform():
 
     reproduce = _reproduce()
     config = TrainConfig(n_rays=3)
-    tables = initial_tables(config)
+    tables = initial_tables(config)  # every Q-set the one point (0, 0, 0)
     table_1 = [72.0, 315.0, 78.0, 432.0, 160.0, 14.0, 100.0]  # the paper's Table 1, and one
-    tables.hypervolumes[:] = 1.0
     tables.hypervolumes[5] = table_1
-    lines = reproduce.selection_table(Policy(config, tables), "job_x", [1.0, 20.0]).splitlines()
-    assert "differ in 1 of its" in lines[0]
-    top = action_probabilities(table_1, 20.0).max()
-    assert top > 0.8 and f"| 20 | {top:.5f} | {top:.5f} |" in lines
-    assert "uniform: 1/7 = 0.14286" in "\n".join(lines)
+    policy = Policy(config, tables)
+    text = reproduce.selection_table(policy, "job_x", [1.0, 20.0])
+    assert "uniform: 1/7 = 0.14286" in text
+    rows = [line for line in text.splitlines() if line.startswith("| -")]
+    assert len(rows) == 1 + len(reproduce.NEARER)
+    own = rows[0].split(" | ")
+    top1, top20 = (action_probabilities(table_1, tau).max() for tau in (1.0, 20.0))
+    assert own[1] == "1" and top20 > 0.8  # only rule 5 differs, and tau = 20 is near greedy
+    assert own[-2:] == [f"{top1:.5f} ({top1:.5f})", f"{top20:.5f} ({top20:.5f}) |"]
+    # recomputed from nearer points, the Q-sets (all equal) give equal hypervolumes
+    assert all(row.split(" | ")[1] == "0" for row in rows[1:])
