@@ -279,7 +279,7 @@ def paired(
 # job (the paper's time table: its text says time is least at tau = 2 and grows with gamma)
 TREND_FIELDS = (
     ("final_global_hypervolume", "Final global hypervolume"),
-    ("steps", "Training steps of the job (1000 episodes; the machine's load does not enter)"),
+    ("steps", "Training steps of the job (the machine's load does not enter)"),
     ("wall_time_s", "Wall time of the job (noisy: jobs ran beside other work)"),
 )
 
