@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES  # noqa: E402
 from client import Client  # noqa: E402
 from mofql import Policy, plots  # noqa: E402
-from mofql.pareto import hypervolume  # noqa: E402
+from mofql.agent import QTables, agent_params, refresh_all  # noqa: E402
 from mofql.selection import action_probabilities  # noqa: E402
 
 # evader west of the obstacle, heading east at it and the target behind it; pursuer north
@@ -216,20 +216,15 @@ def selection_table(policy: Policy, job: str, taus: list[float]) -> str:
         header + " | ".join(f"tau = {tau:g}" for tau in taus) + " |",
         "|---" * (3 + len(taus)) + "|",
     ]
+    agent = agent_params(config)
     for scale in (1.0, *NEARER):
         reference = scale * policy.reference
         if scale == 1.0:
             hv = q.hypervolumes
-        else:
-            hv = np.array(
-                [
-                    [
-                        hypervolume(q.points[rule, a, : q.counts[rule, a]], reference)
-                        for a in range(n_actions)
-                    ]
-                    for rule in range(n_rules)
-                ]
-            )
+        else:  # the agent's own cache refresh, on a copy, from the nearer point
+            nearer = QTables(*(array.copy() for array in q))
+            refresh_all(nearer, agent._replace(reference=reference))
+            hv = nearer.hypervolumes
         spread = hv.max(axis=1) - hv.min(axis=1)
         differ = np.nonzero(spread > 0)[0]
         cells = [", ".join(f"{x:.3g}" for x in reference), str(len(differ))]
@@ -280,7 +275,7 @@ def paired(
 TREND_FIELDS = (
     ("final_global_hypervolume", "Final global hypervolume"),
     ("steps", "Training steps of the job (the machine's load does not enter)"),
-    ("wall_time_s", "Wall time of the job (noisy: jobs ran beside other work)"),
+    ("wall_time_s", "Wall time of the job (also depends on what else the machine ran)"),
 )
 
 
