@@ -60,15 +60,18 @@ def test_concurrent_claims_never_give_one_job_to_two_workers(database_url):
     ids = db.transaction(lambda s: [repository.add_job(s, config, None).pk for _ in range(40)])
     won: dict[int, list[str]] = {pk: [] for pk in ids}
     lock = threading.Lock()
+    start = threading.Barrier(6)  # all connected before the first claim, so that they race
 
     def worker(name: str) -> None:
         mine = Database(settings)
+        start.wait()
         while True:
             job = mine.transaction(lambda s: repository.claim(s, name, 60))
             if job is None:
                 break
             with lock:
                 won[job.pk].append(name)
+            time.sleep(0.002)  # a worker trains between claims: the others get their turn
         mine.dispose()
 
     threads = [threading.Thread(target=worker, args=(f"w{i}",)) for i in range(6)]
