@@ -22,3 +22,11 @@ if "mofql/PursuitEvasion-v0" not in gymnasium.registry:
         entry_point="mofql.env:PursuitEvasionEnv",
         disable_env_checker=True,
     )
+
+if "mofql/PursuitEvasionDiscrete-v0" not in gymnasium.registry:
+    # the same game with the steering as an index into config.actions, for discrete agents
+    gymnasium.register(
+        id="mofql/PursuitEvasionDiscrete-v0",
+        entry_point="mofql.env:discrete_pursuit_evasion",
+        disable_env_checker=True,
+    )

@@ -6,6 +6,11 @@ way MO-Gymnasium environments do: `step` returns the 3-vector reward
 `[d_ET, d_EP, d_EO, b_E]`; the action is the evader's steering angle. `info` carries the
 three distances, the game state and `outcome` (`None` while the game goes on, else one of
 target, captured, collision, out_of_bounds, timeout; timeout is a truncation).
+
+`DiscreteSteering` (registered, around the same environment, as
+`mofql/PursuitEvasionDiscrete-v0`) turns the action into an index into `config.actions`: the
+form discrete-action multi-objective agents (MORL-Baselines' Envelope Q-learning, GPI-LS)
+take, with the same steering choices the MO-FQL agent has.
 """
 
 from __future__ import annotations
@@ -134,3 +139,46 @@ class PursuitEvasionEnv(gym.Env):
         terminated = outcome not in (RUNNING, TIMEOUT)
         truncated = outcome == TIMEOUT
         return self._observe(), reward, terminated, truncated, self._info(outcome)
+
+
+class DiscreteSteering(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
+    """A `PursuitEvasionEnv` whose action is an index `k` into the steering angles
+    `actions`: `n_actions` (default the env's `config.n_actions`) evenly spaced in
+    `[-max_steering, max_steering]`, so by default `actions` is `config.actions`. The vector
+    reward passes through unchanged; `reward_space` and `reward_dim` are kept on the wrapper
+    because MO-Gymnasium agents read them from the outermost env."""
+
+    def __init__(self, env: gym.Env, n_actions: int | None = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, n_actions=n_actions)
+        super().__init__(env)
+        config: TrainConfig = env.get_wrapper_attr("config")
+        if n_actions is None:
+            self.actions = config.actions
+        elif isinstance(n_actions, bool) or not isinstance(n_actions, int | np.integer):
+            raise ValueError(f"n_actions must be an integer, got {n_actions!r}")
+        elif n_actions < 2:
+            # one action would be a single full turn, not a choice of steering
+            raise ValueError(f"n_actions must be at least 2, got {n_actions!r}")
+        else:
+            self.actions = np.linspace(-config.max_steering, config.max_steering, int(n_actions))
+        self.action_space = gym.spaces.Discrete(len(self.actions))
+        self.reward_space = env.get_wrapper_attr("reward_space")
+        self.reward_dim = env.get_wrapper_attr("reward_dim")
+
+    def action(self, action) -> np.ndarray:
+        # bool is an int to Discrete.contains, but True as "action 1" is surely a mistake
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
+            raise ValueError(
+                f"the action must be an integer in [0, {len(self.actions)}), got {action!r}"
+            )
+        return np.array([self.actions[int(action)]])
+
+
+def discrete_pursuit_evasion(
+    config: TrainConfig | None = None,
+    pursuer: str | PursuerStrategy | None = None,
+    n_actions: int | None = None,
+) -> DiscreteSteering:
+    """The entry point of `mofql/PursuitEvasionDiscrete-v0`: `PursuitEvasionEnv(config,
+    pursuer)` wrapped in `DiscreteSteering(n_actions)`."""
+    return DiscreteSteering(PursuitEvasionEnv(config, pursuer), n_actions)

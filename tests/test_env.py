@@ -1,14 +1,16 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 import mofql  # noqa: F401  (registers the environment)
 from mofql.config import TrainConfig
-from mofql.env import PursuitEvasionEnv
+from mofql.env import DiscreteSteering, PursuitEvasionEnv
 
 
 def run_to_end(env, steering=0.0):
@@ -135,3 +137,65 @@ def test_a_bad_start_state_is_refused():
         env.reset(options={"state": [1.0, 2.0]})
     with pytest.raises(ValueError, match="6 finite numbers"):
         env.reset(options={"state": [1.0, 2.0, 0.0, 3.0, np.nan, 0.0]})
+
+
+def test_discrete_steering_passes_the_gymnasium_checker():
+    env = DiscreteSteering(PursuitEvasionEnv())
+    with warnings.catch_warnings():
+        # any other complaint of the checker fails the test; these two are by design: the
+        # reward is a vector, and the checker is handed the wrapper on purpose
+        warnings.filterwarnings("error", module="gymnasium")
+        warnings.filterwarnings("ignore", message=r".*reward returned by `step\(\)` must be")
+        warnings.filterwarnings("ignore", message=r".*is different from the unwrapped version")
+        check_env(env, skip_render_check=True)
+    assert env.action_space == gym.spaces.Discrete(7)
+    assert env.reward_space is env.unwrapped.reward_space and env.reward_dim == 3
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_discrete_action_steers_as_its_angle_does_in_the_continuous_env(seed):
+    config = TrainConfig()
+    continuous = PursuitEvasionEnv(config)
+    discrete = DiscreteSteering(PursuitEvasionEnv(config))
+    np.testing.assert_array_equal(continuous.reset(seed=seed)[0], discrete.reset(seed=seed)[0])
+    rng = np.random.default_rng(seed)
+    while True:
+        k = int(rng.integers(config.n_actions))
+        expected = continuous.step(np.array([config.actions[k]]))
+        got = discrete.step(k)
+        np.testing.assert_array_equal(got[0], expected[0])  # observation
+        np.testing.assert_array_equal(got[1], expected[1])  # vector reward
+        assert got[2:4] == expected[2:4]
+        np.testing.assert_array_equal(got[4]["state"], expected[4]["state"])
+        assert got[4]["outcome"] == expected[4]["outcome"]
+        if got[2] or got[3]:
+            break
+
+
+def test_discrete_steering_with_fewer_actions_spreads_them_over_the_limit():
+    env = DiscreteSteering(PursuitEvasionEnv(), n_actions=3)
+    assert env.action_space == gym.spaces.Discrete(3)
+    np.testing.assert_allclose(env.actions, [-math.pi / 3, 0.0, math.pi / 3])
+    for bad in (1, 2.5, True):
+        with pytest.raises(ValueError, match="n_actions"):
+            DiscreteSteering(PursuitEvasionEnv(), n_actions=bad)
+
+
+def test_the_discrete_env_is_registered():
+    env = gym.make("mofql/PursuitEvasionDiscrete-v0", config=TrainConfig(n_actions=5))
+    assert env.action_space == gym.spaces.Discrete(5)
+    assert env.get_wrapper_attr("reward_dim") == 3
+    reward_space = env.get_wrapper_attr("reward_space")
+    env.reset(seed=0)
+    _, reward, *_ = env.step(4)
+    assert reward.shape == (3,) and reward_space.contains(reward)
+    assert env.unwrapped.state[2] == pytest.approx(0.1 * (math.pi / 3) / 0.5)  # 4: full left
+
+
+@pytest.mark.parametrize("action", [-1, 7, np.int64(7), 1.0, True, np.array([1, 2]), "1"])
+def test_an_invalid_discrete_action_is_refused(action):
+    env = DiscreteSteering(PursuitEvasionEnv())
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"integer in \[0, 7\)"):
+        env.step(action)
+    env.step(np.int64(6))  # numpy integers are actions too

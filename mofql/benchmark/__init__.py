@@ -1,0 +1,1 @@
+"""Measuring policies: held-out starts, methods side by side, metrics with intervals."""

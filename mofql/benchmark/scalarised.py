@@ -1,0 +1,265 @@
+"""Scalarised fuzzy Q-learning: the single-objective baseline of the paper's premise.
+
+Fuzzy Q-learning (Glorennec and Jouffe) on exactly what MO-FQL learns on: the same fuzzy
+rules (`config.rule_grid()`), the same steering actions (`config.actions`), the same game,
+and the same seeded starts and per-step uniform numbers (`mofql.starts.training_episode`).
+What differs is the value: one scalar q-table `q[rule, action]` (initially 0) for one
+weight vector `w`, a point of the simplex (the ray direction of `(theta, phi)` normalised to
+sum 1), learning the scalarised reward `r_w = w . r` of the game's vector reward `r`
+(terminal bonuses included).
+
+Per step, each fired rule `l` picks its action `a_l` epsilon-greedily from one uniform
+number `u` (the one MO-FQL's rule would sample its action with): when `u < epsilon` the
+action `min(int(u / epsilon * n_actions), n_actions - 1)`, else the greedy
+`argmax_a q[l, a]`, ties to the straighter action. The global steering is
+`psi = sum_l Phi_l a_l`. With firing strengths `Phi` at `x` and `Phi'` at `x'`,
+
+    Q(x, a) = sum_l Phi_l q[l, a_l],   V(x') = sum_l' Phi'_l' max_a q[l', a],
+    TD error  delta = r_w + gamma V(x') - Q(x, a),
+    q[l, a_l] += alpha Phi_l delta   for every fired rule l,
+
+with `V(x') = 0` when the episode terminated (target, captured, collision,
+out_of_bounds) and bootstrapping on a timeout (a truncation), as MO-FQL does. A whole
+episode runs in one compiled call, its buffers allocated once per episode.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from mofql.agent import GridParams, centre_out_order, grid_params
+from mofql.config import TrainConfig
+from mofql.fuzzy import RuleGrid, _fire, fire
+from mofql.game import (
+    RUNNING,
+    TIMEOUT,
+    GameParams,
+    _observation,
+    _outcome,
+    _pursuer_steering,
+    _reward,
+    _step,
+)
+from mofql.pareto import ray_direction
+from mofql.starts import training_episode
+
+
+class ScalarisedParams(NamedTuple):
+    """The learner's constants, in the form the kernels read."""
+
+    weights: np.ndarray  # (3,) w, on the simplex
+    action_values: np.ndarray  # (actions,) steering angle of each action
+    action_order: np.ndarray  # (actions,) actions from the centre out: the tie order
+    alpha: float
+    gamma: float
+    epsilon: float
+
+
+@njit(cache=True)
+def _greedy_action(q, rule: int, order) -> int:
+    """`argmax_a q[rule, a]`, of tied actions the first in `order` (the straighter)."""
+    best = order[0]
+    for o in range(1, order.shape[0]):
+        a = order[o]
+        if q[rule, a] > q[rule, best]:
+            best = a
+    return best
+
+
+@njit(cache=True)
+def _select_action(q, agent: ScalarisedParams, rule: int, uniform: float) -> int:
+    """Epsilon-greedy from one uniform number: below epsilon, the same number, rescaled,
+    picks the action uniformly (so one draw per fired rule serves both choices)."""
+    n_actions = agent.action_values.shape[0]
+    if uniform < agent.epsilon:
+        return min(int(uniform / agent.epsilon * n_actions), n_actions - 1)
+    return _greedy_action(q, rule, agent.action_order)
+
+
+@njit(cache=True, nogil=True)
+def _scalarised_episode(
+    q, agent: ScalarisedParams, game: GameParams, grid: GridParams, start, uniforms, limit: int
+):
+    """One training episode from game state `start`, updating the q-table in place;
+    `uniforms[t, c]` picks the action of the `c`-th fired rule at step `t`. The episode
+    ends at its outcome or after `limit` steps, whichever comes first; a cut at `limit`
+    is a truncation. Returns `(steps, outcome, scalarised return)`, with outcome RUNNING
+    for a cut episode."""
+    state = start.copy()
+    next_state = np.empty(6)
+    x = np.empty(4)
+    rules = np.empty(grid.max_fired, dtype=np.int64)
+    strengths = np.empty(grid.max_fired)
+    next_rules = np.empty(grid.max_fired, dtype=np.int64)
+    next_strengths = np.empty(grid.max_fired)
+    chosen = np.empty(grid.max_fired, dtype=np.int64)
+    reward = np.empty(3)
+    w = agent.weights
+
+    _observation(state, game, x)
+    n_fired = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+    n_next = 0
+    steps = 0
+    scalar_return = 0.0
+    while True:
+        # each fired rule picks an action; psi = sum_l Phi_l a_l and Q(x, a) together
+        steering = 0.0
+        q_x = 0.0
+        for c in range(n_fired):
+            a = _select_action(q, agent, rules[c], uniforms[steps, c])
+            chosen[c] = a
+            steering += strengths[c] * agent.action_values[a]
+            q_x += strengths[c] * q[rules[c], a]
+        _step(state, steering, _pursuer_steering(state, game), game, next_state)
+        steps += 1
+        outcome = _outcome(next_state, steps, game)
+        _reward(state, next_state, outcome, game, reward)
+        r_w = w[0] * reward[0] + w[1] * reward[1] + w[2] * reward[2]
+        scalar_return += r_w
+        target = r_w
+        if outcome in (RUNNING, TIMEOUT):
+            # a timeout or the budget's cut truncates: the value of x' still counts.
+            # V(x') reads the table before this step's updates, like MO-FQL's Q*(x')
+            _observation(next_state, game, x)
+            n_next = _fire(
+                x, grid.lows, grid.highs, grid.n_sets, grid.kind, next_rules, next_strengths
+            )
+            v_next = 0.0
+            for c in range(n_next):
+                row = next_rules[c]
+                best = q[row, 0]
+                for a in range(1, q.shape[1]):
+                    best = max(best, q[row, a])
+                v_next += next_strengths[c] * best
+            target = r_w + agent.gamma * v_next
+        delta = target - q_x
+        for c in range(n_fired):
+            q[rules[c], chosen[c]] += agent.alpha * strengths[c] * delta
+        if outcome != RUNNING or steps >= limit:
+            return steps, outcome, scalar_return
+        state, next_state = next_state, state
+        rules, next_rules = next_rules, rules
+        strengths, next_strengths = next_strengths, strengths
+        n_fired = n_next
+
+
+def simplex_weights(theta: float, phi: float) -> np.ndarray:
+    """The weight vector of the preference `(theta, phi)`: its ray direction normalised to
+    sum 1 (a point of the simplex; `theta = phi = pi/2` is the target alone)."""
+    direction = ray_direction(_angle(theta, "theta"), _angle(phi, "phi"))
+    return direction / direction.sum()
+
+
+def _angle(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be an angle in [0, pi/2], got {value!r}")
+    value = float(value)
+    if not (math.isfinite(value) and 0.0 <= value <= math.pi / 2):
+        raise ValueError(f"{name} must be an angle in [0, pi/2], got {value!r}")
+    return value
+
+
+def _greedy_rows(q_rows: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """Each row's greedy action; `argmax` keeps the first maximum, so reading the columns
+    in the centre-out order sends ties to the straighter action, as `_greedy_action`."""
+    return order[np.argmax(q_rows[:, order], axis=1)].astype(np.int64)
+
+
+@dataclass(eq=False)  # arrays inside: compare `q` explicitly
+class ScalarisedPolicy:
+    """A learned scalarised FQL policy for one weight vector: the greedy action of each
+    rule's q-table row, blended by the firing strengths."""
+
+    config: TrainConfig
+    weights: np.ndarray  # (3,) w on the simplex
+    q: np.ndarray  # (rules, actions) the q-table
+    steps: int  # environment steps of training
+    episodes: int  # training episodes (the last one possibly cut by the step budget)
+    wall_time: float  # seconds of training
+    _grid: RuleGrid = field(init=False, repr=False)
+    _actions: np.ndarray = field(init=False, repr=False)
+    _order: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._grid = self.config.rule_grid()
+        self._actions = self.config.actions
+        self._order = centre_out_order(self.config.n_actions)
+
+    def rule_actions(self) -> np.ndarray:
+        """`(rules,)` int64: each rule's greedy action, ties to the straighter one."""
+        return _greedy_rows(self.q, self._order)
+
+    def steering(self, observation) -> float:
+        """`psi = sum_l Phi_l a_l` over the rules that `observation`
+        (`[d_ET, d_EP, d_EO, b_E]`) fires, each with its greedy action."""
+        rules, strengths = fire(self._grid, observation)
+        chosen = _greedy_rows(self.q[rules], self._order)
+        return float(np.dot(strengths, self._actions[chosen]))
+
+
+def train_scalarised(
+    config: TrainConfig,
+    theta: float,
+    phi: float,
+    *,
+    total_steps: int | None = None,
+    epsilon: float = 0.1,
+) -> ScalarisedPolicy:
+    """Train scalarised FQL for the weights of `(theta, phi)` on training episodes
+    0, 1, 2, ... of `config` (the starts and uniforms MO-FQL's run with the same seed
+    sees). Without `total_steps`, `config.episodes` episodes; with it, exactly that many
+    environment steps, the last episode cut at the budget as a truncation. Deterministic
+    for its arguments."""
+    if not isinstance(config, TrainConfig):
+        raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
+    weights = simplex_weights(theta, phi)
+    if total_steps is not None and (
+        isinstance(total_steps, bool)
+        or not isinstance(total_steps, numbers.Integral)
+        or total_steps < 1
+    ):
+        raise ValueError(f"total_steps must be a positive integer or None, got {total_steps!r}")
+    if (
+        isinstance(epsilon, bool)
+        or not isinstance(epsilon, numbers.Real)
+        or not (math.isfinite(float(epsilon)) and 0.0 <= float(epsilon) <= 1.0)
+    ):
+        raise ValueError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
+
+    grid = grid_params(config)
+    game = config.game_params()
+    agent = ScalarisedParams(
+        weights=weights,
+        action_values=config.actions,
+        action_order=centre_out_order(config.n_actions),
+        alpha=config.alpha,
+        gamma=config.gamma,
+        epsilon=float(epsilon),
+    )
+    q = np.zeros((config.rule_grid().n_rules, config.n_actions))
+    budget = None if total_steps is None else int(total_steps)
+    steps = 0
+    episode = 0
+    began = time.perf_counter()
+    while (episode < config.episodes) if budget is None else (steps < budget):
+        start, uniforms = training_episode(config, episode, grid.max_fired)
+        limit = config.max_steps if budget is None else min(config.max_steps, budget - steps)
+        episode_steps, _, _ = _scalarised_episode(q, agent, game, grid, start, uniforms, limit)
+        steps += int(episode_steps)
+        episode += 1
+    wall_time = time.perf_counter() - began
+    return ScalarisedPolicy(
+        config=config,
+        weights=weights,
+        q=q,
+        steps=steps,
+        episodes=episode,
+        wall_time=wall_time,
+    )
