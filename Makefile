@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run train test bench protocol format clean
+.PHONY: run train test bench protocol compare format clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,11 @@ bench: $(STAMP)
 protocol: $(STAMP)
 	$(BIN)/python -m benchmarks.protocol --workers 2
 	$(BIN)/python -m benchmarks.run --only report
+
+## compare: the comparison of docs/quality.md (MO-FQL default and paper, scalarised FQL,
+## controllers, the paper preset's sweeps; 5 seeds, 200 held-out starts; under 30 min on 2 cores)
+compare: $(STAMP)
+	$(BIN)/mofql compare --claims --out docs
 
 format: $(STAMP)
 	$(BIN)/ruff format .

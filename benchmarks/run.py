@@ -250,6 +250,12 @@ def bench_service() -> dict:
     return run()
 
 
+def bench_evaluation() -> dict:
+    from benchmarks.evaluation import bench_evaluation as run
+
+    return run()
+
+
 def bench_executors() -> dict:
     from benchmarks.executors import bench_executors as run
 
@@ -470,6 +476,7 @@ def write_report() -> None:
     protocol_meta = _load("protocol_meta")
     service = _load("service")
     executors = _load("executors")
+    evaluation = _load("evaluation")
     cells = _protocol_cells()
     out = [
         "# Performance",
@@ -564,6 +571,10 @@ def write_report() -> None:
                 f"{r['select_action_us']:.2f} |"
             )
         out.append("")
+    if evaluation:
+        from benchmarks.evaluation import evaluation_section
+
+        out += evaluation_section(evaluation)
     if service:
         out += service_section(service)
     if executors:
@@ -620,13 +631,25 @@ def write_report() -> None:
     print(f"wrote {REPORT.relative_to(ROOT)}")
 
 
+SECTIONS = (
+    "kernels",
+    "training",
+    "cold_start",
+    "profile",
+    "evaluation",
+    "service",
+    "executors",
+    "report",
+)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--only",
         nargs="+",
-        choices=("kernels", "training", "cold_start", "profile", "service", "executors", "report"),
-        default=("kernels", "training", "cold_start", "profile", "service", "executors", "report"),
+        choices=SECTIONS,
+        default=SECTIONS,
     )
     args = parser.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -635,6 +658,7 @@ def main() -> None:
         "training": bench_training,
         "cold_start": bench_cold_start,
         "profile": bench_profile,
+        "evaluation": bench_evaluation,
         "service": bench_service,
         "executors": bench_executors,
     }

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import tomllib
 from importlib.metadata import entry_points
@@ -91,16 +92,23 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int)
 
 
+def set_values(items: list[str] | None) -> dict[str, Any]:
+    """The settings of repeated `--set KEY=VALUE` (each value read as JSON)."""
+    values: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--set takes KEY=VALUE, got {item!r}")
+        values[key] = _parse_value(text)
+    return values
+
+
 def config_values(args: argparse.Namespace) -> dict[str, Any]:
     """The settings the flags of `add_config_arguments` give (the rest stay defaults)."""
     values: dict[str, Any] = {}
     if args.config:
         values.update(_read_config_file(Path(args.config)))
-    for item in args.set or []:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise UsageError(f"--set takes KEY=VALUE, got {item!r}")
-        values[key] = _parse_value(text)
+    values.update(set_values(args.set))
     for name in ("episodes", "n_rays", "tau", "gamma", "alpha", "seed"):
         value = getattr(args, name)
         if value is not None:
@@ -266,6 +274,71 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from mofql.benchmark import harness, report
+
+    if args.policy is not None:
+        return _compare_policy(args)
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if "morl-baselines" in methods:
+        raise UsageError(
+            "the morl-baselines method is not built yet (see docs/quality.md); "
+            f"choose from {', '.join(harness.METHOD_NAMES)}"
+        )
+    reference = None if args.reference is None else tuple(args.reference)
+    settings = harness.Settings(
+        methods=methods,
+        seeds=args.seeds,
+        episodes=args.episodes,
+        starts=args.starts,
+        start_seed=args.start_seed,
+        discount=args.discount,
+        mofql_overrides=set_values(args.set),
+        workers=args.workers,
+        claims=args.claims,
+    )
+    say = (lambda message: None) if args.quiet else (lambda m: print(m, file=sys.stderr))
+    comparison = harness.compare(settings, say)
+    command = "mofql " + shlex.join(args.argv)
+    report.write(comparison, args.out, command, reference, figures=not args.no_figures)
+    print(f"wrote {Path(args.out) / 'quality.md'} and quality.csv in {comparison.wall_time:.0f} s")
+    return 0
+
+
+def _compare_policy(args: argparse.Namespace) -> int:
+    """The harness's measurement of one policy file (what a finished job stores)."""
+    from mofql.benchmark.harness import evaluate_policy
+
+    evaluation = evaluate_policy(
+        Policy.load(args.policy), args.starts, args.start_seed, args.discount
+    )
+    if args.json:
+        print(json.dumps(evaluation))
+        return 0
+    print(
+        f"{evaluation['starts']} held-out starts (seed {evaluation['start_seed']}), "
+        f"returns discounted by {evaluation['discount']}"
+    )
+    print(
+        f"{'preference':<16} {'target':>6} {'capt':>5} {'coll':>5} {'out':>5} {'time':>5}  "
+        f"{'least d_EO':>10}  {'discounted return (EP, ET, EO)':>30}"
+    )
+    for row in evaluation["preferences"]:
+        rates = row["outcome_rates"]
+        ret = ", ".join(f"{v:6.2f}" for v in row["mean_discounted_return"])
+        print(
+            f"{row['preference']:<16} {rates['target']:6.2f} {rates['captured']:5.2f} "
+            f"{rates['collision']:5.2f} {rates['out_of_bounds']:5.2f} {rates['timeout']:5.2f}  "
+            f"{row['mean_least_obstacle_distance']:10.2f}  {ret:>30}"
+        )
+    front = evaluation["front"]
+    print(
+        f"return front: {front['cardinality']} points, hypervolume {front['hypervolume']:.3f} "
+        f"from {tuple(front['reference'])}, expected utility {front['expected_utility']:.3f}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mofql", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -312,6 +385,46 @@ def build_parser() -> argparse.ArgumentParser:
     rollout.add_argument("--plot", metavar="PNG", help="draw the trajectory into this file")
     rollout.add_argument("--json", action="store_true")
     rollout.set_defaults(handler=_rollout)
+    compare = sub.add_parser(
+        "compare",
+        help="MO-FQL beside scalarised FQL and controllers on held-out starts (docs/quality.md)",
+    )
+    compare.add_argument(
+        "--policy", help="measure this policy file alone (what a finished job stores)"
+    )
+    compare.add_argument("--json", action="store_true", help="with --policy: print JSON")
+    compare.add_argument(
+        "--methods",
+        default="mofql,paper,scalarised,controllers",
+        help="comma-separated: mofql, paper, scalarised, scalarised-each, controllers",
+    )
+    compare.add_argument("--seeds", type=int, default=5, help="seeds per learning method")
+    compare.add_argument("--episodes", type=int, default=1000, help="MO-FQL training episodes")
+    compare.add_argument("--starts", type=int, default=200, help="held-out evaluation starts")
+    compare.add_argument("--start-seed", type=int, default=0, help="seed of the held-out starts")
+    compare.add_argument(
+        "--discount", type=float, default=0.99, help="discount of the evaluated returns per step"
+    )
+    compare.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="a setting of the mofql method"
+    )
+    compare.add_argument(
+        "--reference",
+        type=float,
+        nargs=3,
+        metavar=("EVADE", "TARGET", "OBSTACLE"),
+        help="hypervolume reference point (default mofql.evaluation.QUALITY_REFERENCE)",
+    )
+    compare.add_argument(
+        "--claims",
+        action="store_true",
+        help="also the paper preset's sweeps of gamma, tau and H (docs/quality.md)",
+    )
+    compare.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    compare.add_argument("--out", default="quality", help="output folder (default quality)")
+    compare.add_argument("--no-figures", action="store_true", help="tables only")
+    compare.add_argument("--quiet", action="store_true", help="no progress lines")
+    compare.set_defaults(handler=_compare)
     _add_companion_commands(sub)
     return parser
 
@@ -342,6 +455,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        args.argv = sys.argv[1:] if argv is None else list(argv)  # what the user typed
         return args.handler(args)
     except _ArgumentError as error:
         print(error, file=sys.stderr)

@@ -132,6 +132,15 @@ class TrainConfig:
     seed: int = _setting(0, "seed of training starts and exploration", "int", 0, 2**63 - 1)
     eval_starts: int = _setting(10, "fixed evaluation starts", "int", 1, 100_000)
     eval_seed: int = _setting(12345, "seed of the fixed evaluation starts", "int", 0, 2**63 - 1)
+    probe_every: int = _setting(
+        50,
+        "episodes between probes of the current policy (greedy episodes of the three axis "
+        "preferences from probe_starts held-out starts); 0: no probes",
+        "int",
+        0,
+        10_000_000,
+    )
+    probe_starts: int = _setting(20, "held-out starts of each probe", "int", 1, 1000)
 
     def __post_init__(self) -> None:
         errors = []

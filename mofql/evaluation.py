@@ -20,13 +20,58 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mofql.agent import _mean_global_hypervolume
-from mofql.game import TERMINAL_OUTCOMES
+from mofql.config import TrainConfig
+from mofql.game import OUTCOMES
 from mofql.pareto import _hypervolume, directions_of, non_dominated
 from mofql.policy import Policy
-from mofql.starts import evaluation_firing, evaluation_starts
+from mofql.rollouts import Episodes, play_batch
+from mofql.starts import _start, evaluation_firing, evaluation_starts
 
 UTILITY_DIVISIONS = 10
 OBJECTIVES = ("evade", "target", "obstacle")
+# the axis preferences (theta, phi): each asks for one objective alone
+AXES = {
+    "evade only": (math.pi / 2, 0.0),
+    "target only": (math.pi / 2, math.pi / 2),
+    "obstacle only": (0.0, 0.0),
+}
+HELD_OUT_TAG = 0x6D6F66716C  # "mofql": the first of the held-out starts' three seed numbers
+# the harness's discount of evaluated returns per step, and its hypervolume reference point
+# (evade, target, obstacle) for them, fixed so that every report, job and probe measures
+# fronts alike: about 1 m below the least mean return of any method of the default
+# comparison (docs/quality.md says how many points fall below it: none should)
+DISCOUNT = 0.99
+QUALITY_REFERENCE = (-4.5, -2.0, -3.0)
+
+
+def held_out_starts(config: TrainConfig, n: int, seed: int = 0) -> np.ndarray:
+    """`n` starts of `config`'s start distribution drawn from a stream of their own (a
+    three-number seed, where training draws from `(seed, episode)` and the training
+    metric's starts from `(eval_seed,)`), so that no training run ever starts there."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"the number of held-out starts must be a positive integer, got {n!r}")
+    rng = np.random.default_rng([HELD_OUT_TAG, seed, 0])
+    return np.array([_start(config, rng) for _ in range(n)])
+
+
+def probe(policy: Policy, starts) -> dict[str, float]:
+    """The training-time probe of a policy: greedy episodes of the three axis preferences
+    from `starts`, in the policy's game. Returns the outcome rates per axis
+    (`"target_only.target"`, ...) and `"return_hypervolume"`, the hypervolume from
+    `QUALITY_REFERENCE` of the three mean returns discounted by `DISCOUNT`."""
+    episodes = play_preferences(policy, list(AXES.values()), starts, DISCOUNT)
+    out: dict[str, float] = {}
+    for p, axis in enumerate(AXES):
+        key = axis.replace(" ", "_")
+        for outcome in OUTCOMES[1:]:
+            out[f"{key}.{outcome}"] = float(
+                np.mean(episodes.outcomes[p] == OUTCOMES.index(outcome))
+            )
+    front = non_dominated(episodes.discounted_returns.mean(axis=1))
+    out["return_hypervolume"] = float(
+        _hypervolume(front, front.shape[0], np.array(QUALITY_REFERENCE))
+    )
+    return out
 
 
 def simplex_weights(divisions: int = UTILITY_DIVISIONS) -> np.ndarray:
@@ -78,20 +123,24 @@ class Evaluation:
         return asdict(self)
 
 
-def evaluate_preference(policy: Policy, theta: float, phi: float, starts) -> PreferenceEvaluation:
-    rollouts = [policy.rollout(start, theta, phi) for start in starts]
-    returns = np.array([r.episode_return for r in rollouts])
-    least = np.array([r.min_obstacle_distance for r in rollouts])
-    outcomes = [r.outcome for r in rollouts]
+def play_preferences(policy: Policy, angles, starts, discount: float = 1.0) -> Episodes:
+    """Greedy episodes of `policy` for every `(theta, phi)` of `angles` from every start,
+    in the policy's own game: one compiled call."""
+    tables = np.array([policy.rule_actions(theta, phi) for theta, phi in angles])
+    return play_batch(policy.config, starts, discount, tables)
+
+
+def _preference_evaluation(theta, phi, episodes: Episodes, p: int) -> PreferenceEvaluation:
+    outcomes = episodes.outcomes[p]
+    least = episodes.least_obstacle_distance[p]
     return PreferenceEvaluation(
         theta=float(theta),
         phi=float(phi),
-        mean_return=tuple(float(v) for v in returns.mean(axis=0)),
-        outcome_rates={o: outcomes.count(o) / len(outcomes) for o in TERMINAL_OUTCOMES}
-        | {"timeout": outcomes.count("timeout") / len(outcomes)},
+        mean_return=tuple(float(v) for v in episodes.returns[p].mean(axis=0)),
+        outcome_rates={o: float(np.mean(outcomes == OUTCOMES.index(o))) for o in OUTCOMES[1:]},
         mean_min_obstacle_distance=float(least.mean()),
         min_obstacle_distance=float(least.min()),
-        mean_steps=float(np.mean([r.steps for r in rollouts])),
+        mean_steps=float(episodes.steps[p].mean()),
     )
 
 
@@ -103,7 +152,10 @@ def evaluate(policy: Policy, preferences=None, starts=None) -> Evaluation:
     if angles.shape[0] == 0:
         raise ValueError("give at least one preference (theta, phi)")
     starts = evaluation_starts(policy.config) if starts is None else np.asarray(starts, float)
-    per_preference = [evaluate_preference(policy, t, p, starts) for t, p in angles]
+    episodes = play_preferences(policy, angles, starts)
+    per_preference = [
+        _preference_evaluation(theta, phi, episodes, p) for p, (theta, phi) in enumerate(angles)
+    ]
     returns = np.array([e.mean_return for e in per_preference])
     front = non_dominated(returns)
     reference = return_reference(policy)

@@ -28,7 +28,6 @@ from numba import njit
 
 from mofql.agent import (
     AgentParams,
-    GridParams,
     QTables,
     _global_q,
     agent_params,
@@ -37,20 +36,14 @@ from mofql.agent import (
     refresh_all,
 )
 from mofql.config import TrainConfig
-from mofql.fuzzy import _fire, fire
+from mofql.fuzzy import fire
 from mofql.game import (
     OUTCOMES,
-    RUNNING,
-    GameParams,
-    _distances,
     _observation,
-    _outcome,
-    _pursuer_steering,
-    _reward,
-    _step,
     heading_toward,
 )
 from mofql.pareto import _closest_to_ray, ray_direction
+from mofql.rollouts import RULE_TABLE, _play
 
 FORMAT = "mofql-policy"
 FORMAT_VERSION = 1
@@ -58,48 +51,28 @@ _ARRAYS = ("points", "counts", "front_points", "front_actions", "front_counts")
 
 
 @njit(cache=True)
+def _rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction) -> int:
+    """The action of the point of the rule's front `Q*_l` closest to the ray `direction`
+    (SPEC section 7): what rule `l` does for that preference."""
+    j = _closest_to_ray(q.front_points[rule], q.front_counts[rule], agent.reference, direction)
+    return q.front_actions[rule, j]
+
+
+@njit(cache=True)
 def _preferred_actions(q: QTables, agent: AgentParams, direction, rules, strengths, n, chosen):
     """Each fired rule's action for the ray `direction`, into `chosen`; returns psi."""
     steering = 0.0
     for c in range(n):
-        rule = rules[c]
-        j = _closest_to_ray(q.front_points[rule], q.front_counts[rule], agent.reference, direction)
-        chosen[c] = q.front_actions[rule, j]
+        chosen[c] = _rule_action_for_ray(q, agent, rules[c], direction)
         steering += strengths[c] * agent.action_values[chosen[c]]
     return steering
 
 
 @njit(cache=True)
-def _rollout(
-    q: QTables, agent: AgentParams, game: GameParams, grid: GridParams, direction, start, trajectory
-):
-    """A greedy rollout of the preference `direction` from `start`, recording states into
-    `trajectory[: steps + 1]`. Returns `(steps, outcome, return, least d_EO)`."""
-    state = start.copy()
-    next_state = np.empty(6)
-    x = np.empty(4)
-    rules = np.empty(grid.max_fired, dtype=np.int64)
-    strengths = np.empty(grid.max_fired)
-    chosen = np.empty(grid.max_fired, dtype=np.int64)
-    reward = np.empty(3)
-    episode_return = np.zeros(3)
-    trajectory[0] = state
-    least_obstacle_distance = _distances(state, game)[2]
-    steps = 0
-    outcome = RUNNING
-    while outcome == RUNNING:
-        _observation(state, game, x)
-        n = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
-        steering = _preferred_actions(q, agent, direction, rules, strengths, n, chosen)
-        _step(state, steering, _pursuer_steering(state, game), game, next_state)
-        steps += 1
-        outcome = _outcome(next_state, steps, game)
-        _reward(state, next_state, outcome, game, reward)
-        episode_return += reward
-        least_obstacle_distance = min(least_obstacle_distance, _distances(next_state, game)[2])
-        trajectory[steps] = next_state
-        state, next_state = next_state, state
-    return steps, outcome, episode_return, least_obstacle_distance
+def _ray_actions(q: QTables, agent: AgentParams, direction, out) -> None:
+    """Every rule's action for the ray `direction`, into `out` (the rule table)."""
+    for rule in range(out.shape[0]):
+        out[rule] = _rule_action_for_ray(q, agent, rule, direction)
 
 
 @dataclass(frozen=True)
@@ -199,6 +172,16 @@ class Policy:
         preference `(theta, phi)`, both angles in [0, pi/2]."""
         return self.explain(observation, theta, phi).steering
 
+    def rule_actions(self, theta: float, phi: float) -> np.ndarray:
+        """Every rule's action for the preference `(theta, phi)`: `(rules,)` action indices,
+        the table that `mofql.rollouts.play_batch` rolls out."""
+        return self._ray_table(ray_direction(theta, phi))
+
+    def _ray_table(self, direction) -> np.ndarray:
+        table = np.empty(self.n_rules, dtype=np.int64)
+        _ray_actions(self.tables, self._agent, direction, table)
+        return table
+
     def global_q(self, observation) -> np.ndarray:
         """`Q*_i(x)` for every training ray: an `(H, 3)` array (paper eq. quanju-Q)."""
         rules, strengths = fire(self.grid, observation)
@@ -231,8 +214,16 @@ class Policy:
                 raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
             game = game._replace(max_steps=max_steps)
         trajectory = np.empty((game.max_steps + 1, 6))
-        steps, outcome, episode_return, least = _rollout(
-            self.tables, self._agent, game, self._grid, direction, start, trajectory
+        steps, outcome, episode_return, _, least = _play(
+            self._ray_table(direction),
+            RULE_TABLE,
+            self._agent.action_values,
+            game,
+            self._grid,
+            start,
+            1.0,
+            trajectory,
+            True,
         )
         return Rollout(
             trajectory[: steps + 1].copy(),

@@ -27,6 +27,7 @@ from mofql.agent import (
     refresh_all,
 )
 from mofql.config import TrainConfig
+from mofql.evaluation import held_out_starts, probe
 from mofql.game import OUTCOMES
 from mofql.policy import Policy
 from mofql.starts import evaluation_firing, training_episode
@@ -41,6 +42,9 @@ class EpisodeMetrics:
     global_hypervolume: float
     outcome: str
     episode_return: tuple[float, ...]
+    # every `probe_every` episodes: the current policy's greedy outcome rates at the axis
+    # preferences and the hypervolume of their returns (`mofql.evaluation.probe`)
+    probe: dict[str, float] | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -169,6 +173,8 @@ def _run(
     else:
         tables, first, total_steps = initial_tables(config), 0, 0
     eval_rules, eval_strengths, eval_counts = evaluation_firing(config)
+    # the probe's starts: held out, and apart from the harness's (its stream 0)
+    probe_starts = held_out_starts(config, config.probe_starts, seed=1)
     run_episode = _run_episode_threads if threads > 1 else _run_episode
 
     metrics: list[EpisodeMetrics] = []
@@ -183,12 +189,16 @@ def _run(
             tables, agent, game, grid, start, uniforms, threads
         )
         hv = _mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)
+        probed = None
+        if config.probe_every and (episode + 1) % config.probe_every == 0:
+            probed = probe(Policy(config, tables), probe_starts)
         record = EpisodeMetrics(
             episode=episode,
             steps=int(steps),
             global_hypervolume=float(hv),
             outcome=OUTCOMES[outcome],
             episode_return=tuple(float(v) for v in episode_return),
+            probe=probed,
         )
         metrics.append(record)
         outcome_counts[record.outcome] += 1

@@ -120,3 +120,21 @@ def test_run_refuses_a_thread_count_it_cannot_use(small_config, threads):
 def test_run_refuses_what_is_not_a_config():
     with pytest.raises(ValueError, match="TrainConfig"):
         run({"episodes": 3})  # type: ignore[arg-type]
+
+
+def test_probes_come_every_probe_every_episodes_and_change_nothing_learned(small_config):
+    from mofql.evaluation import held_out_starts, probe
+
+    probed = run(small_config.replace(episodes=10, probe_every=5, probe_starts=6))
+    unprobed = run(small_config.replace(episodes=10, probe_every=0))
+    assert [m.episode for m in probed.metrics if m.probe is not None] == [4, 9]
+    assert all(m.probe is None for m in unprobed.metrics)
+    assert_same_q_sets(probed.policy, unprobed.policy)
+    last = probed.metrics[-1].probe
+    config = probed.policy.config
+    assert last == probe(probed.policy, held_out_starts(config, config.probe_starts, seed=1))
+    for axis in ("evade_only", "target_only", "obstacle_only"):
+        rates = [last[f"{axis}.{o}"] for o in ("target", "captured", "collision")]
+        rates += [last[f"{axis}.out_of_bounds"], last[f"{axis}.timeout"]]
+        assert sum(rates) == pytest.approx(1.0)
+    assert last["return_hypervolume"] >= 0

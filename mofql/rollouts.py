@@ -1,0 +1,167 @@
+"""Greedy episodes of a fixed evader, compiled and batched: what evaluation rolls out.
+
+An evader here is one of two kinds, both fixed for the episode:
+- a **rule table**: each fuzzy rule's action (`rule_actions[rule]`), as a learned policy
+  gives it for one preference; the steering is `psi = sum_l Phi^l(x) a^l` over the rules
+  the input `x` fires (paper eq. global continuous action). MO-FQL for a preference
+  (`Policy.rule_actions`) and a scalarised FQL run are both rule tables.
+- a **controller** of `mofql.benchmark.controllers`, which reads the whole game state.
+
+`play_batch` plays every evader of a batch from every start, so that a policy's whole
+preference grid is one compiled call.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from mofql.agent import grid_params
+from mofql.benchmark.controllers import _controller_steering
+from mofql.fuzzy import _fire
+from mofql.game import (
+    RUNNING,
+    _distances,
+    _observation,
+    _outcome,
+    _pursuer_steering,
+    _reward,
+    _step,
+)
+
+RULE_TABLE = -1  # `controller` value of an evader that steers by its rule table
+
+
+@njit(cache=True, nogil=True)
+def _play(rule_actions, controller, action_values, game, grid, start, discount, trajectory, record):
+    """One greedy episode from `start`; with `record` the states go into
+    `trajectory[: steps + 1]`. Returns `(steps, outcome, return, discounted return, least
+    d_EO)`: the return is the sum of the vector rewards, the discounted one
+    `sum_t discount^t r_t`."""
+    state = start.copy()
+    next_state = np.empty(6)
+    x = np.empty(4)
+    rules = np.empty(grid.max_fired, dtype=np.int64)
+    strengths = np.empty(grid.max_fired)
+    reward = np.empty(3)
+    episode_return = np.zeros(3)
+    discounted = np.zeros(3)
+    weight = 1.0
+    if record:
+        trajectory[0] = state
+    least = _distances(state, game)[2]
+    steps = 0
+    outcome = RUNNING
+    while outcome == RUNNING:
+        if controller == RULE_TABLE:
+            _observation(state, game, x)
+            n = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+            steering = 0.0
+            for c in range(n):
+                steering += strengths[c] * action_values[rule_actions[rules[c]]]
+        else:
+            steering = _controller_steering(controller, state, game)
+        _step(state, steering, _pursuer_steering(state, game), game, next_state)
+        steps += 1
+        outcome = _outcome(next_state, steps, game)
+        _reward(state, next_state, outcome, game, reward)
+        for d in range(3):
+            episode_return[d] += reward[d]
+            discounted[d] += weight * reward[d]
+        weight *= discount
+        least = min(least, _distances(next_state, game)[2])
+        if record:
+            trajectory[steps] = next_state
+        state, next_state = next_state, state
+    return steps, outcome, episode_return, discounted, least
+
+
+@njit(cache=True, nogil=True)
+def _play_batch(
+    rule_tables,
+    controller,
+    action_values,
+    game,
+    grid,
+    starts,
+    discount,
+    outcomes,
+    steps,
+    returns,
+    discounted,
+    least,
+):
+    """`_play` of every rule table `p` (or the controller, for `p = 0` alone) from every
+    start `s`, into the `(P, S, ...)` output arrays."""
+    unused = np.empty((1, 6))
+    for p in range(outcomes.shape[0]):
+        for s in range(starts.shape[0]):
+            n, outcome, total, total_discounted, nearest = _play(
+                rule_tables[p],
+                controller,
+                action_values,
+                game,
+                grid,
+                starts[s],
+                discount,
+                unused,
+                False,
+            )
+            outcomes[p, s] = outcome
+            steps[p, s] = n
+            returns[p, s] = total
+            discounted[p, s] = total_discounted
+            least[p, s] = nearest
+
+
+class Episodes(NamedTuple):
+    """The greedy episodes of `P` evaders from `S` starts."""
+
+    outcomes: np.ndarray  # (P, S) outcome codes of mofql.game
+    steps: np.ndarray  # (P, S)
+    returns: np.ndarray  # (P, S, 3) sums of the vector rewards
+    discounted_returns: np.ndarray  # (P, S, 3)
+    least_obstacle_distance: np.ndarray  # (P, S) least d_EO of each episode
+
+
+def play_batch(
+    config, starts, discount: float, rule_tables=None, controller: int = RULE_TABLE, game=None
+) -> Episodes:
+    """Greedy episodes from every start (`(S, 6)` game states) of each row of `rule_tables`
+    (`(P, rules)` action indices of the rule grid and actions of `config`), or of
+    `controller` (P = 1). The game is `game` (`GameParams`), by default `config`'s."""
+    starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 6)
+    if controller == RULE_TABLE:
+        if rule_tables is None:
+            raise ValueError("give the rule tables to play, or a controller")
+        tables = np.ascontiguousarray(rule_tables, dtype=np.int64)
+        n_rules = config.rule_grid().n_rules
+        if tables.ndim != 2 or tables.shape[1] != n_rules:
+            raise ValueError(f"rule_tables must be (P, {n_rules}), got shape {tables.shape}")
+        if tables.size and (tables.min() < 0 or tables.max() >= config.n_actions):
+            raise ValueError(f"rule actions must be in [0, {config.n_actions})")
+    else:
+        tables = np.zeros((1, 1), dtype=np.int64)
+    if not 0.0 <= discount <= 1.0:
+        raise ValueError(f"discount must be in [0, 1], got {discount!r}")
+    p, s = tables.shape[0], starts.shape[0]
+    episodes = Episodes(
+        outcomes=np.empty((p, s), dtype=np.int64),
+        steps=np.empty((p, s), dtype=np.int64),
+        returns=np.empty((p, s, 3)),
+        discounted_returns=np.empty((p, s, 3)),
+        least_obstacle_distance=np.empty((p, s)),
+    )
+    _play_batch(
+        tables,
+        controller,
+        config.actions,
+        config.game_params() if game is None else game,
+        grid_params(config),
+        starts,
+        float(discount),
+        *episodes,
+    )
+    return episodes

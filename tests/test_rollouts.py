@@ -1,0 +1,106 @@
+"""The batched greedy episodes (`mofql.rollouts`) are the rollouts a user sees one by one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mofql.benchmark.controllers import CONTROLLERS, controller_steering
+from mofql.env import PursuitEvasionEnv
+from mofql.evaluation import evaluate, held_out_starts
+from mofql.game import OUTCOMES
+from mofql.rollouts import play_batch
+
+PREFERENCES = [(math.pi / 2, math.pi / 2), (0.0, 0.0), (0.7, 0.3), (math.pi / 2, 0.0)]
+
+
+def test_a_batch_plays_what_policy_rollout_plays(small_result):
+    policy = small_result.policy
+    starts = held_out_starts(policy.config, 12)
+    tables = np.array([policy.rule_actions(t, p) for t, p in PREFERENCES])
+    episodes = play_batch(policy.config, starts, 0.9, tables)
+    for k, (theta, phi) in enumerate(PREFERENCES):
+        for s, start in enumerate(starts):
+            rollout = policy.rollout(start, theta, phi)
+            assert episodes.steps[k, s] == rollout.steps
+            assert OUTCOMES[episodes.outcomes[k, s]] == rollout.outcome
+            np.testing.assert_allclose(episodes.returns[k, s], rollout.episode_return, atol=1e-12)
+            assert episodes.least_obstacle_distance[k, s] == pytest.approx(
+                rollout.min_obstacle_distance, abs=1e-12
+            )
+
+
+def test_the_discounted_return_discounts_each_reward_by_its_step(small_result):
+    policy = small_result.policy
+    start = held_out_starts(policy.config, 1)[0]
+    table = policy.rule_actions(0.7, 0.3)[None]
+    discounted = play_batch(policy.config, start[None], 0.9, table).discounted_returns[0, 0]
+    env = PursuitEvasionEnv(policy.config)
+    x, _ = env.reset(options={"state": start})
+    expected, weight, done = np.zeros(3), 1.0, False
+    while not done:
+        x, reward, terminated, truncated, _ = env.step(policy.act(x, 0.7, 0.3))
+        expected += weight * reward
+        weight *= 0.9
+        done = terminated or truncated
+    np.testing.assert_allclose(discounted, expected, atol=1e-9)
+
+
+def test_a_controller_batch_plays_the_controller(small_config):
+    starts = held_out_starts(small_config, 5)
+    episodes = play_batch(small_config, starts, 1.0, controller=CONTROLLERS["go_to_target"])
+    env = PursuitEvasionEnv(small_config)
+    for s, start in enumerate(starts):
+        _, info = env.reset(options={"state": start})
+        steps, done = 0, False
+        while not done:
+            steering = controller_steering("go_to_target", info["state"], small_config)
+            _, _, terminated, truncated, info = env.step(steering)
+            steps += 1
+            done = terminated or truncated
+        assert episodes.steps[0, s] == steps
+        assert OUTCOMES[episodes.outcomes[0, s]] == info["outcome"]
+
+
+def test_evaluate_reports_the_rollouts_of_each_preference(small_result):
+    policy = small_result.policy
+    starts = held_out_starts(policy.config, 8)
+    result = evaluate(policy, PREFERENCES[:2], starts)
+    for evaluation, (theta, phi) in zip(result.preferences, PREFERENCES[:2], strict=True):
+        rollouts = [policy.rollout(s, theta, phi) for s in starts]
+        assert evaluation.outcome_rates["target"] == pytest.approx(
+            np.mean([r.outcome == "target" for r in rollouts])
+        )
+        assert evaluation.mean_steps == pytest.approx(np.mean([r.steps for r in rollouts]))
+        np.testing.assert_allclose(
+            evaluation.mean_return, np.mean([r.episode_return for r in rollouts], axis=0)
+        )
+
+
+def test_bad_batches_are_refused(small_config):
+    starts = held_out_starts(small_config, 2)
+    with pytest.raises(ValueError, match="rule tables"):
+        play_batch(small_config, starts, 0.9)
+    with pytest.raises(ValueError, match="rule_tables must be"):
+        play_batch(small_config, starts, 0.9, np.zeros((2, 5), dtype=np.int64))
+    n_rules = small_config.rule_grid().n_rules
+    with pytest.raises(ValueError, match="rule actions must be in"):
+        play_batch(small_config, starts, 0.9, np.full((1, n_rules), 99))
+    with pytest.raises(ValueError, match="discount"):
+        play_batch(small_config, starts, 1.5, np.zeros((1, n_rules), dtype=np.int64))
+
+
+def test_held_out_starts_are_none_of_the_training_or_metric_starts(small_config):
+    from mofql.starts import evaluation_starts, training_episode
+
+    held_out = held_out_starts(small_config, 50)
+    assert held_out.shape == (50, 6)
+    np.testing.assert_array_equal(held_out, held_out_starts(small_config, 50))
+    assert not np.array_equal(held_out, held_out_starts(small_config, 50, seed=1))
+    seen = {tuple(evaluation_starts(small_config.replace(eval_starts=50))[i]) for i in range(50)}
+    seen |= {tuple(training_episode(small_config, e, 16)[0]) for e in range(200)}
+    assert not seen & {tuple(s) for s in held_out}
+    with pytest.raises(ValueError, match="positive integer"):
+        held_out_starts(small_config, 0)
