@@ -281,10 +281,12 @@ def _compare(args: argparse.Namespace) -> int:
         return _compare_policy(args)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if "morl-baselines" in methods:
-        raise UsageError(
-            "the morl-baselines method is not built yet (see docs/quality.md); "
-            f"choose from {', '.join(harness.METHOD_NAMES)}"
-        )
+        from mofql.benchmark.morl_baselines import _require
+
+        try:
+            _require()  # missing MORL-Baselines fails here, before any training
+        except ImportError as error:
+            raise UsageError(str(error)) from None
     reference = None if args.reference is None else tuple(args.reference)
     settings = harness.Settings(
         methods=methods,
@@ -396,7 +398,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument(
         "--methods",
         default="mofql,paper,scalarised,controllers",
-        help="comma-separated: mofql, paper, scalarised, scalarised-each, controllers",
+        help="comma-separated: mofql, paper, scalarised, scalarised-each, morl-baselines "
+        "(the baselines extra), controllers",
     )
     compare.add_argument("--seeds", type=int, default=5, help="seeds per learning method")
     compare.add_argument("--episodes", type=int, default=1000, help="MO-FQL training episodes")

@@ -5,11 +5,13 @@
   starts from `(eval_seed,)`), so no evaluation start is a training start.
 - **Preferences**: the paper's 5 x 5 grid of `(theta, phi)` and the three axis
   preferences: evade only `(pi/2, 0)`, target only `(pi/2, pi/2)`, obstacle only `(0, 0)`.
-- **Methods** (`METHODS`): MO-FQL with the project's defaults (`mofql`) and with the
+- **Methods** (`METHOD_NAMES`): MO-FQL with the project's defaults (`mofql`) and with the
   paper's preset (`paper`), one run per seed serving every preference; scalarised fuzzy
   Q-learning, one run per preference's weight vector, with the MO-FQL run's steps split
-  over its runs (`scalarised`) or each run given all of them (`scalarised-each`); and the
-  full-state controllers (`controllers`), which learn nothing and see more.
+  over its runs (`scalarised`) or each run given all of them (`scalarised-each`);
+  MORL-Baselines' Envelope Q-learning for the MO-FQL run's steps (`morl-baselines`, rows
+  named `envelope`; needs the `baselines` extra); and the full-state controllers
+  (`controllers`), which learn nothing and see more.
 - **Evaluation game**: the project's default scenario without terminal bonuses (a method
   may train with bonuses, it is measured on the game itself); every episode is greedy.
   Returns are discounted by `discount` per step (0.99 by default, the same for every
@@ -41,7 +43,14 @@ from mofql.plots import PAPER_PHIS, PAPER_THETAS, _angle
 from mofql.rollouts import RULE_TABLE, Episodes, play_batch
 from mofql.train import run
 
-METHOD_NAMES = ("mofql", "paper", "scalarised", "scalarised-each", "controllers")
+METHOD_NAMES = (
+    "mofql",
+    "paper",
+    "scalarised",
+    "scalarised-each",
+    "morl-baselines",
+    "controllers",
+)
 DEFAULT_METHODS = ("mofql", "paper", "scalarised", "controllers")
 # the paper's sweeps restated on the harness: each setting varied alone from the paper preset
 # (gamma 0.9, tau 2, H 10); H stops at 20 to keep the comparison within half an hour
@@ -240,7 +249,7 @@ def _seed_task(settings: Settings, seed: int, starts) -> list[Row]:
     """Every learning method of one seed (the scalarised runs need the MO-FQL run's steps)."""
     rows: list[Row] = []
     budget = None
-    if {"mofql", "scalarised", "scalarised-each"} & set(settings.methods):
+    if {"mofql", "scalarised", "scalarised-each", "morl-baselines"} & set(settings.methods):
         mofql_rows = _train_mofql(settings.mofql_config(seed), "mofql", settings, starts)
         budget = mofql_rows[0].train_steps
         if "mofql" in settings.methods:
@@ -255,7 +264,27 @@ def _seed_task(settings: Settings, seed: int, starts) -> list[Row]:
         runs = len(_weight_runs(preferences())[0])
         total = None if budget is None else budget * runs
         rows += _train_scalarised(scalar_config, "scalarised-each", settings, starts, total)
+    if "morl-baselines" in settings.methods:
+        rows += _train_envelope(scalar_config, settings, starts, budget)
     return rows
+
+
+def _train_envelope(config: TrainConfig, settings: Settings, starts, budget: int) -> list[Row]:
+    """MORL-Baselines' Envelope Q-learning for the MO-FQL run's steps: one agent per seed
+    serving every preference (the `baselines` extra)."""
+    from mofql.benchmark.morl_baselines import train_and_play
+
+    prefs = preferences()
+    episodes, seconds = train_and_play(
+        config,
+        prefs,
+        starts,
+        settings.discount,
+        budget,
+        config.seed,
+        play_config=settings.evaluation_config(),
+    )
+    return _rows("envelope", config.seed, prefs, episodes, [(0, budget, seconds)] * len(prefs))
 
 
 @dataclass

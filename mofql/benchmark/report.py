@@ -526,6 +526,8 @@ METHOD_NOTES = {
     "scalarised": "scalarised FQL, one run per weight vector, the MO-FQL run's steps split "
     "over the runs",
     "scalarised-each": "scalarised FQL, one run per weight vector, each run the MO-FQL run's steps",
+    "envelope": "MORL-Baselines' Envelope Q-learning (a neural network conditioned on the "
+    "weights), the MO-FQL run's steps",
     "straight": "full state: always steers 0",
     "go_to_target": "full state: heads for the target, around the obstacle",
     "flee": "full state: heads away from the pursuer",
