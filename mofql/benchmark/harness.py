@@ -209,11 +209,10 @@ def _weight_runs(prefs: Sequence[Preference]) -> tuple[list[int], list[int]]:
 
 
 def _train_scalarised(
-    config: TrainConfig, method: str, settings: Settings, starts, total_steps: int | None
+    config: TrainConfig, method: str, settings: Settings, starts, total_steps: int
 ) -> list[Row]:
     """One scalarised FQL run per weight vector of the preferences: `total_steps`
-    environment steps for all runs together, split evenly, or None: each run
-    `config.episodes` episodes."""
+    environment steps for all runs together, split evenly."""
     from mofql.benchmark.scalarised import train_scalarised
 
     prefs = preferences()
@@ -221,9 +220,7 @@ def _train_scalarised(
     runs = len(representatives)
     trained = []
     for k, index in enumerate(representatives):
-        steps = None
-        if total_steps is not None:
-            steps = total_steps // runs + (1 if k < total_steps % runs else 0)
+        steps = total_steps // runs + (1 if k < total_steps % runs else 0)
         began = time.perf_counter()
         policy = train_scalarised(config, prefs[index].theta, prefs[index].phi, total_steps=steps)
         trained.append((policy, time.perf_counter() - began))
@@ -248,7 +245,7 @@ def _controllers(settings: Settings, starts) -> list[Row]:
 def _seed_task(settings: Settings, seed: int, starts) -> list[Row]:
     """Every learning method of one seed (the scalarised runs need the MO-FQL run's steps)."""
     rows: list[Row] = []
-    budget = None
+    budget = 0  # the MO-FQL run's steps: the budget of the other learners
     if {"mofql", "scalarised", "scalarised-each", "morl-baselines"} & set(settings.methods):
         mofql_rows = _train_mofql(settings.mofql_config(seed), "mofql", settings, starts)
         budget = mofql_rows[0].train_steps
@@ -262,8 +259,7 @@ def _seed_task(settings: Settings, seed: int, starts) -> list[Row]:
         rows += _train_scalarised(scalar_config, "scalarised", settings, starts, budget)
     if "scalarised-each" in settings.methods:
         runs = len(_weight_runs(preferences())[0])
-        total = None if budget is None else budget * runs
-        rows += _train_scalarised(scalar_config, "scalarised-each", settings, starts, total)
+        rows += _train_scalarised(scalar_config, "scalarised-each", settings, starts, budget * runs)
     if "morl-baselines" in settings.methods:
         rows += _train_envelope(scalar_config, settings, starts, budget)
     return rows
