@@ -58,6 +58,10 @@ def metrics(job_id: str, cursor: str | None) -> Call[m.MetricList]:
     return Call("GET", f"/v1/jobs/{job_id}/metrics", model(m.MetricList), params=params)
 
 
+def evaluation(job_id: str) -> Call[m.Evaluation]:
+    return Call("GET", f"/v1/jobs/{job_id}/evaluation", model(m.Evaluation))
+
+
 # --- policies ---
 def act(
     job_id: str, state: Any, theta: float, phi: float, observation: Any = None

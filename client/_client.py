@@ -154,6 +154,11 @@ class Jobs:
         """Every episode's metrics, in order."""
         return self._client._drive(flows.metrics(self._client._retries, job_id))
 
+    def evaluation(self, job_id: str) -> m.Evaluation:
+        """The stored evaluation of a succeeded job's policy (`Conflict` before it succeeded):
+        every preference from the held-out starts, the return front, the headline."""
+        return self._client._call(calls.evaluation(job_id))
+
     def wait(
         self,
         job_id: str,
@@ -335,6 +340,9 @@ class AsyncJobs:
 
     async def metrics(self, job_id: str) -> builtins.list[m.EpisodeMetric]:
         return await self._client._drive(flows.metrics(self._client._retries, job_id))
+
+    async def evaluation(self, job_id: str) -> m.Evaluation:
+        return await self._client._call(calls.evaluation(job_id))
 
     async def wait(
         self,

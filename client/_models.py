@@ -85,6 +85,15 @@ class Progress(_Model):
     global_hypervolume: float | None
 
 
+class Quality(_Model):
+    """The headline figures of a succeeded job's evaluation (`Evaluation.headline`)."""
+
+    target_only_target_rate: float
+    obstacle_only_collision_rate: float
+    evade_only_capture_rate: float
+    return_hypervolume: float
+
+
 class Job(_Model):
     id: str
     name: str | None
@@ -97,6 +106,7 @@ class Job(_Model):
     cancel_requested: bool
     error: str | None
     sweep_id: str | None
+    quality: Quality | None
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
@@ -118,11 +128,50 @@ class EpisodeMetric(_Model):
     global_hypervolume: float
     outcome: str
     episode_return: tuple[float, float, float]
+    # every `probe_every` episodes: outcome rates of the axis preferences and
+    # `return_hypervolume`; None on the other episodes
+    probe: dict[str, float] | None
 
 
 class MetricList(_Model):
     items: list[EpisodeMetric]
     next_cursor: str | None
+
+
+class PreferenceEvaluation(_Model):
+    """Greedy episodes of one preference from every held-out start."""
+
+    preference: str
+    theta: float
+    phi: float
+    outcome_counts: dict[str, int]
+    outcome_rates: dict[str, float]
+    outcome_intervals: dict[str, tuple[float, float]]
+    mean_least_obstacle_distance: float
+    mean_steps: float
+    mean_return: tuple[float, float, float]
+    mean_discounted_return: tuple[float, float, float]
+
+
+class ReturnFront(_Model):
+    points: list[tuple[float, float, float]]
+    reference: tuple[float, float, float]
+    hypervolume: float
+    expected_utility: float
+    sparsity: float
+    cardinality: int
+
+
+class Evaluation(_Model):
+    """The service's measurement of a succeeded job's policy (what `mofql compare --policy
+    FILE --json` prints for its policy file)."""
+
+    starts: int
+    start_seed: int
+    discount: float
+    preferences: list[PreferenceEvaluation]
+    front: ReturnFront
+    headline: Quality
 
 
 class FiredRule(_Model):

@@ -73,6 +73,13 @@ def _show_job(job: m.Job, as_json: bool) -> None:
         _print_json(job)
         return
     print(table([_job_line(job)], JOB_HEADER))
+    if job.quality is not None:  # the headline of a succeeded job's stored evaluation
+        q = job.quality
+        print(
+            f"target-only target rate {q.target_only_target_rate:.3f}, "
+            f"obstacle-only collision rate {q.obstacle_only_collision_rate:.3f}, "
+            f"return hypervolume {q.return_hypervolume:.3f}"
+        )
     if job.error:
         print(f"error: {job.error}")
 

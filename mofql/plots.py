@@ -4,7 +4,9 @@
   "PEG trajectories under different sampling angles"), target green, obstacle grey;
 - `front_figure`: the learned front at a state in 3-D, the fired rules' front points
   coloured by action and each ray's global Q;
-- `curve_figure`: global hypervolume per episode (a learning curve);
+- `curve_figure`: global hypervolume per episode (a learning curve), and beside it the
+  training-time probes of the policy (outcome rates at the axis preferences, return
+  hypervolume);
 - `sweep_figure`: final global hypervolume against H for each tau and for each gamma
   (the paper's two sweep figures, mean and spread over seeds) and the time table;
 - `synthetic_figure`: the convex / plane / concave fronts with their hypervolumes.
@@ -17,7 +19,7 @@ import io
 import math
 import os
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -160,11 +162,20 @@ def front_figure(policy: Any, observation: np.ndarray) -> Any:
     return figure
 
 
-def curve_figure(hypervolumes: Sequence[float], title: str = "") -> Any:
-    """Global hypervolume per episode, with a moving average."""
+def curve_figure(
+    hypervolumes: Sequence[float],
+    title: str = "",
+    probes: Sequence[tuple[int, Mapping[str, float]]] = (),
+    probe_every: int = 0,
+    probe_starts: int = 0,
+) -> Any:
+    """Global hypervolume per episode, with a moving average; beside it the probes of the
+    policy during training (`(episode, probe)` pairs, `mofql.evaluation.probe`): the rate
+    of the wanted outcome at each axis preference, and the return hypervolume on an axis of
+    its own. Without probes the second panel says why there are none."""
     plt = _pyplot()
     values = np.asarray(hypervolumes, dtype=np.float64)
-    figure, ax = plt.subplots(figsize=(7, 3.6))
+    figure, (ax, probe_ax) = plt.subplots(1, 2, figsize=(12.5, 4.4))
     ax.plot(values, color="tab:blue", alpha=0.4, linewidth=0.8, label="per episode")
     window = max(1, len(values) // 20)
     if len(values) >= window > 1:
@@ -173,9 +184,75 @@ def curve_figure(hypervolumes: Sequence[float], title: str = "") -> Any:
             np.arange(window - 1, len(values)), smooth, color="tab:blue", label=f"mean of {window}"
         )
     ax.set_xlabel("episode")
-    ax.set_ylabel("global hypervolume")
-    ax.set_title(title or "Learning curve", fontsize=10)
+    ax.set_ylabel("global hypervolume (m³)")
+    ax.set_title("Global hypervolume of the learned Q-sets", fontsize=9)
     ax.legend(fontsize=8)
+
+    if not probes:
+        if probe_every == 0:
+            why = "No probes: this job trains without them (probe_every = 0)."
+        else:
+            why = (
+                f"No probe in these {len(values)} episodes:\n"
+                f"the policy is probed once every {probe_every} episodes."
+            )
+        probe_ax.axis("off")
+        probe_ax.text(
+            0.5,
+            0.5,
+            why,
+            ha="center",
+            va="center",
+            fontsize=10,
+            transform=probe_ax.transAxes,
+            bbox={"boxstyle": "round", "facecolor": "whitesmoke", "edgecolor": "lightgrey"},
+        )
+        probe_ax.set_title("Probe of the current policy", fontsize=9)
+    else:
+        probe_ax.set_xlabel("episode")
+        probe_ax.set_xlim(ax.get_xlim())
+        episodes = [episode for episode, _ in probes]
+        marker = len(probes) <= 60  # markers only while they stay apart
+        for key, label, colour, symbol in (
+            ("target_only.target", "target only: reached the target", "tab:green", "o"),
+            ("obstacle_only.collision", "obstacle only: hit the obstacle", "dimgrey", "s"),
+            ("evade_only.captured", "evade only: captured", "tab:red", "^"),
+        ):
+            probe_ax.plot(
+                episodes,
+                [probe[key] for _, probe in probes],
+                color=colour,
+                marker=symbol if marker else None,
+                markersize=4,
+                label=label,
+            )
+        probe_ax.set_ylim(-0.03, 1.03)
+        probe_ax.set_ylabel(f"rate over {probe_starts} held-out starts" if probe_starts else "rate")
+        hv_ax = probe_ax.twinx()
+        hv_ax.plot(
+            episodes,
+            [probe["return_hypervolume"] for _, probe in probes],
+            color="tab:purple",
+            linestyle="--",
+            marker="D" if marker else None,
+            markersize=3,
+            label="return hypervolume (right axis)",
+        )
+        hv_ax.set_ylabel("return hypervolume (m³)", color="tab:purple")
+        hv_ax.tick_params(axis="y", colors="tab:purple")
+        every = f" every {probe_every} episodes" if probe_every else ""
+        probe_ax.set_title(f"Probe of the current policy{every}, greedy", fontsize=9)
+        handles = [*probe_ax.get_lines(), *hv_ax.get_lines()]
+        # below the axes: the rates span the panel's height, a legend inside covers them
+        probe_ax.legend(
+            handles,
+            [h.get_label() for h in handles],
+            fontsize=7,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.16),
+            ncol=2,
+        )
+    figure.suptitle(title or "Learning curve", fontsize=10)
     figure.tight_layout()
     return figure
 

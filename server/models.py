@@ -71,6 +71,9 @@ class Job(Base):
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
     sweep_pk: Mapped[int | None] = mapped_column(ForeignKey("sweeps.pk"), index=True)
     sweep_cell: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    # the headline figures of the stored evaluation (`Evaluation.data["headline"]`), set
+    # with it when the job succeeds: a job reads without loading its whole evaluation
+    quality: Mapped[dict[str, float] | None] = mapped_column(JSON(none_as_null=True))
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(DateTime)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime)
@@ -103,6 +106,8 @@ class EpisodeMetric(Base):
     return_ep: Mapped[float] = mapped_column(Float)
     return_et: Mapped[float] = mapped_column(Float)
     return_eo: Mapped[float] = mapped_column(Float)
+    # every `probe_every` episodes the probe of the current policy (`mofql.evaluation.probe`)
+    probe: Mapped[dict[str, float] | None] = mapped_column(JSON(none_as_null=True))
 
 
 class Checkpoint(Base):
@@ -126,6 +131,17 @@ class PolicyArtifact(Base):
     n_rules: Mapped[int] = mapped_column(Integer)
     n_actions: Mapped[int] = mapped_column(Integer)
     n_rays: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class Evaluation(Base):
+    """The harness's measurement of a succeeded job's policy
+    (`mofql.benchmark.harness.evaluate_policy`), stored when the job succeeded."""
+
+    __tablename__ = "evaluations"
+
+    job_pk: Mapped[int] = mapped_column(ForeignKey("jobs.pk", ondelete="CASCADE"), primary_key=True)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
 
 

@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse, Response
 from server.deps import DatabaseDep, JobID, SettingsDep
 from server.figures import PNG, figure_response
 from server.jobs import service
-from server.jobs.schemas import JobCreate, JobList, JobRead, MetricList
+from server.jobs.schemas import EvaluationRead, JobCreate, JobList, JobRead, MetricList
 from server.jobs.states import JobStatus
 from server.problems import field_error, invalid
 
@@ -78,8 +78,28 @@ def job_metrics(
     return MetricList(items=items, next_cursor=next_cursor)
 
 
+@router.get(
+    "/{job_id}/evaluation",
+    response_model=EvaluationRead,
+    summary="The stored evaluation of a succeeded job's policy",
+)
+def job_evaluation(job_id: JobID, db: DatabaseDep) -> EvaluationRead:
+    """Greedy episodes of the policy from the harness's held-out starts at every preference,
+    the front of their returns and the headline figures (409 until the job has succeeded)."""
+    return service.evaluation(db, job_id)
+
+
 @router.get("/{job_id}/curve.png", summary="Learning curve", response_class=Response, responses=PNG)
 def job_curve(job_id: JobID, db: DatabaseDep) -> Response:
-    """Global hypervolume per episode so far (a running job too)."""
-    name, values = service.hypervolume_series(db, job_id)
-    return figure_response(lambda plots: plots.curve_figure(values, f"Learning curve of {name}"))
+    """Global hypervolume per episode so far (a running job too), and beside it the probes
+    of the policy: outcome rates at the axis preferences and their return hypervolume."""
+    curve = service.curve(db, job_id)
+    return figure_response(
+        lambda plots: plots.curve_figure(
+            curve.hypervolumes,
+            f"Learning curve of {curve.name}",
+            curve.probes,
+            curve.probe_every,
+            curve.probe_starts,
+        )
+    )

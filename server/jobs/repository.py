@@ -16,6 +16,7 @@ from server.jobs.states import SOURCES, JobStatus
 from server.models import (
     Checkpoint,
     EpisodeMetric,
+    Evaluation,
     FrontPoint,
     IdempotencyKey,
     Job,
@@ -352,6 +353,12 @@ def store_policy(
     session.execute(insert(FrontPoint), [{"job_pk": job_pk, **row} for row in front])
 
 
+def store_evaluation(session: Session, job_pk: int, evaluation: dict[str, Any]) -> None:
+    """The harness's evaluation of the job's policy, and its headline figures on the job."""
+    session.add(Evaluation(job_pk=job_pk, data=evaluation))
+    session.execute(update(Job).where(Job.pk == job_pk).values(quality=evaluation["headline"]))
+
+
 # --- reading results ---
 def metrics(session: Session, job_pk: int, start: int, limit: int) -> list[EpisodeMetric]:
     return list(
@@ -366,6 +373,10 @@ def metrics(session: Session, job_pk: int, start: int, limit: int) -> list[Episo
 
 def policy_data(session: Session, job_pk: int) -> bytes | None:
     return session.scalar(select(PolicyArtifact.data).where(PolicyArtifact.job_pk == job_pk))
+
+
+def evaluation_data(session: Session, job_pk: int) -> dict[str, Any] | None:
+    return session.scalar(select(Evaluation.data).where(Evaluation.job_pk == job_pk))
 
 
 def q_set_points(session: Session, job_pk: int, rule: int, action: int | None) -> list[QSetPoint]:

@@ -15,6 +15,9 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, create_model
 
 from mofql.config import PRESETS, TrainConfig
+from mofql.evaluation import QUALITY_REFERENCE
+
+_REFERENCE = f"({', '.join(f'{v:g}' for v in QUALITY_REFERENCE)})"
 
 FiniteFloat = Annotated[StrictFloat, Field(allow_inf_nan=False)]
 Angle = Annotated[StrictFloat, Field(ge=0.0, le=math.pi / 2, allow_inf_nan=False)]
@@ -79,6 +82,25 @@ class Progress(BaseModel):
     global_hypervolume: float | None = Field(description="after the latest episode")
 
 
+class Quality(BaseModel):
+    """The headline figures of a succeeded job's evaluation: greedy episodes of its policy
+    from the harness's 200 held-out starts, in the default scenario without terminal bonuses."""
+
+    target_only_target_rate: float = Field(
+        description="share of the episodes of the target-only preference that reach the target"
+    )
+    obstacle_only_collision_rate: float = Field(
+        description="share of the episodes of the obstacle-only preference that hit the obstacle"
+    )
+    evade_only_capture_rate: float = Field(
+        description="share of the episodes of the evade-only preference caught by the pursuer"
+    )
+    return_hypervolume: float = Field(
+        description="hypervolume (m^3) of the front of mean discounted returns over the 28 "
+        f"preferences, from the fixed reference point {_REFERENCE}"
+    )
+
+
 class JobRead(BaseModel):
     id: str
     name: str | None
@@ -91,6 +113,9 @@ class JobRead(BaseModel):
     cancel_requested: bool
     error: str | None
     sweep_id: str | None
+    quality: Quality | None = Field(
+        description="the headline of the stored evaluation; null until the job has succeeded"
+    )
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
@@ -108,8 +133,66 @@ class EpisodeMetricRead(BaseModel):
     global_hypervolume: float
     outcome: str
     episode_return: tuple[float, float, float] = Field(description="(r_EP, r_ET, r_EO) summed")
+    probe: dict[str, float] | None = Field(
+        description="the probe of the policy as it is after this episode, on every "
+        "`probe_every`-th episode (episodes probe_every - 1, 2 probe_every - 1, ...), null "
+        "on the others: greedy episodes from `probe_starts` held-out starts at each axis "
+        "preference; `<axis>.<outcome>` is the rate of the outcome (in [0, 1]) for axis "
+        "`evade_only`, `target_only`, `obstacle_only` and outcome `target`, `captured`, "
+        "`collision`, `out_of_bounds`, `timeout`; `return_hypervolume` (m^3) is the "
+        "hypervolume of the three axes' mean discounted returns from the fixed reference "
+        f"point {_REFERENCE}"
+    )
 
 
 class MetricList(BaseModel):
     items: list[EpisodeMetricRead]
     next_cursor: str | None = Field(description="pass as `cursor` for the next page")
+
+
+class PreferenceEvaluation(BaseModel):
+    """Greedy episodes of one preference from every held-out start."""
+
+    preference: str = Field(description="a label: θ=... φ=... of the paper's grid, or an axis")
+    theta: float
+    phi: float
+    outcome_counts: dict[str, int] = Field(description="episodes per outcome")
+    outcome_rates: dict[str, float] = Field(description="share of the episodes per outcome")
+    outcome_intervals: dict[str, tuple[float, float]] = Field(
+        description="95 % Wilson interval of each outcome's rate"
+    )
+    mean_least_obstacle_distance: float = Field(
+        description="mean over episodes of the least evader-obstacle distance (m)"
+    )
+    mean_steps: float
+    mean_return: tuple[float, float, float] = Field(description="(evade, target, obstacle), m")
+    mean_discounted_return: tuple[float, float, float] = Field(
+        description="(evade, target, obstacle), m, discounted by `discount` per step"
+    )
+
+
+class ReturnFront(BaseModel):
+    """The non-dominated mean discounted returns over the preferences."""
+
+    points: list[tuple[float, float, float]]
+    reference: tuple[float, float, float] = Field(description="the fixed reference point")
+    hypervolume: float = Field(description="of the points from the reference (m^3)")
+    expected_utility: float = Field(
+        description="mean over 66 evenly spread weight vectors of the best weighted return"
+    )
+    sparsity: float = Field(description="mean squared gap between neighbouring points")
+    cardinality: int = Field(description="points on the front")
+
+
+class EvaluationRead(BaseModel):
+    """The harness's measurement of a succeeded job's policy, stored when it succeeded: what
+    `mofql compare --policy FILE --json` prints for its policy file."""
+
+    starts: int = Field(description="held-out starts, none of them a training start")
+    start_seed: int
+    discount: float = Field(description="discount per step of the evaluated returns")
+    preferences: list[PreferenceEvaluation] = Field(
+        description="the paper's 5 x 5 grid of (theta, phi), then evade, target, obstacle only"
+    )
+    front: ReturnFront
+    headline: Quality

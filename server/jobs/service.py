@@ -6,6 +6,7 @@ import base64
 import binascii
 import hashlib
 import json
+from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy.exc import IntegrityError
@@ -14,7 +15,14 @@ from sqlalchemy.orm import Session
 from mofql.config import TrainConfig
 from server.db import Database
 from server.jobs import repository
-from server.jobs.schemas import EpisodeMetricRead, JobCreate, JobRead, Progress
+from server.jobs.schemas import (
+    EpisodeMetricRead,
+    EvaluationRead,
+    JobCreate,
+    JobRead,
+    Progress,
+    Quality,
+)
 from server.jobs.states import TERMINAL, JobStatus
 from server.models import Job, aware
 from server.problems import Problem, conflict, field_error, invalid, not_found
@@ -88,6 +96,7 @@ def to_read(job: Job, sweep_id: str | None = None) -> JobRead:
         cancel_requested=job.cancel_requested,
         error=job.error,
         sweep_id=sweep_id,
+        quality=None if job.quality is None else Quality.model_validate(job.quality),
         created_at=aware(job.created_at),
         started_at=aware(job.started_at),
         finished_at=aware(job.finished_at),
@@ -199,17 +208,50 @@ def metrics(
             global_hypervolume=m.global_hypervolume,
             outcome=m.outcome,
             episode_return=(m.return_ep, m.return_et, m.return_eo),
+            probe=m.probe,
         )
         for m in page
     ]
     return items, encode_cursor(page[-1].episode + 1) if more else None
 
 
-def hypervolume_series(db: Database, job_id: str) -> tuple[str, list[float]]:
-    """The job's name (or id) and its global hypervolume per episode so far."""
+def evaluation(db: Database, job_id: str) -> EvaluationRead:
+    """The stored evaluation of a succeeded job's policy; 409 before it succeeded."""
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        if job.status != JobStatus.succeeded:
+            raise conflict(f"job {job_id} is {job.status}: only a succeeded job has an evaluation")
+        data = repository.evaluation_data(session, job.pk)
+    if data is None:
+        raise conflict(
+            f"job {job_id} succeeded before this service stored evaluations; measure its "
+            "policy with `mofql compare --policy FILE` on the downloaded file"
+        )
+    return EvaluationRead.model_validate(data)
+
+
+@dataclass(frozen=True)
+class Curve:
+    """What a job's learning curve draws."""
+
+    name: str
+    hypervolumes: list[float]  # the global hypervolume per episode so far
+    probes: list[tuple[int, dict[str, float]]]  # (episode, probe) of the probed episodes
+    probe_every: int
+    probe_starts: int
+
+
+def curve(db: Database, job_id: str) -> Curve:
+    """The learning curve of a job so far (a running job too); 409 before its first episode."""
     with db.read() as session:
         job = job_or_404(session, job_id)
         rows = repository.metrics(session, job.pk, 0, job.total_episodes)
     if not rows:
         raise conflict(f"job {job_id} has no finished episode yet")
-    return job.name or job.id, [m.global_hypervolume for m in rows]
+    return Curve(
+        job.name or job.id,
+        [m.global_hypervolume for m in rows],
+        [(m.episode, m.probe) for m in rows if m.probe is not None],
+        job.config.get("probe_every", 0),  # a job older than probes had none
+        job.config.get("probe_starts", 0),
+    )

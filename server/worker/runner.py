@@ -18,6 +18,7 @@ import traceback
 import uuid
 from typing import Any
 
+from mofql.benchmark.harness import evaluate_policy
 from mofql.config import TrainConfig
 from mofql.policy import Policy
 from mofql.starts import evaluation_starts
@@ -44,6 +45,7 @@ def metric_row(metrics: EpisodeMetrics) -> dict[str, Any]:
         "return_ep": ep,
         "return_et": et,
         "return_eo": eo,
+        "probe": metrics.probe,
     }
 
 
@@ -271,6 +273,9 @@ class JobRunner:
             data = policy.to_bytes()
             front = default_front(policy)
             shape = (policy.n_rules, config.n_actions, config.n_rays)
+            # measured before the transaction that records success, stored in it: a job is
+            # never succeeded without its evaluation (the lease keeper holds the job meanwhile)
+            evaluation = evaluate_policy(policy)
 
             def succeed(session) -> None:
                 jobs.store_policy(
@@ -281,6 +286,7 @@ class JobRunner:
                     front,
                     shape,
                 )
+                jobs.store_evaluation(session, job.pk, evaluation)
                 jobs.finish(session, job.pk, self.worker_id, JobStatus.succeeded)
 
             reporter.commit(succeed)

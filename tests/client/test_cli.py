@@ -44,7 +44,15 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
     assert (
         "succeeded" in waited.stdout and f"{TINY['episodes']}/{TINY['episodes']}" in waited.stdout
     )
-    assert job in cli("status", job).stdout
+    status = cli("status", job).stdout
+    quality = json.loads(cli("status", job, "--json").stdout)["quality"]
+    assert job in status
+    for label, key in (
+        ("target-only target rate", "target_only_target_rate"),
+        ("obstacle-only collision rate", "obstacle_only_collision_rate"),
+        ("return hypervolume", "return_hypervolume"),
+    ):
+        assert f"{label} {quality[key]:.3f}" in status
     listed = cli("list", "--status", "succeeded", "--limit", "200").stdout
     assert job in listed and listed.splitlines()[0].split()[:3] == ["id", "name", "status"]
 

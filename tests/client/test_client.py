@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import asyncio
 import io
+import json
 import math
+import subprocess
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ import pytest
 from client import (
     AsyncClient,
     Client,
+    Conflict,
     ConnectionFailed,
     GameState,
     JobCancelled,
@@ -21,7 +24,7 @@ from client import (
     WaitTimedOut,
 )
 from mofql.policy import Policy, game_state
-from tests.service import TINY
+from tests.service import MOFQL, TINY
 
 STATE = ((1.0, 5.0, 0.0), (3.0, 1.0))
 
@@ -34,6 +37,30 @@ def test_submit_wait_and_read_a_job(mofql, trained):
     metrics = mofql.jobs.metrics(trained.id)
     assert [e.episode for e in metrics] == list(range(TINY["episodes"]))
     assert metrics[-1].global_hypervolume == trained.progress.global_hypervolume
+    assert all(e.probe is None for e in metrics)  # 20 episodes, a probe every 50
+
+
+def test_the_evaluation_is_what_mofql_compare_measures_of_the_policy(mofql, trained, tmp_path):
+    evaluation = mofql.jobs.evaluation(trained.id)
+    assert trained.quality == evaluation.headline
+    assert mofql.jobs.get(trained.id).quality == evaluation.headline
+    path = mofql.policies.download(trained.id, tmp_path / "downloaded.npz")
+    done = subprocess.run(
+        [MOFQL, "compare", "--policy", str(path), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert evaluation.model_dump(mode="json") == json.loads(done.stdout)
+    running = mofql.jobs.submit({**TINY, "episodes": 100_000})
+    try:
+        with pytest.raises(Conflict, match="only a succeeded job has an evaluation"):
+            mofql.jobs.evaluation(running.id)
+    finally:
+        mofql.jobs.cancel(running.id)
+    with pytest.raises(NotFound):
+        mofql.jobs.evaluation("job_nope")
 
 
 def test_list_iterates_every_page(mofql, trained):
@@ -127,6 +154,7 @@ def test_the_async_client_has_every_verb(service, tmp_path):
             assert job.status == "succeeded"
             assert (await mofql.jobs.get(job.id)).id == job.id
             assert len(await mofql.jobs.metrics(job.id)) == 4
+            assert (await mofql.jobs.evaluation(job.id)).headline == job.quality
             ids = [j.id async for j in mofql.jobs.list(page_size=3)]
             assert job.id in ids
             action = await mofql.policies.act(job.id, STATE, theta=0.2, phi=1.0)

@@ -12,6 +12,10 @@ from client import _models as m
 # client model -> the server's schema of the same thing
 PAIRS: dict[type[BaseModel], str] = {
     m.Job: "JobRead",
+    m.Quality: "Quality",
+    m.Evaluation: "EvaluationRead",
+    m.PreferenceEvaluation: "PreferenceEvaluation",
+    m.ReturnFront: "ReturnFront",
     m.JobList: "JobList",
     m.Progress: "Progress",
     m.EpisodeMetric: "EpisodeMetricRead",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from server.db import head_revision
 from tests.service import Service
 
 
@@ -32,6 +33,7 @@ def test_bad_settings_are_one_line_and_exit_2(tmp_path, verb, env, expected):
 
 def test_db_upgrade_downgrade_current(tmp_path):
     service = Service(tmp_path)
-    assert "revision 0001" in service.command("db", "upgrade").stdout
+    assert f"revision {head_revision()}" in service.command("db", "upgrade").stdout
+    assert "revision 0001" in service.command("db", "downgrade", "0001").stdout
     assert "revision none" in service.command("db", "downgrade", "base").stdout
     assert "revision none" in service.command("db", "current").stdout

@@ -60,8 +60,8 @@ def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_se
         np.testing.assert_array_equal(served.tables.counts, uninterrupted.policy.tables.counts)
         np.testing.assert_array_equal(served.tables.points, uninterrupted.policy.tables.points)
         served_metrics = client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]
-        assert [m["global_hypervolume"] for m in served_metrics] == [
-            m.global_hypervolume for m in uninterrupted.metrics
+        assert served_metrics == [  # the probes too (every 50 episodes), across the resumption
+            {**m.to_dict(), "episode_return": list(m.episode_return)} for m in uninterrupted.metrics
         ]
 
 

@@ -9,7 +9,7 @@ import pytest
 from mofql import plots
 from mofql.policy import Policy, game_state
 from mofql.starts import evaluation_starts
-from tests.service import TINY, submit
+from tests.service import TINY, submit, wait_for
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -47,12 +47,28 @@ def test_front_png(client, finished_job, policy):
     assert partial.status_code == 422
 
 
-def test_curve_png_of_a_job_and_of_one_without_episodes(client, finished_job):
-    metrics = client.get(f"/v1/jobs/{finished_job['id']}/metrics").json()["items"]
-    served = _png(client.get(f"/v1/jobs/{finished_job['id']}/curve.png"))
+def _curve(client, job: dict, name: str) -> tuple[bytes, bytes]:
+    """The served curve of `job` and the core's own drawing of its metrics."""
+    metrics = client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]
+    served = _png(client.get(f"/v1/jobs/{job['id']}/curve.png"))
     values = [m["global_hypervolume"] for m in metrics]
-    assert served == plots.png(plots.curve_figure(values, "Learning curve of shared"))
+    probes = [(m["episode"], m["probe"]) for m in metrics if m["probe"] is not None]
+    every, starts = job["config"]["probe_every"], job["config"]["probe_starts"]
+    title = f"Learning curve of {name}"
+    return served, plots.png(plots.curve_figure(values, title, probes, every, starts))
+
+
+def test_curve_png_of_a_job_and_of_one_without_episodes(client, finished_job):
+    served, drawn = _curve(client, finished_job, "shared")  # 20 episodes: no probe
+    assert served == drawn
     assert client.get("/v1/jobs/job_nope/curve.png").status_code == 404
+
+
+def test_curve_png_of_a_probed_job_draws_its_probes(client, finished_job):
+    job = wait_for(client, submit(client, {**TINY, "probe_every": 5}, name="probed-curve")["id"])
+    served, drawn = _curve(client, job, "probed-curve")
+    assert served == drawn
+    assert served != _curve(client, finished_job, "shared")[0]
 
 
 def test_sweep_figure_png(client):

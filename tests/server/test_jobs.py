@@ -13,11 +13,18 @@ import mofql
 from mofql.policy import Policy
 from tests.service import TINY, Service, submit, wait_for
 
+PROBE_KEYS = {
+    f"{axis}.{outcome}"
+    for axis in ("evade_only", "target_only", "obstacle_only")
+    for outcome in ("target", "captured", "collision", "out_of_bounds", "timeout")
+} | {"return_hypervolume"}
+
 
 def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
     job = submit(client, name="first")
     assert job["status"] == "queued"
     assert job["progress"] == {"episode": 0, "total": 20, "global_hypervolume": None}
+    assert job["quality"] is None
     assert job["config"]["n_rays"] == 3 and job["config"]["tau"] == 2.0  # defaults filled in
     done = wait_for(client, job["id"])
     assert done["status"] == "succeeded", done["error"]
@@ -29,6 +36,12 @@ def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
     assert metrics["next_cursor"] is None
     assert done["progress"]["global_hypervolume"] == metrics["items"][-1]["global_hypervolume"]
     assert done["steps"] == sum(m["steps"] for m in metrics["items"])
+    assert set(done["quality"]) == {
+        "target_only_target_rate",
+        "obstacle_only_collision_rate",
+        "evade_only_capture_rate",
+        "return_hypervolume",
+    }
     assert {m["outcome"] for m in metrics["items"]} <= {
         "captured",
         "collision",
@@ -36,6 +49,58 @@ def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
         "out_of_bounds",
         "timeout",
     }
+
+
+def test_probes_come_every_probe_every_episodes_as_in_a_local_run(client):
+    done = wait_for(client, submit(client, {**TINY, "probe_every": 5}, name="probed")["id"])
+    assert done["status"] == "succeeded", done["error"]
+    served = client.get(f"/v1/jobs/{done['id']}/metrics").json()["items"]
+    probed = [m["episode"] for m in served if m["probe"] is not None]
+    assert probed == [4, 9, 14, 19]
+    assert all(m["probe"] is None for m in served if m["episode"] not in probed)
+    for m in served:
+        if m["probe"] is not None:
+            assert set(m["probe"]) == PROBE_KEYS
+            rates = {k: v for k, v in m["probe"].items() if k != "return_hypervolume"}
+            assert all(0.0 <= v <= 1.0 for v in rates.values())
+            for axis in ("evade_only", "target_only", "obstacle_only"):  # one outcome each
+                assert sum(v for k, v in rates.items() if k.startswith(axis)) == pytest.approx(1)
+            assert m["probe"]["return_hypervolume"] >= 0.0
+    local = mofql.run(mofql.TrainConfig.from_dict(done["config"])).metrics
+    assert served == [{**m.to_dict(), "episode_return": list(m.episode_return)} for m in local]
+
+
+def test_the_evaluation_of_a_succeeded_job_and_its_quality(client, finished_job):
+    answer = client.get(f"/v1/jobs/{finished_job['id']}/evaluation")
+    assert answer.status_code == 200, answer.text
+    evaluation = answer.json()
+    assert finished_job["quality"] == evaluation["headline"]
+    assert evaluation["starts"] == 200
+    assert len(evaluation["preferences"]) == 28
+    assert [p["preference"] for p in evaluation["preferences"][-3:]] == [
+        "evade only",
+        "target only",
+        "obstacle only",
+    ]
+    assert evaluation["front"]["hypervolume"] == evaluation["headline"]["return_hypervolume"]
+    listed = client.get("/v1/jobs", params={"status": "succeeded", "limit": 200}).json()["items"]
+    assert [j["quality"] for j in listed if j["id"] == finished_job["id"]] == [
+        evaluation["headline"]
+    ]
+
+
+def test_a_job_that_has_not_succeeded_has_no_evaluation(client):
+    job = submit(client, {**TINY, "episodes": 100_000})
+    early = client.get(f"/v1/jobs/{job['id']}/evaluation")  # queued or running
+    assert early.status_code == 409
+    assert early.headers["content-type"] == "application/problem+json"
+    assert "only a succeeded job has an evaluation" in early.json()["detail"]
+    client.post(f"/v1/jobs/{job['id']}/cancel")
+    done = wait_for(client, job["id"], timeout=20)
+    assert done["status"] == "cancelled" and done["quality"] is None
+    late = client.get(f"/v1/jobs/{job['id']}/evaluation")
+    assert late.status_code == 409
+    assert f"job {job['id']} is cancelled" in late.json()["detail"]
 
 
 def test_metrics_page_through_a_cursor(client, finished_job):
@@ -130,6 +195,7 @@ def test_unknown_ids_are_404_problems(client):
     for method, path in [
         ("GET", "/v1/jobs/job_nope"),
         ("GET", "/v1/jobs/job_nope/metrics"),
+        ("GET", "/v1/jobs/job_nope/evaluation"),
         ("POST", "/v1/jobs/job_nope/cancel"),
         ("POST", "/v1/policies/job_nope/act"),
         ("GET", "/v1/policies/job_nope/front"),
