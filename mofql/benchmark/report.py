@@ -487,6 +487,8 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
         "it); IGD+ "
         f"against the non-dominated union of all methods' points ({len(summary.union)} points);"
         " expected utility over the 66 weights of the simplex lattice with step 0.1.",
+        f"- Training and wall times: {s.workers} processes side by side on this machine's "
+        "cores, so they vary with what else runs.",
         "- Intervals: outcome rates 95% Wilson (pooled over seeds and starts); front metrics "
         "mean over seeds with a 95% percentile bootstrap over seeds; trends Spearman's rho "
         "over the grid's (preference, seed) points with a 95% bootstrap interval.",
