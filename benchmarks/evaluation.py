@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from datetime import UTC, datetime
 
 from mofql.benchmark.harness import evaluate_policy, preferences
 from mofql.config import TrainConfig
@@ -50,6 +51,7 @@ def bench_evaluation() -> dict:
             result = run(config.replace(episodes=PROBE_EPISODES, probe_every=every))
             into.append(result.wall_time)
     row = {
+        "measured": f"{datetime.now(UTC):%Y-%m-%d}",
         "preferences": len(prefs),
         "starts": len(starts),
         "batched_seconds": batched,
@@ -80,7 +82,8 @@ def evaluation_section(row: dict) -> list[str]:
         f"defaults' 1000-episode policy (H = 10), {row['preferences']} preferences x "
         f"{row['starts']} held-out starts, greedy, every preference's rule table computed "
         "once and all episodes in one compiled call on one thread; median of "
-        f"{REPEATS} calls. Beside it the same episodes one `Policy.rollout` call at a time.",
+        f"{REPEATS} calls. Beside it the same episodes one `Policy.rollout` call at a time. "
+        f"Measured {row['measured']}.",
         "",
         "| episodes | batched (s) | one rollout at a time (s) | ratio | target |",
         "|---|---|---|---|---|",
