@@ -8,8 +8,8 @@ from numba import njit
 
 from benchmarks.timing import median_seconds
 from mofql.agent import (
-    _closest_kept_per_ray,
     _non_dominated_columns,
+    _preferred_kept_per_ray,
     _refresh_front,
     _select_action,
     _update_rule,
@@ -46,7 +46,7 @@ def _filters(work, xs, ys, zs, n, reps):
 @njit(cache=False)
 def _closest(work, agent, m, reps):
     for _ in range(reps):
-        _closest_kept_per_ray(work, agent, m)
+        _preferred_kept_per_ray(work, agent, m)
 
 
 @njit(cache=False)

@@ -189,7 +189,8 @@ class Policies:
         observation: Any = None,
     ) -> m.Action:
         """The steering angle of the policy of job `job_id` for a game state (or the
-        fuzzy inputs `observation`) and the preference `(theta, phi)`."""
+        fuzzy inputs `observation`, as many values as the policy's inputs) and the
+        preference `(theta, phi)`."""
         return self._client._call(calls.act(job_id, state, theta, phi, observation))
 
     def rollout(

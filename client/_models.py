@@ -59,7 +59,7 @@ class JobCreate(_Model):
 
 class ActRequest(_Model):
     state: GameState | None = None
-    observation: tuple[float, float, float, float] | None = None
+    observation: list[float] | None = None  # as many values as the policy's inputs
     theta: float
     phi: float
 
@@ -185,7 +185,7 @@ class Action(_Model):
     """What a policy answers for a state and a preference."""
 
     steering: float
-    observation: tuple[float, float, float, float]
+    observation: list[float]  # the policy's fuzzy inputs (config `inputs`), in order
     rules: list[FiredRule]
 
 

@@ -30,13 +30,24 @@ from mofql.game import (
     _step,
 )
 from mofql.pareto import (
-    _closest_per_ray,
+    PREFERENCE_MEASURES,
+    RAY,
     _hypervolume,
     _hypervolume_sorted,
     _nd_columns,
     _order_desc_small,
+    _preferred_per_ray,
+    _preferred_point,
+    _set_bounds,
 )
-from mofql.selection import _action_probabilities
+from mofql.selection import (
+    EPSILON,
+    EXPLORATIONS,
+    GREEDY,
+    MINMAX,
+    _action_probabilities,
+    _minmax_probabilities,
+)
 
 
 class QTables(NamedTuple):
@@ -63,15 +74,21 @@ class AgentParams(NamedTuple):
     alpha: float
     gamma: float
     tau: float
-    greedy: bool
+    exploration: int  # its index in EXPLORATIONS
+    epsilon: float
+    measure: int  # the preference measure: its index in PREFERENCE_MEASURES
 
 
 class GridParams(NamedTuple):
+    """The rule grid and the input set, in the form the kernels read: they belong to the
+    evader (its config), not to the game, like the decision interval."""
+
     lows: np.ndarray
     highs: np.ndarray
     n_sets: np.ndarray
     kind: int
     max_fired: int
+    inputs: int  # the input set's code (mofql.fuzzy.INPUT_SETS), for _observation
 
 
 def centre_out_order(n_actions: int) -> np.ndarray:
@@ -91,13 +108,15 @@ def agent_params(config) -> AgentParams:
         alpha=config.alpha,
         gamma=config.gamma,
         tau=config.tau,
-        greedy=config.exploration == "greedy",
+        exploration=EXPLORATIONS.index(config.exploration),
+        epsilon=config.epsilon,
+        measure=PREFERENCE_MEASURES.index(config.preference_measure),
     )
 
 
 def grid_params(config) -> GridParams:
     grid = config.rule_grid()
-    return GridParams(grid.lows, grid.highs, grid.n_sets, grid.kind, grid.max_fired)
+    return GridParams(grid.lows, grid.highs, grid.n_sets, grid.kind, grid.max_fired, grid.inputs)
 
 
 def new_tables(n_rules: int, n_actions: int, n_rays: int) -> QTables:
@@ -142,6 +161,7 @@ class Scratch(NamedTuple):
     tree: np.ndarray
     distance: np.ndarray
     projection: np.ndarray
+    bounds: np.ndarray
     union_actions: np.ndarray
     chosen: np.ndarray
     hv_order: np.ndarray
@@ -170,6 +190,7 @@ def new_scratch(n_actions: int, n_rays: int) -> Scratch:
         tree=np.empty(size + 1),
         distance=np.empty(size),
         projection=np.empty(size),
+        bounds=np.empty((2, 3)),
         union_actions=np.empty(size, dtype=np.int64),
         chosen=np.empty(n_rays, dtype=np.int64),
         hv_order=np.empty(n_rays, dtype=np.int64),
@@ -223,24 +244,28 @@ def _non_dominated_columns(work: Scratch, n: int) -> int:
 
 
 @njit(cache=True)
-def _closest_kept_per_ray(work: Scratch, agent: AgentParams, m: int) -> None:
-    """`work.chosen[i]`: the point of `work.kept_*[:m]` closest to training ray i."""
-    _closest_per_ray(
+def _preferred_kept_per_ray(work: Scratch, agent: AgentParams, m: int) -> None:
+    """`work.chosen[i]`: the point of `work.kept_*[:m]` that training ray i picks under the
+    preference measure (under "ray", the closest to the ray)."""
+    _preferred_per_ray(
         work.kept_x,
         work.kept_y,
         work.kept_z,
         m,
+        agent.measure,
         agent.reference,
         agent.directions_t,
         work.distance,
         work.projection,
+        work.bounds,
         work.chosen,
     )
 
 
 @njit(cache=True)
 def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: Scratch) -> None:
-    """`Q*_l = ND(union_a q(l, a))` (paper eq. globle-Q), then `G*_l(i)`, `A*_l(i)`."""
+    """`Q*_l = ND(union_a q(l, a))` (paper eq. globle-Q), then `G*_l(i)`, `A*_l(i)`: the
+    front point training ray i picks under the preference measure, and its action."""
     n = 0
     for o in range(q.points.shape[1]):
         action = agent.action_order[o]
@@ -262,7 +287,7 @@ def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: Scratch) -> 
             actions[f] = work.union_actions[j]
             f += 1
     q.front_counts[rule] = m
-    _closest_kept_per_ray(work, agent, m)
+    _preferred_kept_per_ray(work, agent, m)
     for i in range(agent.directions.shape[0]):
         j = work.chosen[i]
         q.best_points[rule, i] = front[j]
@@ -282,11 +307,51 @@ def _global_q(q: QTables, rules, strengths, n_fired: int, out) -> None:
 
 
 @njit(cache=True)
-def _select_action(q: QTables, agent: AgentParams, rule: int, uniform: float, probs) -> int:
-    """Boltzmann exploration: sample `Pr(. | l)` with one uniform number; greedy: the most
-    probable action (ties to the straighter one)."""
-    _action_probabilities(q.hypervolumes[rule], agent.tau, probs)
-    if agent.greedy:
+def _rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction, bounds) -> int:
+    """The action of the point of the rule's front `Q*_l` that the preference of the unit
+    `direction` picks under the agent's preference measure (SPEC section 7; under "ray" the
+    point closest to the ray): what rule `l` does for that preference. `bounds`: scratch
+    (2, 3) for the front's ideal and nadir."""
+    front = q.front_points[rule]
+    n = q.front_counts[rule]
+    if agent.measure != RAY:
+        _set_bounds(front[:, 0], front[:, 1], front[:, 2], n, bounds)
+    j = _preferred_point(
+        front[:, 0],
+        front[:, 1],
+        front[:, 2],
+        n,
+        agent.measure,
+        agent.reference,
+        direction[0],
+        direction[1],
+        direction[2],
+        bounds,
+    )
+    return q.front_actions[rule, j]
+
+
+@njit(cache=True)
+def _select_action(
+    q: QTables, agent: AgentParams, rule: int, uniform: float, probs, direction, bounds
+) -> int:
+    """A fired rule's action during training, from one uniform number `uniform`:
+    - boltzmann (paper section 3.2): sample `Pr(. | l) = softmax(tau * HV / sum HV)`;
+    - minmax: sample `softmax(tau * (HV - min HV) / (max HV - min HV))`, the rule's
+      hypervolumes stretched to [0, 1] so that tau acts;
+    - greedy: the most probable action of boltzmann (ties to the straighter one);
+    - epsilon: below `epsilon`, the same number rescaled picks a uniform random action;
+      else the action the episode's preference `direction` picks (as the policy serves
+      it; `bounds` is its scratch)."""
+    if agent.exploration == EPSILON:
+        if uniform < agent.epsilon:
+            return min(int(uniform / agent.epsilon * probs.shape[0]), probs.shape[0] - 1)
+        return _rule_action_for_ray(q, agent, rule, direction, bounds)
+    if agent.exploration == MINMAX:
+        _minmax_probabilities(q.hypervolumes[rule], agent.tau, probs)
+    else:
+        _action_probabilities(q.hypervolumes[rule], agent.tau, probs)
+    if agent.exploration == GREEDY:
         best = agent.action_order[0]
         for o in range(1, probs.shape[0]):
             a = agent.action_order[o]
@@ -302,6 +367,59 @@ def _select_action(q: QTables, agent: AgentParams, rule: int, uniform: float, pr
 
 
 @njit(cache=True)
+def _candidates(
+    q_set, k: int, step: float, gamma: float, reward, q_next, bootstrap: bool, work: Scratch
+) -> int:
+    """Paper eqs. (wu-cha, update-q) before the filter: for every ray `i` the target
+    `T_i = r + gamma Q*_i(x')` (`T_i = r` at a terminal outcome) and the TD errors
+    `eps_i = T_i (-) q`; then `C = union_i {q_j + alpha Phi^l eps_ij : j = 1..k}` into the
+    columns `work.xs/ys/zs`, ray-major and row-minor (`step = alpha Phi^l`). Returns `|C|`."""
+    n = 0
+    for i in range(q_next.shape[0]):
+        t0 = reward[0] + gamma * q_next[i, 0] if bootstrap else reward[0]
+        t1 = reward[1] + gamma * q_next[i, 1] if bootstrap else reward[1]
+        t2 = reward[2] + gamma * q_next[i, 2] if bootstrap else reward[2]
+        for j in range(k):
+            work.xs[n] = q_set[j, 0] + step * (t0 - q_set[j, 0])
+            work.ys[n] = q_set[j, 1] + step * (t1 - q_set[j, 1])
+            work.zs[n] = q_set[j, 2] + step * (t2 - q_set[j, 2])
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _prune_to_rays(work: Scratch, agent: AgentParams, m: int) -> None:
+    """The paper's "uniform sampling to retain H representative Q-values": of the `m`
+    non-dominated candidates `work.kept_*[:m]`, each training ray keeps the point it picks
+    (under the preference measure; under "ray" the closest), each point once: marks them
+    in `work.keep[:m]`."""
+    _preferred_kept_per_ray(work, agent, m)
+    work.keep[:m] = False
+    for i in range(agent.directions.shape[0]):
+        work.keep[work.chosen[i]] = True
+
+
+@njit(cache=True)
+def _store(q: QTables, agent: AgentParams, rule: int, action: int, work: Scratch, m, pruned):
+    """`q(l, a) <-` the kept points (all `m` of `work.kept_*`, or those `work.keep` marks
+    when `pruned`), in candidate order; then `HV(l, a)` and the rule's front refreshed."""
+    q_set = q.points[rule, action]
+    kept = 0
+    for j in range(m):
+        if not pruned or work.keep[j]:
+            q_set[kept, 0] = work.kept_x[j]
+            q_set[kept, 1] = work.kept_y[j]
+            q_set[kept, 2] = work.kept_z[j]
+            kept += 1
+    q.counts[rule, action] = kept
+    _order_desc_small(q_set[:, 2], kept, work.hv_order)
+    q.hypervolumes[rule, action] = _hypervolume_sorted(
+        q_set, kept, agent.reference, work.hv_order, work.hv_x, work.hv_y
+    )
+    _refresh_front(q, agent, rule, work)
+
+
+@njit(cache=True)
 def _update_rule(
     q: QTables,
     agent: AgentParams,
@@ -313,49 +431,31 @@ def _update_rule(
     bootstrap: bool,
     work: Scratch,
 ) -> None:
-    """The update of paper eqs. (wu-cha, update-q), SPEC section 6:
-    `T_i = r + gamma Q*_i(x')`, `C = union_i {q_j + alpha Phi^l (T_i - q_j)}`,
-    `q(l, a) <- prune_H(ND(C))`; then the rule's caches are refreshed."""
-    k = q.counts[rule, action]
-    q_set = q.points[rule, action]
-    n_rays = agent.directions.shape[0]
-    step = agent.alpha * strength
-    n = 0
-    for i in range(n_rays):
-        t0 = reward[0] + agent.gamma * q_next[i, 0] if bootstrap else reward[0]
-        t1 = reward[1] + agent.gamma * q_next[i, 1] if bootstrap else reward[1]
-        t2 = reward[2] + agent.gamma * q_next[i, 2] if bootstrap else reward[2]
-        for j in range(k):
-            work.xs[n] = q_set[j, 0] + step * (t0 - q_set[j, 0])
-            work.ys[n] = q_set[j, 1] + step * (t1 - q_set[j, 1])
-            work.zs[n] = q_set[j, 2] + step * (t2 - q_set[j, 2])
-            n += 1
-    m = _non_dominated_columns(work, n)
-    if m > n_rays:
-        # the paper's uniform sampling: per ray the closest point, each point once
-        _closest_kept_per_ray(work, agent, m)
-        work.keep[:m] = False
-        for i in range(n_rays):
-            work.keep[work.chosen[i]] = True
-        kept = 0
-        for j in range(m):
-            if work.keep[j]:
-                q_set[kept, 0] = work.kept_x[j]
-                q_set[kept, 1] = work.kept_y[j]
-                q_set[kept, 2] = work.kept_z[j]
-                kept += 1
-        m = kept
-    else:
-        for j in range(m):
-            q_set[j, 0] = work.kept_x[j]
-            q_set[j, 1] = work.kept_y[j]
-            q_set[j, 2] = work.kept_z[j]
-    q.counts[rule, action] = m
-    _order_desc_small(q_set[:, 2], m, work.hv_order)
-    q.hypervolumes[rule, action] = _hypervolume_sorted(
-        q_set, m, agent.reference, work.hv_order, work.hv_x, work.hv_y
+    """The update of one fired rule `l` and its chosen action `a` (paper section 3.4, eqs.
+    wu-cha and update-q; docs/algorithm.md "Update"), in the paper's steps:
+
+        C = union_i { q_j + alpha Phi^l (T_i - q_j) },  T_i = r + gamma Q*_i(x')
+        q(l, a) <- prune_H( ND(C) )
+
+    `_candidates` builds C, `_non_dominated_columns` is ND, `_prune_to_rays` is prune_H
+    (only when more than H points remain), `_store` writes q(l, a) back with its caches.
+    tests/reference.py is the same update in plain numpy, one statement per equation; the
+    compiled episodes must match it exactly (tests/test_agent.py)."""
+    n = _candidates(
+        q.points[rule, action],
+        q.counts[rule, action],
+        agent.alpha * strength,
+        agent.gamma,
+        reward,
+        q_next,
+        bootstrap,
+        work,
     )
-    _refresh_front(q, agent, rule, work)
+    m = _non_dominated_columns(work, n)
+    pruned = m > agent.directions.shape[0]
+    if pruned:
+        _prune_to_rays(work, agent, m)
+    _store(q, agent, rule, action, work, m, pruned)
 
 
 @njit(cache=True)
@@ -403,52 +503,83 @@ def _update_fired_serial(
     )
 
 
-def _episode(q: QTables, agent: AgentParams, game, grid: GridParams, start, uniforms, threads=1):
+def _episode(
+    q: QTables,
+    agent: AgentParams,
+    game,
+    grid: GridParams,
+    start,
+    uniforms,
+    threads,
+    decision_interval,
+    preference,
+):
     """One training episode from game state `start`; `uniforms[t, c]` is the random number
-    that picks the action of the `c`-th fired rule at step `t`. Returns
-    `(steps, outcome, return vector)`. It releases the GIL, so other threads of the process
+    that picks the action of the `c`-th fired rule at decision `t`; `preference` is the
+    episode's preference direction (what epsilon exploration steers toward). Returns
+    `(steps, outcome, return vector)`, steps counting physics steps and the return summing
+    every physics step's reward. It releases the GIL, so other threads of the process
     (a service worker's lease keeper) run during a long episode. `_run_episode_threads`
-    runs each step's updates on `threads` threads (numba's, set by the caller)."""
+    runs each step's updates on `threads` threads (numba's, set by the caller).
+
+    A decision holds its steering for `decision_interval` physics steps, or fewer when an
+    outcome (checked after every physics step) ends the episode first; its reward is the
+    sum of those steps' rewards, `x'` the input after them, and `gamma` applies once per
+    decision."""
     n_rays = agent.directions.shape[0]
     state = start.copy()
     next_state = np.empty(6)
-    x = np.empty(4)
+    x = np.empty(grid.lows.shape[0])
     rules = np.empty(grid.max_fired, dtype=np.int64)
     strengths = np.empty(grid.max_fired)
     next_rules = np.empty(grid.max_fired, dtype=np.int64)
     next_strengths = np.empty(grid.max_fired)
     chosen = np.empty(grid.max_fired, dtype=np.int64)
     probs = np.empty(agent.action_values.shape[0])
+    bounds = np.empty((2, 3))
     q_next = np.empty((n_rays, 3))
+    step_reward = np.empty(3)
     reward = np.empty(3)
     episode_return = np.zeros(3)
     works = List()
     for _ in range(threads):
         works.append(new_scratch(agent.action_values.shape[0], n_rays))
 
-    _observation(state, game, x)
+    _observation(state, game, grid.inputs, x)
     n_fired = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
     steps = 0
+    decisions = 0
     outcome = RUNNING
     while outcome == RUNNING:
         # each fired rule picks an action; the global action psi = sum_l Phi^l a^l
         steering = 0.0
         for c in range(n_fired):
-            chosen[c] = _select_action(q, agent, rules[c], uniforms[steps, c], probs)
+            chosen[c] = _select_action(
+                q, agent, rules[c], uniforms[decisions, c], probs, preference, bounds
+            )
             steering += strengths[c] * agent.action_values[chosen[c]]
-        _step(state, steering, _pursuer_steering(state, game), game, next_state)
-        steps += 1
-        outcome = _outcome(next_state, steps, game)
-        _reward(state, next_state, outcome, game, reward)
-        episode_return += reward
-        _observation(next_state, game, x)
+        decisions += 1
+        # the steering is held for the decision's physics steps; their rewards are summed
+        for k in range(decision_interval):
+            _step(state, steering, _pursuer_steering(state, game), game, next_state)
+            steps += 1
+            outcome = _outcome(next_state, steps, game)
+            _reward(state, next_state, outcome, game, step_reward)
+            episode_return += step_reward
+            if k == 0:
+                reward[:] = step_reward
+            else:
+                reward += step_reward
+            state, next_state = next_state, state
+            if outcome != RUNNING:
+                break
+        _observation(state, game, grid.inputs, x)
         n_next = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, next_rules, next_strengths)
         # every fired rule is updated from the same Q*(x'), computed before the updates;
         # a time-limit truncation still bootstraps
         _global_q(q, next_rules, next_strengths, n_next, q_next)
         bootstrap = outcome in (RUNNING, TIMEOUT)
         update_fired(q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works)  # type: ignore[name-defined]  # noqa: F821 (bound by _episode_kernel)
-        state, next_state = next_state, state
         rules, next_rules = next_rules, rules
         strengths, next_strengths = next_strengths, strengths
         n_fired = n_next

@@ -296,6 +296,7 @@ def _compare(args: argparse.Namespace) -> int:
         start_seed=args.start_seed,
         discount=args.discount,
         mofql_overrides=set_values(args.set),
+        evaluation_overrides=set_values(args.eval_set),
         workers=args.workers,
         claims=args.claims,
     )
@@ -371,7 +372,14 @@ def build_parser() -> argparse.ArgumentParser:
     act = sub.add_parser("act", help="the steering angle for a state and a preference")
     act.add_argument("policy")
     act.add_argument("--state", type=float, nargs="+", metavar="V", help="EX EY EH PX PY [PH]")
-    act.add_argument("--observation", type=float, nargs=4, metavar=("D_ET", "D_EP", "D_EO", "B_E"))
+    act.add_argument(
+        "--observation",
+        type=float,
+        nargs="+",
+        metavar="X",
+        help="the fuzzy inputs instead of a state, as many as the policy's inputs: "
+        "D_ET D_EP D_EO B_E (inputs paper), D_ET D_EP D_EO BETA_T BETA_P (bearings), ...",
+    )
     act.add_argument("--theta", type=float, required=True, help=angle)
     act.add_argument("--phi", type=float, required=True, help=angle)
     act.add_argument("--json", action="store_true")
@@ -410,6 +418,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     compare.add_argument(
         "--set", action="append", metavar="KEY=VALUE", help="a setting of the mofql method"
+    )
+    compare.add_argument(
+        "--eval-set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a scenario setting of the game every method is measured in",
     )
     compare.add_argument(
         "--reference",

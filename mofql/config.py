@@ -16,11 +16,18 @@ from typing import Any
 
 import numpy as np
 
-from mofql.fuzzy import MEMBERSHIP_KINDS, RuleGrid, make_rule_grid
-from mofql.game import OUTCOMES, PURSUERS, GameParams, max_step_reward
-from mofql.pareto import directions_of, ray_angles
+from mofql.fuzzy import (
+    INPUT_NAMES,
+    INPUT_SETS,
+    MEMBERSHIP_KINDS,
+    RuleGrid,
+    input_kind,
+    make_rule_grid,
+)
+from mofql.game import ARENA_EDGES, OUTCOMES, PURSUERS, GameParams, max_step_reward
+from mofql.pareto import PREFERENCE_MEASURES, directions_of, ray_angles
+from mofql.selection import EXPLORATIONS
 
-EXPLORATIONS = ("boltzmann", "greedy")
 BONUS_OUTCOMES = ("target", "captured", "collision", "out_of_bounds")
 PRESETS = ("default", "paper")
 MAX_RULES = 50_000  # the Q-tables hold rules x actions x H points
@@ -45,6 +52,13 @@ class TrainConfig:
     )
     arena_height: float = _setting(
         10.0, "arena height (m); y in [0, height]", "float", 0, None, open_low=True
+    )
+    arena_edge: str = _setting(
+        "end",
+        "end: leaving the arena ends the episode (outcome out_of_bounds); wall: the evader's "
+        "position is clamped to the arena (heading unchanged) and the game goes on",
+        "choice",
+        choices=tuple(ARENA_EDGES),
     )
     dt: float = _setting(0.1, "Euler time step (s)", "float", 0, 10, open_low=True)
     wheelbase: float = _setting(
@@ -71,6 +85,15 @@ class TrainConfig:
     capture_radius: float = _setting(0.5, "captured when d_EP <= radius (m)", "float", 0, None)
     max_steps: int = _setting(
         400, "time limit of an episode (steps); then outcome timeout", "int", 1, 10_000
+    )
+    decision_interval: int = _setting(
+        1,
+        "physics steps per decision: the evader's steering is held for this many dt steps, "
+        "their rewards summed into one decision's reward, gamma applied per decision "
+        "(the outcome is still checked after every step)",
+        "int",
+        1,
+        100,
     )
     pursuer: str = _setting("pure_pursuit", "pursuer strategy", "choice", choices=tuple(PURSUERS))
     bonus_target: tuple = _setting(
@@ -105,6 +128,23 @@ class TrainConfig:
         math.pi,
         open_low=True,
     )
+    inputs: str = _setting(
+        "paper",
+        "the fuzzy inputs: paper [d_ET, d_EP, d_EO, b_E] (b_E the heading); bearings "
+        "[d_ET, d_EP, d_EO, beta_T, beta_P], the bearings of the target centre and of the "
+        "pursuer relative to the evader's heading, in (-pi, pi], positive to the left; "
+        "bearings_obstacle those and beta_O, the bearing of the obstacle centre",
+        "choice",
+        choices=tuple(INPUT_SETS),
+    )
+    bearing_sets: int = _setting(
+        6,
+        "membership functions of each bearing input, evenly spaced over [-pi, pi] (the "
+        "outer two shoulders)",
+        "int",
+        2,
+        20,
+    )
 
     # --- agent (SPEC sections 3-6) ---
     n_actions: int = _setting(7, "steering actions evenly spaced in [-max, max]", "int", 2, 101)
@@ -119,12 +159,30 @@ class TrainConfig:
     alpha: float = _setting(0.2, "learning rate (the paper: 0.01)", "float", 0, 1, open_low=True)
     exploration: str = _setting(
         "boltzmann",
-        "boltzmann samples Pr(a|l); greedy takes the most probable",
+        "boltzmann samples Pr(a|l) = softmax(tau HV / sum HV) (the paper); greedy takes the "
+        "most probable; minmax samples softmax(tau (HV - min) / (max - min)) per rule, so "
+        "tau acts; epsilon takes the action a preference drawn per episode picks, a uniform "
+        "random one with probability epsilon",
         "choice",
         choices=EXPLORATIONS,
     )
+    epsilon: float = _setting(
+        0.1, "with exploration = epsilon: the chance of a uniform random action", "float", 0, 1
+    )
     reference: tuple | None = _setting(
         None, "reference point R; default -rmax / (1 - gamma)", "vec3_or_none"
+    )
+    preference_measure: str = _setting(
+        "ray",
+        "how a preference (theta, phi), with unit direction d and weights w = d / sum(d), "
+        "picks a point of a set, alike in the pruning to H, the front point G*_l(i) per "
+        "training ray and the served action: ray (the paper's) the least distance "
+        "|q - R| sin(eta) to the ray from R, ties to the larger projection; linear the "
+        "largest w.q; chebyshev the least max_i w_i (z*_i - q_i), z* the set's ideal, ties "
+        "to the larger w.q; box PBI in the set's nadir-ideal box, the largest u.d - 5 "
+        "|u - (u.d) d|",
+        "choice",
+        choices=PREFERENCE_MEASURES,
     )
 
     # --- training and evaluation (SPEC section 8) ---
@@ -156,11 +214,11 @@ class TrainConfig:
 
     def _cross_field_errors(self) -> list[str]:
         errors = []
-        n_rules = self.distance_sets**3 * self.angle_sets
+        n_rules = self.rule_count()
         if n_rules > MAX_RULES:
             errors.append(
-                f"the rule grid distance_sets^3 * angle_sets has {n_rules} rules; "
-                f"at most {MAX_RULES} are allowed"
+                f"the rule grid of inputs {self.inputs!r} has {self._rule_formula()} = "
+                f"{n_rules} rules; at most {MAX_RULES} are allowed"
             )
         if self.rays is not None and len(self.rays) != self.n_rays:
             errors.append(
@@ -217,10 +275,12 @@ class TrainConfig:
     @property
     def reference_point(self) -> np.ndarray:
         """The reference point R of all rays and hypervolumes (SPEC section 3): by default
-        `R_i = -(rmax_i + worst bonus_i) / (1 - gamma)`, dominated by every reachable Q."""
+        `R_i = -(k rmax_i + worst bonus_i) / (1 - gamma)`, with `k` the decision interval (a
+        decision's reward sums k steps' rewards), dominated by every reachable Q."""
         if self.reference is not None:
             return np.array(self.reference, dtype=np.float64)
-        return -(max_step_reward(self.game_params()) + self.worst_bonus) / (1.0 - self.gamma)
+        rmax = self.decision_interval * max_step_reward(self.game_params())
+        return -(rmax + self.worst_bonus) / (1.0 - self.gamma)
 
     @property
     def worst_bonus(self) -> np.ndarray:
@@ -245,8 +305,35 @@ class TrainConfig:
             capture_radius=self.capture_radius,
             max_steps=self.max_steps,
             pursuer=PURSUERS[self.pursuer],
+            arena_edge=ARENA_EDGES[self.arena_edge],
             terminal_bonus=self.terminal_bonus,
         )
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The names of the fuzzy inputs of `inputs`, in order."""
+        return INPUT_NAMES[self.inputs]
+
+    def rule_count(self) -> int:
+        """The number of rules of the grid: the product of each input's set count."""
+        return math.prod(getattr(self, setting) ** power for setting, power in self._powers())
+
+    def _powers(self) -> list[tuple[str, int]]:
+        """`(setting, how many inputs use it)` for the set counts of the rule grid."""
+        setting = {"distance": "distance_sets", "heading": "angle_sets", "bearing": "bearing_sets"}
+        powers: dict[str, int] = {}
+        for name in self.input_names:
+            key = setting[input_kind(name)]
+            powers[key] = powers.get(key, 0) + 1
+        return list(powers.items())
+
+    def _rule_formula(self) -> str:
+        powers = self._powers()
+        names = " * ".join(f"{k}^{n}" if n > 1 else k for k, n in powers)
+        values = " * ".join(
+            f"{getattr(self, k)}^{n}" if n > 1 else str(getattr(self, k)) for k, n in powers
+        )
+        return f"{names} = {values}"
 
     def rule_grid(self) -> RuleGrid:
         return make_rule_grid(
@@ -255,15 +342,32 @@ class TrainConfig:
             angle_range=(-self.angle_max, self.angle_max),
             angle_sets=self.angle_sets,
             membership=self.membership,
+            inputs=self.inputs,
+            bearing_sets=self.bearing_sets,
         )
 
     # --- construction and serialisation ---
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> TrainConfig:
-        """`default` (the project's defaults) or `paper` (the paper's values: alpha 0.01)."""
+        """`default` (the project's defaults) or `paper` (the paper's values: alpha 0.01, a
+        decision every step, leaving the arena ends the episode, the preference measure
+        "ray", the inputs "paper", Boltzmann exploration with the sum-normalised
+        hypervolumes, tau 2, gamma 0.9, H 10; set explicitly so that a change of the project's
+        defaults leaves the paper preset the paper)."""
         if name not in PRESETS:
             raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-        values: dict[str, Any] = {"alpha": 0.01} if name == "paper" else {}
+        paper = {
+            "alpha": 0.01,
+            "decision_interval": 1,
+            "arena_edge": "end",
+            "preference_measure": "ray",
+            "inputs": "paper",
+            "exploration": "boltzmann",
+            "tau": 2.0,
+            "gamma": 0.9,
+            "n_rays": 10,
+        }
+        values: dict[str, Any] = dict(paper) if name == "paper" else {}
         values.update(overrides)
         return cls.from_dict(values)
 

@@ -2,10 +2,19 @@
 
 `PursuitEvasionEnv` (registered as `mofql/PursuitEvasion-v0`) follows the Gymnasium API the
 way MO-Gymnasium environments do: `step` returns the 3-vector reward
-`[r_EP, r_ET, r_EO]`, and `reward_space` bounds it. The observation is the fuzzy input
-`[d_ET, d_EP, d_EO, b_E]`; the action is the evader's steering angle. `info` carries the
+`[r_EP, r_ET, r_EO]`, and `reward_space` bounds it. The observation is the fuzzy input of
+`config.inputs` (`config.input_names`: by default the paper's `[d_ET, d_EP, d_EO, b_E]`; with
+`bearings`, `[d_ET, d_EP, d_EO, beta_T, beta_P]`), computed by the kernel training and the
+policies use; the action is the evader's steering angle. `info` carries the
 three distances, the game state and `outcome` (`None` while the game goes on, else one of
 target, captured, collision, out_of_bounds, timeout; timeout is a truncation).
+
+With `config.decision_interval = k` one `step` is one decision: the steering is held for k
+physics steps of `dt`, the reward is the sum of their rewards, and the step stops early at
+the physics step where an outcome occurs (`info["physics_steps"]` says how many it ran;
+`info["steps"]` and the time limit `max_steps` count physics steps). With
+`config.arena_edge = "wall"` the evader is held inside the arena and out_of_bounds never
+happens.
 
 `DiscreteSteering` (registered, around the same environment, as
 `mofql/PursuitEvasionDiscrete-v0`) turns the action into an index into `config.actions`: the
@@ -23,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from mofql.config import TrainConfig
+from mofql.fuzzy import INPUT_SETS, input_kind
 from mofql.game import (
     OUTCOMES,
     PURSUERS,
@@ -66,16 +76,16 @@ class PursuitEvasionEnv(gym.Env):
             params = params._replace(pursuer=PURSUERS[pursuer])
         self.params = params
         c = self.config
-        diagonal = math.hypot(c.arena_width, c.arena_height)
         self.action_space = gym.spaces.Box(
             low=-c.max_steering, high=c.max_steering, shape=(1,), dtype=np.float64
         )
-        self.observation_space = gym.spaces.Box(
-            low=np.array([0.0, 0.0, -c.obstacle_radius, -math.pi]),
-            high=np.array([diagonal, diagonal, diagonal, math.pi]),
-            dtype=np.float64,
-        )
-        rmax = max_step_reward(params)
+        self.inputs = INPUT_SETS[c.inputs]
+        self._n_inputs = len(c.input_names)
+        low, high = observation_bounds(c)
+        self.observation_space = gym.spaces.Box(low=low, high=high, dtype=np.float64)
+        self.decision_interval = self.config.decision_interval
+        # a step sums up to decision_interval physics steps' rewards
+        rmax = self.decision_interval * max_step_reward(params)
         bonus = params.terminal_bonus
         self.reward_space = gym.spaces.Box(
             low=-rmax + np.minimum(bonus.min(axis=0), 0.0),
@@ -87,7 +97,7 @@ class PursuitEvasionEnv(gym.Env):
         self.steps = 0
         self._next = np.empty(6)
 
-    def _info(self, outcome: int) -> dict[str, Any]:
+    def _info(self, outcome: int, physics_steps: int = 0) -> dict[str, Any]:
         d_et, d_ep, d_eo = _distances(self.state, self.params)
         return {
             "d_ET": d_et,
@@ -95,12 +105,13 @@ class PursuitEvasionEnv(gym.Env):
             "d_EO": d_eo,
             "state": self.state.copy(),
             "steps": self.steps,
+            "physics_steps": physics_steps,
             "outcome": None if outcome == RUNNING else OUTCOMES[outcome],
         }
 
     def _observe(self) -> np.ndarray:
-        x = np.empty(4)
-        _observation(self.state, self.params, x)
+        x = np.empty(self._n_inputs)
+        _observation(self.state, self.params, self.inputs, x)
         return x
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -123,22 +134,53 @@ class PursuitEvasionEnv(gym.Env):
         return self._observe(), self._info(RUNNING)
 
     def step(self, action):
+        """One decision: the steering `action` held for `decision_interval` physics steps
+        (the pursuer steering anew at each), or fewer when an outcome ends the episode at
+        one of them. The reward is the sum of those steps' vector rewards (the terminal
+        bonus included when the episode ends); `info["physics_steps"]` is how many ran."""
         steering = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
         if not math.isfinite(steering):
             raise ValueError(f"the steering action must be finite, got {steering!r}")
-        if self._custom_pursuer is not None:
-            pursuer_steering = float(self._custom_pursuer(self.state.copy(), self.params))
-        else:
-            pursuer_steering = _pursuer_steering(self.state, self.params)
-        _step(self.state, steering, pursuer_steering, self.params, self._next)
-        self.steps += 1
-        outcome = _outcome(self._next, self.steps, self.params)
         reward = np.empty(3)
-        _reward(self.state, self._next, outcome, self.params, reward)
-        self.state, self._next = self._next, self.state
+        step_reward = np.empty(3)
+        outcome = RUNNING
+        done = 0
+        while done < self.decision_interval:
+            if self._custom_pursuer is not None:
+                pursuer_steering = float(self._custom_pursuer(self.state.copy(), self.params))
+            else:
+                pursuer_steering = _pursuer_steering(self.state, self.params)
+            _step(self.state, steering, pursuer_steering, self.params, self._next)
+            self.steps += 1
+            outcome = _outcome(self._next, self.steps, self.params)
+            _reward(self.state, self._next, outcome, self.params, step_reward)
+            if done == 0:
+                reward[:] = step_reward
+            else:
+                reward += step_reward
+            done += 1
+            self.state, self._next = self._next, self.state
+            if outcome != RUNNING:
+                break
         terminated = outcome not in (RUNNING, TIMEOUT)
         truncated = outcome == TIMEOUT
-        return self._observe(), reward, terminated, truncated, self._info(outcome)
+        return self._observe(), reward, terminated, truncated, self._info(outcome, done)
+
+
+def observation_bounds(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """`(low, high)` of each fuzzy input of `config.inputs` in the arena: the distances in
+    `[0, diagonal]` (`d_EO` from `-obstacle_radius`, inside the obstacle), the heading and
+    the bearings in `[-pi, pi]`."""
+    diagonal = math.hypot(config.arena_width, config.arena_height)
+    low, high = [], []
+    for name in config.input_names:
+        if input_kind(name) == "distance":
+            low.append(-config.obstacle_radius if name == "d_EO" else 0.0)
+            high.append(diagonal)
+        else:
+            low.append(-math.pi)
+            high.append(math.pi)
+    return np.array(low), np.array(high)
 
 
 class DiscreteSteering(gym.ActionWrapper, gym.utils.RecordConstructorArgs):

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mofql.agent import _mean_global_hypervolume
-from mofql.config import TrainConfig
+from mofql.config import BONUS_OUTCOMES, TrainConfig
 from mofql.game import OUTCOMES
 from mofql.pareto import _hypervolume, directions_of, non_dominated
 from mofql.policy import Policy
@@ -56,10 +56,12 @@ def held_out_starts(config: TrainConfig, n: int, seed: int = 0) -> np.ndarray:
 
 def probe(policy: Policy, starts) -> dict[str, float]:
     """The training-time probe of a policy: greedy episodes of the three axis preferences
-    from `starts`, in the policy's game. Returns the outcome rates per axis
-    (`"target_only.target"`, ...) and `"return_hypervolume"`, the hypervolume from
+    from `starts`, in the policy's game without its bonuses (`measurement_config`).
+    Returns the outcome rates per axis (`"target_only.target"`, ...) and
+    `"return_hypervolume"`, the hypervolume from
     `QUALITY_REFERENCE` of the three mean returns discounted by `DISCOUNT`."""
-    episodes = play_preferences(policy, list(AXES.values()), starts, DISCOUNT)
+    game = measurement_config(policy.config).game_params()
+    episodes = play_preferences(policy, list(AXES.values()), starts, DISCOUNT, game)
     out: dict[str, float] = {}
     for p, axis in enumerate(AXES):
         key = axis.replace(" ", "_")
@@ -123,11 +125,17 @@ class Evaluation:
         return asdict(self)
 
 
-def play_preferences(policy: Policy, angles, starts, discount: float = 1.0) -> Episodes:
+def measurement_config(config: TrainConfig) -> TrainConfig:
+    """`config` without its terminal bonuses: the game a policy is measured in (a bonus
+    shapes what is learned; the measure is the game's own rewards)."""
+    return config.replace(**{f"bonus_{name}": (0.0, 0.0, 0.0) for name in BONUS_OUTCOMES})
+
+
+def play_preferences(policy: Policy, angles, starts, discount: float = 1.0, game=None) -> Episodes:
     """Greedy episodes of `policy` for every `(theta, phi)` of `angles` from every start,
-    in the policy's own game: one compiled call."""
+    in `game` (default: the policy's own): one compiled call."""
     tables = np.array([policy.rule_actions(theta, phi) for theta, phi in angles])
-    return play_batch(policy.config, starts, discount, tables)
+    return play_batch(policy.config, starts, discount, tables, game=game)
 
 
 def _preference_evaluation(theta, phi, episodes: Episodes, p: int) -> PreferenceEvaluation:

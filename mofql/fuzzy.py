@@ -1,15 +1,21 @@
 """Fuzzy inference of the state (SPEC section 2; paper eqs. firing strength, global action).
 
-The input `x = [d_ET, d_EP, d_EO, b_E]` is clipped to its intervals and fuzzified by
-membership functions with evenly spaced peaks. A rule is one membership function per
-input; rule `l` of the grid is the mixed-radix number of its membership indices
-(`l = ((i0 * n1 + i1) * n2 + i2) * n3 + i3`). The firing strength of a rule is the product
-of its memberships, normalised over the fired rules.
+The input `x` is one of the input sets of `INPUT_NAMES` (`TrainConfig.inputs`): the paper's
+`[d_ET, d_EP, d_EO, b_E]`, or the three distances with the bearings of the target and the
+pursuer (`bearings`), and of the obstacle too (`bearings_obstacle`). `mofql.game._observation`
+computes it, given the set's code (`INPUT_SETS`). Each input is clipped to its interval and
+fuzzified by membership functions with evenly spaced peaks: distances over
+`[0, distance_max]`, the heading over `[-angle_max, angle_max]`, a bearing over `[-pi, pi]`.
+A rule is one membership function per input; rule `l` of the grid is the mixed-radix number
+of its membership indices (`l = ((i0 * n1 + i1) * n2 + i2) * n3 + i3` for four inputs). The
+firing strength of a rule is the product of its memberships, normalised over the fired
+rules.
 
 Triangular sets (the default) have their outer two as shoulders, so the memberships of one
-input sum to 1 and at most two are non-zero: at most `2^4 = 16` rules fire. Gaussian sets
-(an option) have `sigma` = half the spacing of the peaks; memberships below
-`GAUSSIAN_CUTOFF` are treated as zero so that at most four sets per input fire.
+input sum to 1 and at most two are non-zero: at most `2^n` rules fire for `n` inputs (16
+for the paper's four). Gaussian sets (an option) have `sigma` = half the spacing of the
+peaks; memberships below `GAUSSIAN_CUTOFF` are treated as zero so that at most four sets
+per input fire.
 """
 
 from __future__ import annotations
@@ -24,7 +30,38 @@ TRIANGULAR = 0
 GAUSSIAN = 1
 MEMBERSHIP_KINDS = {"triangular": TRIANGULAR, "gaussian": GAUSSIAN}
 GAUSSIAN_CUTOFF = 1e-3
-INPUT_NAMES = ("d_ET", "d_EP", "d_EO", "b_E")
+
+# the input sets: what the evader observes (`TrainConfig.inputs`), as the codes the kernels
+# read (`mofql.game._observation`), and the names of each set's inputs in order
+INPUTS_PAPER = 0
+INPUTS_BEARINGS = 1
+INPUTS_BEARINGS_OBSTACLE = 2
+INPUT_SETS = {
+    "paper": INPUTS_PAPER,
+    "bearings": INPUTS_BEARINGS,
+    "bearings_obstacle": INPUTS_BEARINGS_OBSTACLE,
+}
+INPUT_NAMES = {
+    "paper": ("d_ET", "d_EP", "d_EO", "b_E"),
+    "bearings": ("d_ET", "d_EP", "d_EO", "beta_T", "beta_P"),
+    "bearings_obstacle": ("d_ET", "d_EP", "d_EO", "beta_T", "beta_P", "beta_O"),
+}
+_SET_OF_CODE = {code: name for name, code in INPUT_SETS.items()}
+
+
+def input_kind(name: str) -> str:
+    """`distance`, `heading` or `bearing`: which interval and set count an input has."""
+    if name.startswith("d_"):
+        return "distance"
+    return "heading" if name == "b_E" else "bearing"
+
+
+def input_sets_per_input(
+    inputs: str, distance_sets: int, angle_sets: int, bearing_sets: int
+) -> list[int]:
+    """The number of membership functions of each input of the input set `inputs`."""
+    count = {"distance": distance_sets, "heading": angle_sets, "bearing": bearing_sets}
+    return [count[input_kind(name)] for name in INPUT_NAMES[inputs]]
 
 
 class RuleGrid(NamedTuple):
@@ -34,10 +71,21 @@ class RuleGrid(NamedTuple):
     highs: np.ndarray  # (n_inputs,)
     n_sets: np.ndarray  # (n_inputs,) int64
     kind: int  # TRIANGULAR or GAUSSIAN
+    inputs: int = INPUTS_PAPER  # the input set's code (INPUT_SETS)
 
     @property
     def n_rules(self) -> int:
         return int(np.prod(self.n_sets))
+
+    @property
+    def input_set(self) -> str:
+        """The name of the input set (a key of `INPUT_SETS`)."""
+        return _SET_OF_CODE[self.inputs]
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The names of the inputs, in the order of `x`."""
+        return INPUT_NAMES[self.input_set]
 
     @property
     def max_fired(self) -> int:
@@ -65,22 +113,35 @@ def make_rule_grid(
     angle_range: tuple[float, float] = (-math.pi / 4, math.pi / 4),
     angle_sets: int = 5,
     membership: str = "triangular",
+    inputs: str = "paper",
+    bearing_sets: int = 6,
 ) -> RuleGrid:
-    """The grid of SPEC section 2: three distance inputs and the heading angle."""
+    """The grid of SPEC section 2 for the input set `inputs`: the distance inputs over
+    `distance_range`, the heading over `angle_range`, each bearing over `[-pi, pi]`."""
     if membership not in MEMBERSHIP_KINDS:
         raise ValueError(
             f"membership must be one of {sorted(MEMBERSHIP_KINDS)}, got {membership!r}"
         )
+    if inputs not in INPUT_SETS:
+        raise ValueError(f"inputs must be one of {', '.join(INPUT_SETS)}, got {inputs!r}")
     for name, (low, high) in (("distance_range", distance_range), ("angle_range", angle_range)):
         if not (math.isfinite(low) and math.isfinite(high) and low < high):
             raise ValueError(f"{name} must be a finite interval (low < high), got {(low, high)}")
-    for name, n in (("distance_sets", distance_sets), ("angle_sets", angle_sets)):
+    for name, n in (
+        ("distance_sets", distance_sets),
+        ("angle_sets", angle_sets),
+        ("bearing_sets", bearing_sets),
+    ):
         if n < 2:
             raise ValueError(f"{name} must be at least 2, got {n}")
-    lows = np.array([distance_range[0]] * 3 + [angle_range[0]], dtype=np.float64)
-    highs = np.array([distance_range[1]] * 3 + [angle_range[1]], dtype=np.float64)
-    n_sets = np.array([distance_sets] * 3 + [angle_sets], dtype=np.int64)
-    return RuleGrid(lows, highs, n_sets, MEMBERSHIP_KINDS[membership])
+    interval = {"distance": distance_range, "heading": angle_range, "bearing": (-math.pi, math.pi)}
+    kinds = [input_kind(name) for name in INPUT_NAMES[inputs]]
+    lows = np.array([interval[k][0] for k in kinds], dtype=np.float64)
+    highs = np.array([interval[k][1] for k in kinds], dtype=np.float64)
+    n_sets = np.array(
+        input_sets_per_input(inputs, distance_sets, angle_sets, bearing_sets), dtype=np.int64
+    )
+    return RuleGrid(lows, highs, n_sets, MEMBERSHIP_KINDS[membership], INPUT_SETS[inputs])
 
 
 @njit(cache=True)
@@ -164,11 +225,13 @@ def memberships(grid: RuleGrid, i: int, x: float) -> np.ndarray:
 
 
 def fire(grid: RuleGrid, x) -> tuple[np.ndarray, np.ndarray]:
-    """The rules that input `x` (4 values) fires, and their firing strengths (sum 1)."""
+    """The rules that input `x` (one value per input of the grid's input set) fires, and
+    their firing strengths (sum 1)."""
     array = np.asarray(x, dtype=np.float64)
     if array.shape != (grid.lows.shape[0],):
         raise ValueError(
-            f"the input must hold {grid.lows.shape[0]} values {INPUT_NAMES}, "
+            f"the input must hold {grid.lows.shape[0]} values "
+            f"[{', '.join(grid.input_names)}] (inputs {grid.input_set!r}), "
             f"got shape {array.shape}"
         )
     if not np.all(np.isfinite(array)):

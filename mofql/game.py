@@ -4,6 +4,12 @@ A game state is six numbers `[evader x, y, heading, pursuer x, y, heading]`. Bot
 follow the paper's kinematic model (eq. model-MOFQL) `x' = v cos b`, `y' = v sin b`,
 `b' = v psi / L`, integrated by explicit Euler with step `dt`. The Gymnasium environment
 (`mofql.env`), training and rollouts all step the game through `_step`.
+
+The arena's edge (`GameParams.arena_edge`) is one of `ARENA_EDGES`: `end` (leaving the arena
+ends the episode, outcome out_of_bounds) or `wall` (the evader's position is clamped to the
+arena after each step, its heading unchanged, so it slides along the wall until it turns
+away; out_of_bounds never happens). The pursuer is never clamped: pure pursuit always heads
+for the evader, so it stays within reach of the arena.
 """
 
 from __future__ import annotations
@@ -14,6 +20,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from mofql.fuzzy import INPUTS_BEARINGS_OBSTACLE, INPUTS_PAPER
+
 # outcomes; RUNNING means the episode goes on
 RUNNING, TARGET, CAPTURED, COLLISION, OUT_OF_BOUNDS, TIMEOUT = range(6)
 OUTCOMES = ("running", "target", "captured", "collision", "out_of_bounds", "timeout")
@@ -23,6 +31,11 @@ TERMINAL_OUTCOMES = OUTCOMES[TARGET:TIMEOUT]
 PURE_PURSUIT = 0
 STRAIGHT = 1
 PURSUERS = {"pure_pursuit": PURE_PURSUIT, "straight": STRAIGHT}
+
+# what the arena's edge does to the evader
+EDGE_END = 0
+EDGE_WALL = 1
+ARENA_EDGES = {"end": EDGE_END, "wall": EDGE_WALL}
 
 
 class GameParams(NamedTuple):
@@ -44,6 +57,7 @@ class GameParams(NamedTuple):
     capture_radius: float
     max_steps: int
     pursuer: int
+    arena_edge: int  # EDGE_END or EDGE_WALL
     terminal_bonus: np.ndarray  # (len(OUTCOMES), 3): bonus added to the reward on each outcome
 
 
@@ -63,13 +77,32 @@ def _distances(state, p: GameParams):
 
 
 @njit(cache=True)
-def _observation(state, p: GameParams, out) -> None:
-    """The fuzzy inputs `[d_ET, d_EP, d_EO, b_E]` of `state`, into `out`."""
+def _bearing(state, x: float, y: float) -> float:
+    """The bearing of the point `(x, y)` seen from the evader, relative to its heading,
+    wrapped to (-pi, pi]: 0 straight ahead, positive to the left (counter-clockwise), pi
+    behind."""
+    return _wrap_angle(math.atan2(y - state[1], x - state[0]) - state[2])
+
+
+@njit(cache=True)
+def _observation(state, p: GameParams, inputs: int, out) -> None:
+    """The fuzzy inputs of `state` for the input set `inputs` (a code of
+    `mofql.fuzzy.INPUT_SETS`), into `out` (one value per input):
+    - paper: `[d_ET, d_EP, d_EO, b_E]`, the heading wrapped to (-pi, pi];
+    - bearings: `[d_ET, d_EP, d_EO, beta_T, beta_P]`, the bearings of the target centre and
+      of the pursuer relative to the heading (`_bearing`);
+    - bearings_obstacle: those and `beta_O`, the bearing of the obstacle centre."""
     d_et, d_ep, d_eo = _distances(state, p)
     out[0] = d_et
     out[1] = d_ep
     out[2] = d_eo
-    out[3] = _wrap_angle(state[2])
+    if inputs == INPUTS_PAPER:
+        out[3] = _wrap_angle(state[2])
+        return
+    out[3] = _bearing(state, p.target_x, p.target_y)
+    out[4] = _bearing(state, state[3], state[4])
+    if inputs == INPUTS_BEARINGS_OBSTACLE:
+        out[5] = _bearing(state, p.obstacle_x, p.obstacle_y)
 
 
 @njit(cache=True)
@@ -91,11 +124,15 @@ def _pursuer_steering(state, p: GameParams) -> float:
 @njit(cache=True)
 def _step(state, evader_steering: float, pursuer_steering: float, p: GameParams, out) -> None:
     """One Euler step of both players from `state` into `out`; both steering angles are
-    clipped to the limit (the pursuer's strategy decides from the same `state`)."""
+    clipped to the limit (the pursuer's strategy decides from the same `state`). With a
+    walled arena the evader's new position is clamped to it (its heading is not touched)."""
     psi_e = _clip(evader_steering, p.max_steering)
     psi_p = _clip(pursuer_steering, p.max_steering)
     out[0] = state[0] + p.dt * p.evader_speed * math.cos(state[2])
     out[1] = state[1] + p.dt * p.evader_speed * math.sin(state[2])
+    if p.arena_edge == EDGE_WALL:
+        out[0] = min(max(out[0], 0.0), p.arena_width)
+        out[1] = min(max(out[1], 0.0), p.arena_height)
     out[2] = state[2] + p.dt * p.evader_speed * psi_e / p.wheelbase
     out[3] = state[3] + p.dt * p.pursuer_speed * math.cos(state[5])
     out[4] = state[4] + p.dt * p.pursuer_speed * math.sin(state[5])
@@ -105,7 +142,8 @@ def _step(state, evader_steering: float, pursuer_steering: float, p: GameParams,
 @njit(cache=True)
 def _outcome(state, steps: int, p: GameParams) -> int:
     """The outcome after `steps` steps; when several hold at once the first of
-    captured, collision, target, out_of_bounds, timeout wins."""
+    captured, collision, target, out_of_bounds, timeout wins. A walled arena never ends
+    out_of_bounds."""
     d_et, d_ep, d_eo = _distances(state, p)
     if d_ep <= p.capture_radius:
         return CAPTURED
@@ -113,7 +151,9 @@ def _outcome(state, steps: int, p: GameParams) -> int:
         return COLLISION
     if d_et <= p.target_radius:
         return TARGET
-    if state[0] < 0.0 or state[0] > p.arena_width or state[1] < 0.0 or state[1] > p.arena_height:
+    if p.arena_edge == EDGE_END and (
+        state[0] < 0.0 or state[0] > p.arena_width or state[1] < 0.0 or state[1] > p.arena_height
+    ):
         return OUT_OF_BOUNDS
     if steps >= p.max_steps:
         return TIMEOUT

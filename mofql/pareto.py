@@ -8,6 +8,8 @@ functions below); the training loop calls the same kernels directly, without the
   boxes `[reference, q]`).
 - `ray_direction(theta, phi)`, `ray_directions(H)`: the sampling rays of section 3.3.
 - `closest_to_ray(points, reference, theta, phi)`: the point a ray selects.
+- `preferred_point(points, reference, theta, phi, measure)`: the point a preference picks
+  under each of `PREFERENCE_MEASURES` ("ray" is `closest_to_ray`).
 - `oplus(U, V)`, `ominus(U, V)`: the set operators of eqs. (suanzi) and (oplus2).
 """
 
@@ -20,6 +22,12 @@ from numba import njit
 
 N_OBJECTIVES = 3
 GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
+
+# how a preference (a unit direction d, weights w = d / sum(d)) picks a point of a set:
+# `_preferred_point`; the codes are the indices into PREFERENCE_MEASURES
+PREFERENCE_MEASURES = ("ray", "linear", "chebyshev", "box")
+RAY, LINEAR, CHEBYSHEV, BOX = range(len(PREFERENCE_MEASURES))
+PBI_PENALTY = 5.0  # the penalty of the distance from the direction under "box" (MOEA/D's)
 
 
 # ---------------------------------------------------------------------------------------
@@ -482,24 +490,20 @@ def _ray_distance(v0, v1, v2, d0, d1, d2):
 @njit(cache=True)
 def _closest_to_ray(points, n, reference, direction) -> int:
     """Index of the row of `points[:n]` nearest the ray from `reference` along the unit
-    `direction`; ties go to the larger projection `v.d`, then to the lower index."""
-    best = -1
-    best_distance = np.inf
-    best_projection = -np.inf
-    for j in range(n):
-        distance, projection = _ray_distance(
-            points[j, 0] - reference[0],
-            points[j, 1] - reference[1],
-            points[j, 2] - reference[2],
-            direction[0],
-            direction[1],
-            direction[2],
-        )
-        if distance < best_distance or (distance == best_distance and projection > best_projection):
-            best = j
-            best_distance = distance
-            best_projection = projection
-    return best
+    `direction`; ties go to the larger projection `v.d`, then to the lower index (the
+    measure "ray" of `_preferred_point`)."""
+    return _preferred_point(
+        points[:, 0],
+        points[:, 1],
+        points[:, 2],
+        n,
+        RAY,
+        reference,
+        direction[0],
+        direction[1],
+        direction[2],
+        np.zeros((2, 3)),
+    )
 
 
 @njit(cache=True)
@@ -526,6 +530,134 @@ def _closest_per_ray(xs, ys, zs, n, reference, directions_t, distance, projectio
             distance[i] = d if better else distance[i]
             projection[i] = p if better else projection[i]
             out[i] = j if better else out[i]
+
+
+@njit(cache=True)
+def _set_bounds(xs, ys, zs, n, bounds) -> None:
+    """`bounds[0]`: the ideal point of the set `xs, ys, zs[:n]` (the largest value of each
+    objective), `bounds[1]`: its nadir (the least)."""
+    bounds[0, 0] = bounds[1, 0] = xs[0]
+    bounds[0, 1] = bounds[1, 1] = ys[0]
+    bounds[0, 2] = bounds[1, 2] = zs[0]
+    for j in range(1, n):
+        bounds[0, 0] = max(bounds[0, 0], xs[j])
+        bounds[0, 1] = max(bounds[0, 1], ys[j])
+        bounds[0, 2] = max(bounds[0, 2], zs[j])
+        bounds[1, 0] = min(bounds[1, 0], xs[j])
+        bounds[1, 1] = min(bounds[1, 1], ys[j])
+        bounds[1, 2] = min(bounds[1, 2], zs[j])
+
+
+@njit(cache=True)
+def _box_share(value, nadir, span) -> float:
+    """`value` in the box `[nadir, nadir + span]` of one objective, 0 where it is flat."""
+    return (value - nadir) / span if span > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _preferred_point(xs, ys, zs, n, measure, reference, d0, d1, d2, bounds) -> int:
+    """Index of the point of the set `xs, ys, zs[:n]` (n >= 1) that the preference of the
+    unit direction `d` picks under `measure` (`PREFERENCE_MEASURES`), with
+    `w = d / sum(d)`; `bounds` holds the set's ideal and nadir (`_set_bounds`), which
+    "chebyshev" and "box" read.
+
+    - RAY: least distance `|q - R| sin eta` to the ray from `reference`, ties to the larger
+      projection `(q - R).d`;
+    - LINEAR: largest `w.q`;
+    - CHEBYSHEV: least `max_i w_i (z*_i - q_i)` with `z*` the ideal, ties to the larger
+      `w.q`;
+    - BOX: with `u` the point in the set's nadir-ideal box, the largest PBI score
+      `u.d - PBI_PENALTY |u - (u.d) d|`.
+
+    Remaining ties go to the lower index."""
+    best = 0
+    if measure == RAY:
+        best_distance = np.inf
+        best_projection = -np.inf
+        for j in range(n):
+            distance, projection = _ray_distance(
+                xs[j] - reference[0], ys[j] - reference[1], zs[j] - reference[2], d0, d1, d2
+            )
+            if distance < best_distance or (
+                distance == best_distance and projection > best_projection
+            ):
+                best = j
+                best_distance = distance
+                best_projection = projection
+        return best
+    total = d0 + d1 + d2
+    w0 = d0 / total
+    w1 = d1 / total
+    w2 = d2 / total
+    if measure == LINEAR:
+        best_score = -np.inf
+        for j in range(n):
+            score = w0 * xs[j] + w1 * ys[j] + w2 * zs[j]
+            if score > best_score:
+                best = j
+                best_score = score
+        return best
+    ideal0 = bounds[0, 0]
+    ideal1 = bounds[0, 1]
+    ideal2 = bounds[0, 2]
+    if measure == CHEBYSHEV:
+        best_gap = np.inf
+        best_score = -np.inf
+        for j in range(n):
+            gap = max(w0 * (ideal0 - xs[j]), max(w1 * (ideal1 - ys[j]), w2 * (ideal2 - zs[j])))
+            score = w0 * xs[j] + w1 * ys[j] + w2 * zs[j]
+            if gap < best_gap or (gap == best_gap and score > best_score):
+                best = j
+                best_gap = gap
+                best_score = score
+        return best
+    nadir0 = bounds[1, 0]
+    nadir1 = bounds[1, 1]
+    nadir2 = bounds[1, 2]
+    span0 = ideal0 - nadir0
+    span1 = ideal1 - nadir1
+    span2 = ideal2 - nadir2
+    best_score = -np.inf
+    for j in range(n):
+        u0 = _box_share(xs[j], nadir0, span0)
+        u1 = _box_share(ys[j], nadir1, span1)
+        u2 = _box_share(zs[j], nadir2, span2)
+        along = u0 * d0 + u1 * d1 + u2 * d2
+        e0 = u0 - along * d0
+        e1 = u1 - along * d1
+        e2 = u2 - along * d2
+        score = along - PBI_PENALTY * math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        if score > best_score:
+            best = j
+            best_score = score
+    return best
+
+
+@njit(cache=True)
+def _preferred_per_ray(
+    xs, ys, zs, n, measure, reference, directions_t, distance, projection, bounds, out
+) -> None:
+    """`out[i]`: `_preferred_point` of every ray `i` (directions as columns
+    `directions_t` (3, H)) over the set `xs, ys, zs[:n]`. "ray" takes the vectorised
+    `_closest_per_ray` (same choices); the other measures read the set's bounds, found
+    once into the scratch `bounds` (2, 3), and score the set per ray."""
+    if measure == RAY:
+        _closest_per_ray(xs, ys, zs, n, reference, directions_t, distance, projection, out)
+        return
+    _set_bounds(xs, ys, zs, n, bounds)
+    for i in range(directions_t.shape[1]):
+        out[i] = _preferred_point(
+            xs,
+            ys,
+            zs,
+            n,
+            measure,
+            reference,
+            directions_t[0, i],
+            directions_t[1, i],
+            directions_t[2, i],
+            bounds,
+        )
 
 
 # ---------------------------------------------------------------------------------------
@@ -622,6 +754,27 @@ def closest_to_ray(points, reference, theta: float, phi: float) -> int:
     return int(
         _closest_to_ray(array, array.shape[0], _as_vector(reference, "reference"), direction)
     )
+
+
+def preferred_point(points, reference, theta: float, phi: float, measure: str = "ray") -> int:
+    """Index of the row of `points` that the preference `(theta, phi)` picks under
+    `measure`, one of `PREFERENCE_MEASURES` (see `_preferred_point`; `reference` is read by
+    "ray" alone). `measure="ray"` is `closest_to_ray`."""
+    array = _as_points(points)
+    if array.shape[0] == 0:
+        raise ValueError("points must hold at least one row")
+    if measure not in PREFERENCE_MEASURES:
+        raise ValueError(
+            f"measure must be one of {', '.join(PREFERENCE_MEASURES)}, got {measure!r}"
+        )
+    d = ray_direction(theta, phi)
+    xs, ys, zs = (np.ascontiguousarray(array[:, k]) for k in range(N_OBJECTIVES))
+    n = array.shape[0]
+    bounds = np.empty((2, N_OBJECTIVES))
+    _set_bounds(xs, ys, zs, n, bounds)
+    code = PREFERENCE_MEASURES.index(measure)
+    reference = _as_vector(reference, "reference")
+    return int(_preferred_point(xs, ys, zs, n, code, reference, d[0], d[1], d[2], bounds))
 
 
 def oplus(U, V) -> np.ndarray:

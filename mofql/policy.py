@@ -2,13 +2,16 @@
 policy file.
 
 For a preference `(theta, phi)` and an input `x`, each fired rule takes the action of the
-point of its front `Q*_l` closest to the ray `(theta, phi)`, and the steering is
-`psi = sum_l Phi^l(x) a^l`.
+point of its front `Q*_l` that the preference picks under the config's
+`preference_measure` (under "ray", the paper's, the point closest to the ray
+`(theta, phi)`), and the steering is `psi = sum_l Phi^l(x) a^l`.
 
 Policy file (format version 1): a NumPy `.npz` archive (no pickles) holding
 - `header`: UTF-8 JSON `{"format": "mofql-policy", "version": 1, "config": {...}}` where
   `config` is the `TrainConfig` (which fixes the rule grid, actions, rays and reference);
-- `grid_lows`, `grid_highs`, `grid_n_sets`: the rule grid, per input;
+- `grid_lows`, `grid_highs`, `grid_n_sets`: the rule grid, per input (`config.inputs` fixes
+  which inputs; a file from before that setting has none in its config and loads as
+  "paper", the inputs it was trained on);
 - `ray_angles` `(H, 2)`, `reference` `(3,)`, `actions` `(m,)`;
 - the Q-sets `points` `(rules, m, H, 3)` with `counts` `(rules, m)`;
 - the fronts `front_points` `(rules, m*H, 3)`, `front_actions`, `front_counts`.
@@ -30,6 +33,7 @@ from mofql.agent import (
     AgentParams,
     QTables,
     _global_q,
+    _rule_action_for_ray,
     agent_params,
     grid_params,
     new_tables,
@@ -42,28 +46,24 @@ from mofql.game import (
     _observation,
     heading_toward,
 )
-from mofql.pareto import _closest_to_ray, ray_direction
+from mofql.pareto import ray_direction
 from mofql.rollouts import RULE_TABLE, _play
 
 FORMAT = "mofql-policy"
 FORMAT_VERSION = 1
 _ARRAYS = ("points", "counts", "front_points", "front_actions", "front_counts")
-
-
-@njit(cache=True)
-def _rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction) -> int:
-    """The action of the point of the rule's front `Q*_l` closest to the ray `direction`
-    (SPEC section 7): what rule `l` does for that preference."""
-    j = _closest_to_ray(q.front_points[rule], q.front_counts[rule], agent.reference, direction)
-    return q.front_actions[rule, j]
+# the value of a setting newer than the file format, for a file whose config lacks it: what
+# every policy was trained with before the setting existed
+_BEFORE_SETTING = {"inputs": "paper"}
 
 
 @njit(cache=True)
 def _preferred_actions(q: QTables, agent: AgentParams, direction, rules, strengths, n, chosen):
     """Each fired rule's action for the ray `direction`, into `chosen`; returns psi."""
+    bounds = np.empty((2, 3))
     steering = 0.0
     for c in range(n):
-        chosen[c] = _rule_action_for_ray(q, agent, rules[c], direction)
+        chosen[c] = _rule_action_for_ray(q, agent, rules[c], direction, bounds)
         steering += strengths[c] * agent.action_values[chosen[c]]
     return steering
 
@@ -71,8 +71,9 @@ def _preferred_actions(q: QTables, agent: AgentParams, direction, rules, strengt
 @njit(cache=True)
 def _ray_actions(q: QTables, agent: AgentParams, direction, out) -> None:
     """Every rule's action for the ray `direction`, into `out` (the rule table)."""
+    bounds = np.empty((2, 3))
     for rule in range(out.shape[0]):
-        out[rule] = _rule_action_for_ray(q, agent, rule, direction)
+        out[rule] = _rule_action_for_ray(q, agent, rule, direction, bounds)
 
 
 @dataclass(frozen=True)
@@ -139,26 +140,47 @@ class Policy:
     def ray_angles(self) -> np.ndarray:
         return self.config.ray_angles
 
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The names of the fuzzy inputs an observation holds, in order (`config.inputs`)."""
+        return self.config.input_names
+
     def observe(self, state) -> np.ndarray:
-        """The fuzzy input `[d_ET, d_EP, d_EO, b_E]` of a game state."""
+        """The fuzzy input of a game state: one value per input of `input_names` (the
+        paper's `[d_ET, d_EP, d_EO, b_E]` by default)."""
         state = np.asarray(state, dtype=np.float64)
         if state.shape != (6,) or not np.all(np.isfinite(state)):
             raise ValueError(
                 "a game state must be 6 finite numbers (evader x y heading, pursuer x y heading)"
             )
-        x = np.empty(4)
-        _observation(state, self._game, x)
+        x = np.empty(len(self.input_names))
+        _observation(state, self._game, self._grid.inputs, x)
         if not np.all(np.isfinite(x)):
+            raise ValueError("the game state is too far out: a distance or an angle is not finite")
+        return x
+
+    def _input(self, observation) -> np.ndarray:
+        """`observation` as an array of this policy's inputs; a `ValueError` naming them
+        when it has another length."""
+        try:
+            x = np.asarray(observation, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"an observation must be numbers, got {observation!r}") from None
+        names = self.input_names
+        if x.shape != (len(names),):
+            got = f"{x.shape[0]} values" if x.ndim == 1 else f"shape {x.shape}"
             raise ValueError(
-                "the game state is too far out: a distance or the heading is not finite"
+                f"an observation of this policy holds {len(names)} values "
+                f"[{', '.join(names)}] (inputs {self.config.inputs!r}), got {got}"
             )
         return x
 
     def explain(self, observation, theta: float, phi: float) -> Explanation:
-        """The steering for `observation` and preference `(theta, phi)`, with the fired
-        rules, their strengths and chosen actions."""
+        """The steering for `observation` (one value per input of `input_names`) and
+        preference `(theta, phi)`, with the fired rules, their strengths and chosen
+        actions."""
         direction = ray_direction(theta, phi)
-        rules, strengths = fire(self.grid, observation)
+        rules, strengths = fire(self.grid, self._input(observation))
         chosen = np.empty(rules.shape[0], dtype=np.int64)
         steering = _preferred_actions(
             self.tables, self._agent, direction, rules, strengths, rules.shape[0], chosen
@@ -168,8 +190,9 @@ class Policy:
         )
 
     def act(self, observation, theta: float, phi: float) -> float:
-        """The steering angle for `observation` (`[d_ET, d_EP, d_EO, b_E]`) and the
-        preference `(theta, phi)`, both angles in [0, pi/2]."""
+        """The steering angle for `observation` (one value per input of `input_names`, by
+        default `[d_ET, d_EP, d_EO, b_E]`) and the preference `(theta, phi)`, both angles in
+        [0, pi/2]."""
         return self.explain(observation, theta, phi).steering
 
     def rule_actions(self, theta: float, phi: float) -> np.ndarray:
@@ -184,7 +207,7 @@ class Policy:
 
     def global_q(self, observation) -> np.ndarray:
         """`Q*_i(x)` for every training ray: an `(H, 3)` array (paper eq. quanju-Q)."""
-        rules, strengths = fire(self.grid, observation)
+        rules, strengths = fire(self.grid, self._input(observation))
         out = np.empty((self._agent.directions.shape[0], 3))
         _global_q(self.tables, rules, strengths, rules.shape[0], out)
         return out
@@ -204,7 +227,9 @@ class Policy:
         return self.tables.front_points[rule, :n].copy(), self.tables.front_actions[rule, :n].copy()
 
     def rollout(self, start, theta: float, phi: float, max_steps: int | None = None) -> Rollout:
-        """A greedy episode of the preference `(theta, phi)` from the game state `start`."""
+        """A greedy episode of the preference `(theta, phi)` from the game state `start`,
+        deciding every `config.decision_interval` physics steps; `max_steps` and the
+        trajectory count physics steps."""
         direction = ray_direction(theta, phi)
         start = np.asarray(start, dtype=np.float64)
         self.observe(start)
@@ -220,6 +245,7 @@ class Policy:
             self._agent.action_values,
             game,
             self._grid,
+            self.config.decision_interval,
             start,
             1.0,
             trajectory,
@@ -283,7 +309,10 @@ class Policy:
                 f"{FORMAT_VERSION} and older: upgrade mofql to read it"
             )
         try:
-            config = TrainConfig.from_dict(header["config"])
+            values = header["config"]
+            if isinstance(values, dict):
+                values = {**_BEFORE_SETTING, **values}
+            config = TrainConfig.from_dict(values)
         except (KeyError, ValueError) as error:
             raise ValueError(f"{source} holds an invalid training config: {error}") from None
         n_rules = config.rule_grid().n_rules

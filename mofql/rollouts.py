@@ -9,6 +9,12 @@ An evader here is one of two kinds, both fixed for the episode:
 
 `play_batch` plays every evader of a batch from every start, so that a policy's whole
 preference grid is one compiled call.
+
+The evader decides every `decision_interval` physics steps (the config's: a property of the
+policy, not of the game, so it is kept when the batch is played in another game): its
+steering is computed at physics steps 0, k, 2k, ... and held in between. Outcomes, the
+return and the discounted return (discounted per physics step) are still taken at every
+physics step, so evaders of different intervals are measured alike.
 """
 
 from __future__ import annotations
@@ -35,14 +41,25 @@ RULE_TABLE = -1  # `controller` value of an evader that steers by its rule table
 
 
 @njit(cache=True, nogil=True)
-def _play(rule_actions, controller, action_values, game, grid, start, discount, trajectory, record):
-    """One greedy episode from `start`; with `record` the states go into
-    `trajectory[: steps + 1]`. Returns `(steps, outcome, return, discounted return, least
-    d_EO)`: the return is the sum of the vector rewards, the discounted one
-    `sum_t discount^t r_t`."""
+def _play(
+    rule_actions,
+    controller,
+    action_values,
+    game,
+    grid,
+    interval,
+    start,
+    discount,
+    trajectory,
+    record,
+):
+    """One greedy episode from `start`, the steering recomputed every `interval` physics
+    steps; with `record` the states go into `trajectory[: steps + 1]`. Returns `(steps,
+    outcome, return, discounted return, least d_EO)`, all per physics step: the return is
+    the sum of the vector rewards, the discounted one `sum_t discount^t r_t`."""
     state = start.copy()
     next_state = np.empty(6)
-    x = np.empty(4)
+    x = np.empty(grid.lows.shape[0])
     rules = np.empty(grid.max_fired, dtype=np.int64)
     strengths = np.empty(grid.max_fired)
     reward = np.empty(3)
@@ -54,15 +71,17 @@ def _play(rule_actions, controller, action_values, game, grid, start, discount, 
     least = _distances(state, game)[2]
     steps = 0
     outcome = RUNNING
+    steering = 0.0
     while outcome == RUNNING:
-        if controller == RULE_TABLE:
-            _observation(state, game, x)
-            n = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
-            steering = 0.0
-            for c in range(n):
-                steering += strengths[c] * action_values[rule_actions[rules[c]]]
-        else:
-            steering = _controller_steering(controller, state, game)
+        if steps % interval == 0:  # a decision; in between, its steering is held
+            if controller == RULE_TABLE:
+                _observation(state, game, grid.inputs, x)
+                n = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+                steering = 0.0
+                for c in range(n):
+                    steering += strengths[c] * action_values[rule_actions[rules[c]]]
+            else:
+                steering = _controller_steering(controller, state, game)
         _step(state, steering, _pursuer_steering(state, game), game, next_state)
         steps += 1
         outcome = _outcome(next_state, steps, game)
@@ -85,6 +104,7 @@ def _play_batch(
     action_values,
     game,
     grid,
+    interval,
     starts,
     discount,
     outcomes,
@@ -104,6 +124,7 @@ def _play_batch(
                 action_values,
                 game,
                 grid,
+                interval,
                 starts[s],
                 discount,
                 unused,
@@ -131,7 +152,8 @@ def play_batch(
 ) -> Episodes:
     """Greedy episodes from every start (`(S, 6)` game states) of each row of `rule_tables`
     (`(P, rules)` action indices of the rule grid and actions of `config`), or of
-    `controller` (P = 1). The game is `game` (`GameParams`), by default `config`'s."""
+    `controller` (P = 1). The game is `game` (`GameParams`), by default `config`'s; the
+    evader decides every `config.decision_interval` physics steps whatever the game."""
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 6)
     if controller == RULE_TABLE:
         if rule_tables is None:
@@ -160,6 +182,7 @@ def play_batch(
         config.actions,
         config.game_params() if game is None else game,
         grid_params(config),
+        config.decision_interval,
         starts,
         float(discount),
         *episodes,

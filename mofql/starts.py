@@ -32,6 +32,15 @@ def training_episode(config: TrainConfig, episode: int, max_fired: int):
     return start, rng.random((config.max_steps, max_fired))
 
 
+def episode_preference(config: TrainConfig, episode: int) -> np.ndarray:
+    """The preference direction that training episode `episode` explores toward under
+    epsilon exploration: uniform on the positive octant of the unit sphere, from a generator
+    of its own (so the starts and uniforms of every other exploration stay as they were)."""
+    rng = np.random.default_rng([config.seed, episode, 1])
+    direction = np.abs(rng.standard_normal(3))
+    return direction / np.linalg.norm(direction)
+
+
 def evaluation_starts(config: TrainConfig) -> np.ndarray:
     """The fixed, seeded evaluation starts, `(eval_starts, 6)` game states."""
     rng = np.random.default_rng([config.eval_seed])
@@ -46,8 +55,8 @@ def evaluation_firing(config: TrainConfig):
     strengths = np.zeros((len(starts), grid.max_fired))
     counts = np.zeros(len(starts), dtype=np.int64)
     game = config.game_params()
-    x = np.empty(4)
+    x = np.empty(grid.lows.shape[0])
     for s, start in enumerate(starts):
-        _observation(start, game, x)
+        _observation(start, game, grid.inputs, x)
         counts[s] = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules[s], strengths[s])
     return rules, strengths, counts

@@ -30,7 +30,7 @@ from mofql.config import TrainConfig
 from mofql.evaluation import held_out_starts, probe
 from mofql.game import OUTCOMES
 from mofql.policy import Policy
-from mofql.starts import evaluation_firing, training_episode
+from mofql.starts import episode_preference, evaluation_firing, training_episode
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ class Reporter:
 class TrainResult:
     policy: Policy
     metrics: list[EpisodeMetrics]
-    steps: int  # environment steps of the episodes run here
+    steps: int  # environment (physics) steps of the episodes run here
     wall_time: float  # seconds
     episodes_done: int
     stopped: bool = False  # the reporter asked to stop before the last episode
@@ -186,7 +186,15 @@ def _run(
     while episode < config.episodes:
         start, uniforms = training_episode(config, episode, grid.max_fired)
         steps, outcome, episode_return = run_episode(
-            tables, agent, game, grid, start, uniforms, threads
+            tables,
+            agent,
+            game,
+            grid,
+            start,
+            uniforms,
+            threads,
+            config.decision_interval,
+            episode_preference(config, episode),
         )
         hv = _mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)
         probed = None

@@ -5,7 +5,8 @@ import pytest
 
 from mofql.agent import _run_episode, agent_params, centre_out_order, grid_params, initial_tables
 from mofql.config import TrainConfig
-from mofql.starts import training_episode
+from mofql.game import OUT_OF_BOUNDS
+from mofql.starts import episode_preference, training_episode
 from tests.reference import ReferenceAgent
 
 
@@ -15,8 +16,45 @@ from tests.reference import ReferenceAgent
         TrainConfig(n_rays=3, alpha=0.3, seed=1),
         TrainConfig(n_rays=5, alpha=0.2, tau=5.0, gamma=0.7, seed=2),
         TrainConfig(n_rays=12, alpha=0.3, seed=4),  # up to 144 candidates: the sweeps
+        # a decision every 3 physics steps: summed rewards, uniforms per decision
+        TrainConfig(n_rays=5, alpha=0.3, seed=1, decision_interval=3),
+        # walls: this seed's first episode leaves the arena when the edge ends the game
+        TrainConfig(n_rays=4, alpha=0.3, seed=4, arena_edge="wall"),
+        # every preference measure, in the pruning, the fronts per ray and the targets
+        TrainConfig(n_rays=3, alpha=0.3, seed=1, preference_measure="linear"),
+        TrainConfig(n_rays=12, alpha=0.3, seed=4, preference_measure="linear"),
+        TrainConfig(n_rays=5, tau=5.0, gamma=0.7, seed=2, preference_measure="chebyshev"),
+        TrainConfig(n_rays=12, alpha=0.3, seed=4, preference_measure="chebyshev"),
+        TrainConfig(n_rays=3, alpha=0.3, seed=1, preference_measure="box"),
+        TrainConfig(n_rays=12, alpha=0.3, seed=4, preference_measure="box"),
+        # every exploration
+        TrainConfig(n_rays=5, alpha=0.3, seed=2, tau=5.0, exploration="minmax"),
+        TrainConfig(n_rays=5, alpha=0.3, seed=2, exploration="greedy"),
+        TrainConfig(n_rays=5, alpha=0.3, seed=3, exploration="epsilon", epsilon=0.3),
+        TrainConfig(
+            n_rays=4, alpha=0.3, seed=3, exploration="epsilon", preference_measure="linear"
+        ),
+        # the bearings of the target and the pursuer in place of the heading: 5 inputs
+        TrainConfig(n_rays=4, alpha=0.3, seed=1, inputs="bearings"),
     ],
-    ids=["H3", "H5", "H12"],
+    ids=[
+        "H3",
+        "H5",
+        "H12",
+        "k3",
+        "wall",
+        "linear-H3",
+        "linear-H12",
+        "chebyshev-H5",
+        "chebyshev-H12",
+        "box-H3",
+        "box-H12",
+        "minmax",
+        "greedy",
+        "epsilon",
+        "epsilon-linear",
+        "bearings",
+    ],
 )
 def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
     tables = initial_tables(config)
@@ -24,8 +62,11 @@ def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
     reference = ReferenceAgent(config)
     for episode in range(3):
         start, uniforms = training_episode(config, episode, grid.max_fired)
-        steps, _, _ = _run_episode(tables, agent, game, grid, start, uniforms)
-        assert steps == reference.episode(start, uniforms)
+        preference = episode_preference(config, episode)
+        steps, _, _ = _run_episode(
+            tables, agent, game, grid, start, uniforms, 1, config.decision_interval, preference
+        )
+        assert steps == reference.episode(start, uniforms, preference)
     touched = 0
     for (rule, action), q in reference.q.items():
         count = tables.counts[rule, action]
@@ -38,6 +79,14 @@ def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
         n = tables.front_counts[rule]
         np.testing.assert_allclose(tables.front_points[rule, :n], front, atol=1e-12)
         np.testing.assert_array_equal(tables.front_actions[rule, :n], actions)
+    if config.arena_edge == "wall":
+        # the walls were really met: the same first episode with an ending edge leaves
+        end = config.replace(arena_edge="end")
+        start, uniforms = training_episode(end, 0, grid.max_fired)
+        _, outcome, _ = _run_episode(
+            initial_tables(end), agent, end.game_params(), grid, start, uniforms, 1, 1, np.ones(3)
+        )
+        assert outcome == OUT_OF_BOUNDS
 
 
 def test_q_sets_never_exceed_h_points_and_stay_non_dominated(small_result, small_config):

@@ -117,6 +117,20 @@ def test_act_from_a_state_and_from_an_observation(policy_file, capsys):
     assert capsys.readouterr().out.startswith("steering ")
 
 
+def test_act_takes_as_many_observation_values_as_the_policys_inputs(tmp_path, capsys):
+    path = tmp_path / "bearings.npz"
+    train = ["train", "--episodes", "2", "--rays", "2", "--set", "inputs=bearings", "--quiet"]
+    assert main([*train, "--set", "eval_starts=1", "--out", str(path)]) == 0
+    capsys.readouterr()
+    act = ["act", str(path), "--theta", "0.3", "--phi", "1.2", "--json", "--observation"]
+    assert main([*act, "9", "4", "3", "0", "1.5"]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert abs(answer["steering"]) <= 1.0472 and 1 <= len(answer["rules"]) <= 32
+    assert main([*act, "9", "4", "3", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "holds 5 values [d_ET, d_EP, d_EO, beta_T, beta_P] (inputs 'bearings'), got 4" in err
+
+
 def test_rollout_prints_the_outcome(policy_file, capsys):
     assert (
         main(
@@ -156,6 +170,10 @@ def test_rollout_prints_the_outcome(policy_file, capsys):
             "theta must be an angle",
         ),
         (["act", "POLICY", "--theta", "0.1", "--phi", "0"], "either --state or --observation"),
+        (
+            ["act", "POLICY", "--theta", "0.1", "--phi", "0", "--observation", "1", "2", "3"],
+            "holds 4 values [d_ET, d_EP, d_EO, b_E] (inputs 'paper'), got 3",
+        ),
         (["act", "POLICY", "--theta", "0.1", "--phi", "0", "--state", "1", "2"], "--state takes"),
         (["fly"], "invalid choice"),
         ([], "required"),

@@ -29,6 +29,31 @@ def test_paper_preset_uses_the_papers_learning_rate():
         TrainConfig.preset("fast")
 
 
+def test_paper_preset_sets_the_papers_game_explicitly(monkeypatch):
+    paper = TrainConfig.preset("paper")
+    assert (paper.decision_interval, paper.arena_edge) == (1, "end")
+    # given explicitly, not left to the defaults, so a change of the defaults keeps it
+    given: dict = {}
+    build = TrainConfig.from_dict
+    monkeypatch.setattr(
+        TrainConfig, "from_dict", lambda values: given.update(values) or build(values)
+    )
+    TrainConfig.preset("paper")
+    assert (given["decision_interval"], given["arena_edge"]) == (1, "end")
+
+
+def test_scenario_settings_default_to_the_paper_and_scale_the_reference():
+    c = TrainConfig()
+    assert (c.decision_interval, c.arena_edge) == (1, "end")
+    # a decision's reward sums k steps' rewards: R moves out k times as far
+    np.testing.assert_allclose(
+        TrainConfig(decision_interval=5).reference_point, [-10.5, -5.0, -5.0]
+    )
+    again = TrainConfig(decision_interval=4, arena_edge="wall")
+    assert TrainConfig.from_json(again.to_json()) == again
+    assert json.loads(again.to_json())["arena_edge"] == "wall"
+
+
 def test_json_round_trip():
     c = TrainConfig(n_rays=2, rays=((0.1, 0.2), (1.0, 0.5)), bonus_target=(1, 2, 3), seed=7)
     again = TrainConfig.from_json(c.to_json())
@@ -62,6 +87,10 @@ def test_every_setting_is_documented():
         ({"n_rays": 1, "rays": [[2.0, 0.1]]}, "theta must be in"),
         ({"n_rays": 1, "rays": [[0.1]]}, "rays\\[0\\] must be a list of 2"),
         ({"pursuer": "smart"}, "pursuer must be one of"),
+        ({"decision_interval": 0}, "decision_interval must be at least 1"),
+        ({"decision_interval": 101}, "decision_interval must be at most 100"),
+        ({"decision_interval": 2.0}, "decision_interval must be an integer"),
+        ({"arena_edge": "bounce"}, "arena_edge must be one of end, wall"),
         ({"bonus_target": [1, 2]}, "bonus_target must be a list of 3"),
         ({"reference": [0, 0, float("inf")]}, "reference\\[2\\] must be finite"),
         ({"start_evader_y_min": 8.0, "start_evader_y_max": 2.0}, "must not exceed"),

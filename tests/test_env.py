@@ -199,3 +199,59 @@ def test_an_invalid_discrete_action_is_refused(action):
     with pytest.raises(ValueError, match=r"integer in \[0, 7\)"):
         env.step(action)
     env.step(np.int64(6))  # numpy integers are actions too
+
+
+# the target is at (10, 5), the obstacle at (5, 5); evader (x, y, heading), pursuer (x, y, h)
+BEARINGS = TrainConfig(inputs="bearings_obstacle")
+
+
+@pytest.mark.parametrize(
+    "state, beta_t, beta_p, beta_o",
+    [
+        # heading along x: the target and the obstacle straight ahead, the pursuer left
+        ((1.0, 5.0, 0.0, 1.0, 8.0, 0.0), 0.0, math.pi / 2, 0.0),
+        # heading down (-y): the target to the left; the pursuer, above, behind
+        ((1.0, 5.0, -math.pi / 2, 1.0, 8.0, 0.0), math.pi / 2, math.pi, math.pi / 2),
+        # heading back (-x): the target behind, +pi not -pi; the pursuer below to the left
+        ((1.0, 5.0, math.pi, 0.0, 4.0, 0.0), math.pi, math.pi / 4, math.pi),
+        # heading up, turned twice around: the target to the right, at 45 degrees
+        ((5.0, 0.0, math.pi / 2 + 4 * math.pi, 5.0, 3.0, 0.0), -math.pi / 4, 0.0, 0.0),
+        # above the obstacle, heading along x: it is to the right; the target ahead right
+        ((5.0, 8.0, 0.0, 2.0, 8.0, 0.0), -math.atan2(3.0, 5.0), math.pi, -math.pi / 2),
+    ],
+)
+def test_bearings_are_relative_to_the_heading_and_positive_to_the_left(
+    state, beta_t, beta_p, beta_o
+):
+    obs, info = PursuitEvasionEnv(BEARINGS).reset(options={"state": list(state)})
+    assert obs.shape == (6,)
+    np.testing.assert_allclose(obs[:3], [info["d_ET"], info["d_EP"], info["d_EO"]])
+    np.testing.assert_allclose(obs[3:], [beta_t, beta_p, beta_o], rtol=0, atol=1e-12)
+    assert np.all((obs[3:] > -math.pi) & (obs[3:] <= math.pi))
+    # "bearings" is the same without the obstacle's
+    same, _ = PursuitEvasionEnv(BEARINGS.replace(inputs="bearings")).reset(
+        options={"state": list(state)}
+    )
+    np.testing.assert_array_equal(same, obs[:5])
+
+
+@pytest.mark.parametrize("inputs", ["paper", "bearings", "bearings_obstacle"])
+def test_the_env_observes_what_the_policy_observes(inputs):
+    from mofql.train import run
+
+    config = TrainConfig(
+        inputs=inputs, bearing_sets=4, episodes=2, n_rays=2, eval_starts=1, probe_every=0
+    )
+    policy = run(config).policy
+    env = PursuitEvasionEnv(config)
+    assert env.observation_space.shape == (len(policy.input_names),)
+    rng = np.random.default_rng(0)
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        for _ in range(30):
+            np.testing.assert_array_equal(obs, policy.observe(info["state"]))
+            assert env.observation_space.contains(obs)
+            obs, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 1))
+            if terminated or truncated:
+                break
+    assert policy.observe(info["state"]).tolist() == obs.tolist()

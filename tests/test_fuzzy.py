@@ -75,3 +75,44 @@ def test_bad_input_is_refused():
         make_rule_grid(membership="trapezoid")
     with pytest.raises(ValueError, match="rule must be"):
         GRID.rule_sets(1080)
+
+
+def test_the_bearings_grids_follow_the_input_set_and_bearing_sets():
+    from mofql.config import TrainConfig
+
+    bearings = make_rule_grid(inputs="bearings")
+    assert bearings.input_names == ("d_ET", "d_EP", "d_EO", "beta_T", "beta_P")
+    assert bearings.n_rules == 6**3 * 6**2 and bearings.max_fired == 2**5
+    np.testing.assert_allclose(bearings.peaks(3), np.linspace(-math.pi, math.pi, 6))
+    np.testing.assert_allclose(bearings.peaks(4), np.arange(-5, 6, 2) * math.pi / 5)
+    assert make_rule_grid(inputs="bearings", bearing_sets=5).n_rules == 6**3 * 5**2
+    obstacle = TrainConfig(inputs="bearings_obstacle", bearing_sets=4).rule_grid()
+    assert obstacle.n_rules == 6**3 * 4**3 and obstacle.max_fired == 2**6
+    np.testing.assert_allclose(obstacle.peaks(5), np.linspace(-math.pi, math.pi, 4))
+    # the shoulders hold beyond +-pi; straight ahead lies halfway between two sets
+    np.testing.assert_allclose(memberships(bearings, 3, -4.0), [1, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(memberships(bearings, 4, 0.0), [0, 0, 0.5, 0.5, 0, 0])
+    np.testing.assert_allclose(memberships(bearings, 4, 4 * math.pi / 5), [0, 0, 0, 0, 0.5, 0.5])
+    assert TrainConfig().rule_grid().n_rules == 1080  # the default stays the paper's
+    with pytest.raises(ValueError, match=r"inputs 'bearings_obstacle'.*bearing_sets\^3.*74088"):
+        TrainConfig(inputs="bearings_obstacle", bearing_sets=7)
+    with pytest.raises(ValueError, match="bearing_sets must be at most 20"):
+        TrainConfig(inputs="bearings", bearing_sets=21)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.tuples(*(st.floats(-2, 12) for _ in range(3)), *(st.floats(-4, 4) for _ in range(3))))
+def test_bearings_rules_fire_up_to_2_to_the_inputs_summing_to_one(x):
+    grid = make_rule_grid(inputs="bearings_obstacle")
+    rules, strengths = fire(grid, np.array(x))
+    assert 1 <= len(rules) <= 64 and len(set(rules.tolist())) == len(rules)
+    assert strengths.sum() == pytest.approx(1.0)
+    for rule, strength in zip(rules, strengths, strict=True):
+        sets = grid.rule_sets(int(rule))
+        product = np.prod([memberships(grid, i, x[i])[s] for i, s in enumerate(sets)])
+        assert strength == pytest.approx(product)
+
+
+def test_an_input_of_another_length_names_the_inputs():
+    with pytest.raises(ValueError, match=r"5 values \[d_ET, d_EP, d_EO, beta_T, beta_P\]"):
+        fire(make_rule_grid(inputs="bearings"), [1.0, 2.0, 3.0, 0.0])

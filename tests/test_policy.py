@@ -120,3 +120,42 @@ def test_queries_validate_their_input(small_result):
         policy.observe(far)
     with pytest.raises(ValueError, match="too far out"):
         policy.rollout(far, 0.1, 0.1)
+
+
+def test_a_bearings_policy_takes_its_five_inputs_and_names_them_otherwise():
+    from mofql.config import TrainConfig
+    from mofql.train import run
+
+    policy = run(TrainConfig(inputs="bearings", episodes=3, n_rays=3, eval_starts=1)).policy
+    assert policy.input_names == ("d_ET", "d_EP", "d_EO", "beta_T", "beta_P")
+    x = policy.observe(game_state((1.0, 5.0, -math.pi / 2), (1.0, 8.0)))
+    np.testing.assert_allclose(x[3:], [math.pi / 2, math.pi])  # target left, pursuer behind
+    e = policy.explain(x, 0.4, 1.2)
+    assert len(e.rules) <= 32 and e.strengths.sum() == pytest.approx(1.0)
+    assert policy.act(x.tolist(), 0.4, 1.2) == e.steering
+    assert policy.global_q(x).shape == (3, 3)
+    named = r"holds 5 values \[d_ET, d_EP, d_EO, beta_T, beta_P\] \(inputs 'bearings'\), got 4"
+    with pytest.raises(ValueError, match=named):
+        policy.act([6.0, 3.0, 2.5, 0.2], 0.4, 1.2)
+    with pytest.raises(ValueError, match=named.replace("got 4", "got 6")):
+        policy.explain(np.zeros(6), 0.4, 1.2)
+    with pytest.raises(ValueError, match="holds 5 values"):
+        policy.global_q([1.0, 2.0])
+    loaded = Policy.from_bytes(policy.to_bytes())
+    assert loaded.config.inputs == "bearings" and loaded.act(x, 0.4, 1.2) == e.steering
+
+
+def test_a_policy_file_from_before_the_inputs_setting_loads_as_paper(small_result, tmp_path):
+    policy = small_result.policy
+    config = policy.config.to_dict()
+    del config["inputs"], config["bearing_sets"]
+    old = _rewrite(
+        policy.to_bytes(), header=_header(format="mofql-policy", version=1, config=config)
+    )
+    path = tmp_path / "old.npz"
+    path.write_bytes(old)
+    loaded = Policy.load(path)
+    assert loaded.config.inputs == "paper" and loaded.input_names == ("d_ET", "d_EP", "d_EO", "b_E")
+    assert loaded.config == policy.config
+    x = [5.0, 4.0, 2.0, -0.3]
+    assert loaded.act(x, 0.3, 1.1) == policy.act(x, 0.3, 1.1)

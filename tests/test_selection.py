@@ -45,3 +45,38 @@ def test_all_zero_hypervolumes_give_uniform_probabilities():
 def test_bad_input_raises_value_error(hv, tau, message):
     with pytest.raises(ValueError, match=message):
         action_probabilities(hv, tau)
+
+
+def test_minmax_stretches_each_rules_hypervolumes_so_that_tau_acts():
+    import math
+
+    from mofql.selection import action_probabilities
+
+    # hypervolumes that differ by 0.07%, as a trained rule's do: the paper's sum
+    # normalisation is uniform to three decimals at every tau, min-max is not
+    hv = np.array([100.0, 100.02, 100.05, 100.07, 100.01, 100.03, 100.06])
+    assert action_probabilities(hv, 20.0).max() < 1 / 7 + 1e-3
+    for tau in (1.0, 2.0, 5.0, 20.0):
+        p = action_probabilities(hv, tau, "minmax")
+        x = (hv - hv.min()) / (hv.max() - hv.min())
+        np.testing.assert_allclose(p, np.exp(tau * x) / np.exp(tau * x).sum())
+    tops = [action_probabilities(hv, tau, "minmax").max() for tau in (0.0, 1.0, 5.0, 20.0)]
+    assert tops == sorted(tops) and math.isclose(tops[0], 1 / 7) and tops[-1] > 0.5
+    np.testing.assert_allclose(action_probabilities(np.full(7, 3.0), 5.0, "minmax"), 1 / 7)
+    with pytest.raises(ValueError, match="normalisation"):
+        action_probabilities(hv, 1.0, "softer")
+
+
+def test_episode_preferences_are_spread_over_the_octant_and_repeatable():
+    from mofql.config import TrainConfig
+    from mofql.starts import episode_preference
+
+    config = TrainConfig(seed=3)
+    directions = np.array([episode_preference(config, e) for e in range(2000)])
+    np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0)
+    assert (directions >= 0).all()
+    # each objective leads in about a third of the episodes
+    leads = np.bincount(directions.argmax(axis=1), minlength=3) / len(directions)
+    assert np.all(np.abs(leads - 1 / 3) < 0.05)
+    np.testing.assert_array_equal(directions[7], episode_preference(config, 7))
+    assert not np.array_equal(directions[7], episode_preference(config.replace(seed=4), 7))

@@ -12,8 +12,9 @@
   MORL-Baselines' Envelope Q-learning for the MO-FQL run's steps (`morl-baselines`, rows
   named `envelope`; needs the `baselines` extra); and the full-state controllers
   (`controllers`), which learn nothing and see more.
-- **Evaluation game**: the project's default scenario without terminal bonuses (a method
-  may train with bonuses, it is measured on the game itself); every episode is greedy.
+- **Evaluation game**: the project's default scenario (`--eval-set` changes it) without
+  terminal bonuses (a method may train with bonuses, it is measured on the game itself);
+  every episode is greedy.
   Returns are discounted by `discount` per step (0.99 by default, the same for every
   method, whatever it trained with).
 
@@ -36,7 +37,13 @@ import numpy as np
 
 from mofql.benchmark.controllers import CONTROLLERS
 from mofql.config import TrainConfig
-from mofql.evaluation import AXES, DISCOUNT, QUALITY_REFERENCE, held_out_starts
+from mofql.evaluation import (
+    AXES,
+    DISCOUNT,
+    QUALITY_REFERENCE,
+    held_out_starts,
+    measurement_config,
+)
 from mofql.game import OUTCOMES
 from mofql.pareto import directions_of
 from mofql.plots import PAPER_PHIS, PAPER_THETAS, _angle
@@ -94,6 +101,7 @@ class Settings:
     mofql_overrides: dict[str, Any] = field(default_factory=dict)
     workers: int = 2
     claims: bool = False  # also the paper preset over CLAIM_GRID (the paper's sweeps)
+    evaluation_overrides: dict[str, Any] = field(default_factory=dict)  # of the game
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.methods) - set(METHOD_NAMES))
@@ -109,6 +117,7 @@ class Settings:
         if not 0.0 < self.discount <= 1.0:
             raise ValueError(f"discount must be in (0, 1], got {self.discount!r}")
         self.mofql_config(0)  # a bad override fails here, before anything runs
+        self.evaluation_config()
 
     def mofql_config(self, seed: int) -> TrainConfig:
         return TrainConfig.preset(
@@ -119,8 +128,9 @@ class Settings:
         return TrainConfig.preset("paper", episodes=self.episodes, seed=seed, **changes)
 
     def evaluation_config(self) -> TrainConfig:
-        """The game every method is measured on: the default scenario, no bonuses."""
-        return TrainConfig()
+        """The game every method is measured in: the default scenario (changed by
+        `evaluation_overrides`), without terminal bonuses."""
+        return measurement_config(TrainConfig.from_dict(dict(self.evaluation_overrides)))
 
 
 @dataclass
@@ -365,20 +375,18 @@ def evaluate_policy(
     policy, starts: int = 200, start_seed: int = 0, discount: float = DISCOUNT
 ) -> dict[str, Any]:
     """The harness's measurement of one MO-FQL policy (what `mofql compare --policy FILE`
-    reports and a finished job stores): every preference of `preferences()` from the
-    held-out starts, the return front's metrics from `QUALITY_REFERENCE`, and the
-    headline figures. Plain JSON types."""
+    reports and a finished job stores), in the policy's own game without its bonuses:
+    every preference of `preferences()` from the held-out starts, the return front's
+    metrics from `QUALITY_REFERENCE`, and the headline figures. Plain JSON types."""
     from mofql.benchmark.metrics import expected_utility, sparsity, wilson_interval
     from mofql.evaluation import simplex_weights
     from mofql.pareto import hypervolume, non_dominated
 
-    settings = Settings(methods=("mofql",), starts=starts, start_seed=start_seed, discount=discount)
-    held_out = held_out_starts(settings.evaluation_config(), starts, start_seed)
+    game = measurement_config(policy.config)
+    held_out = held_out_starts(game, starts, start_seed)
     prefs = preferences()
     tables = np.array([policy.rule_actions(p.theta, p.phi) for p in prefs])
-    episodes = play_batch(
-        policy.config, held_out, discount, tables, game=settings.evaluation_config().game_params()
-    )
+    episodes = play_batch(policy.config, held_out, discount, tables, game=game.game_params())
     rows = _rows("policy", policy.config.seed, prefs, episodes, [(0, 0, 0.0)] * len(prefs))
     points = np.array([r.mean_discounted_return for r in rows])
     front = non_dominated(points)

@@ -12,10 +12,11 @@ to sum 1 (`mofql.benchmark.scalarised.simplex_weights`), and the agent plays its
 action `argmax_a w . Q(x, w, a)` from every start to the episode's end. It returns the
 `Episodes` (as `mofql.rollouts.play_batch` measures them) and the training wall seconds.
 
-The agent sees the env's 4 fuzzy inputs `[d_ET, d_EP, d_EO, b_E]`, each mapped linearly from
-the env's `observation_space` bounds onto [-1, 1] (`_UnitObservations`): the raw distances
-reach 14 m beside a bearing within pi, and MORL-Baselines feeds observations to its MLP as
-they come, so without this the distances would dominate the first layer by their scale alone.
+The agent sees the env's fuzzy inputs (`config.inputs`: by default the 4 of the paper,
+`[d_ET, d_EP, d_EO, b_E]`), each mapped linearly from the env's `observation_space` bounds
+onto [-1, 1] (`_UnitObservations`): the raw distances reach 14 m beside angles within pi,
+and MORL-Baselines feeds observations to its MLP as they come, so without this the distances
+would dominate the first layer by their scale alone.
 The rewards are left as they are: per step they are at most `(v_E + v_P) dt = 0.21`.
 
 Envelope's hyper-parameters (`envelope_settings`), chosen for 50,000-200,000 steps on two CPU
@@ -194,7 +195,7 @@ def play_envelope(
     net = agent.q_net
     for p in range(n_prefs):
         w = torch.as_tensor(weights[p], dtype=torch.float32)
-        observations = np.empty((n_starts, 4), dtype=np.float32)
+        observations = np.empty((n_starts, len(config.input_names)), dtype=np.float32)
         for s, env in enumerate(envs):
             observations[s], info = env.reset(options={"state": starts[s]})
             episodes.least_obstacle_distance[p, s] = info["d_EO"]

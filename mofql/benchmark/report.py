@@ -111,7 +111,7 @@ def _points(rows: Iterable[Row]) -> np.ndarray:
 
 
 def _is_claim(row: Row) -> bool:
-    return "=" in row.method
+    return row.method.startswith("paper ")  # claim_label's cells: `paper gamma=0.5`
 
 
 def summarise(comparison: Comparison, reference: Sequence[float] | None = None) -> Summary:
@@ -495,10 +495,16 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
     ]
     if s.mofql_overrides:
         lines.append(f"- `mofql` settings changed from the defaults: `{s.mofql_overrides}`.")
+    if s.evaluation_overrides:
+        lines.append(
+            f"- The measurement game changed from the default: `{s.evaluation_overrides}`."
+        )
     lines += ["", "## Verdicts", ""]
     lines += _verdicts(summary)
     lines += ["", "## Methods", ""]
     lines += _methods_table(summary)
+    if "morl-baselines" not in s.methods:
+        lines += ["", MORL_BASELINES_NOTE]
     lines += ["", "## Outcome rates", ""]
     lines += _headline_table(summary)
     lines += ["", "## Return fronts", ""]
@@ -521,6 +527,12 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
         lines += ["![the paper's sweeps on this harness](quality/claims.png)", ""]
     return "\n".join(lines)
 
+
+MORL_BASELINES_NOTE = (
+    "MORL-Baselines' Envelope Q-learning is measured apart (it needs the `baselines` extra, "
+    "torch included, and about ten minutes of training per seed): "
+    "`mofql compare --methods mofql,morl-baselines,controllers --seeds 3 --out DIR`."
+)
 
 METHOD_NOTES = {
     "mofql": "MO-FQL, the project's defaults: one run per seed serves every preference",

@@ -19,8 +19,12 @@ action `min(int(u / epsilon * n_actions), n_actions - 1)`, else the greedy
     q[l, a_l] += alpha Phi_l delta   for every fired rule l,
 
 with `V(x') = 0` when the episode terminated (target, captured, collision,
-out_of_bounds) and bootstrapping on a timeout (a truncation), as MO-FQL does. A whole
-episode runs in one compiled call, its buffers allocated once per episode.
+out_of_bounds) and bootstrapping on a timeout (a truncation), as MO-FQL does. With
+`config.decision_interval = k` a "step" above is a decision, as in MO-FQL's training: the
+steering is held for k physics steps (fewer when an outcome or the step budget ends the
+episode at one of them), `r` is the sum of their vector rewards (so `r_w = w . r` of that
+sum) and `x'` the input after them. A whole episode runs in one compiled call, its
+buffers allocated once per episode.
 """
 
 from __future__ import annotations
@@ -60,6 +64,7 @@ class ScalarisedParams(NamedTuple):
     alpha: float
     gamma: float
     epsilon: float
+    decision_interval: int  # physics steps per decision
 
 
 @njit(cache=True)
@@ -88,46 +93,60 @@ def _scalarised_episode(
     q, agent: ScalarisedParams, game: GameParams, grid: GridParams, start, uniforms, limit: int
 ):
     """One training episode from game state `start`, updating the q-table in place;
-    `uniforms[t, c]` picks the action of the `c`-th fired rule at step `t`. The episode
-    ends at its outcome or after `limit` steps, whichever comes first; a cut at `limit`
-    is a truncation. Returns `(steps, outcome, scalarised return)`, with outcome RUNNING
-    for a cut episode."""
+    `uniforms[t, c]` picks the action of the `c`-th fired rule at decision `t`. The episode
+    ends at its outcome or after `limit` physics steps, whichever comes first; a cut at
+    `limit` is a truncation. Returns `(physics steps, outcome, scalarised return)`, with
+    outcome RUNNING for a cut episode."""
     state = start.copy()
     next_state = np.empty(6)
-    x = np.empty(4)
+    x = np.empty(grid.lows.shape[0])
     rules = np.empty(grid.max_fired, dtype=np.int64)
     strengths = np.empty(grid.max_fired)
     next_rules = np.empty(grid.max_fired, dtype=np.int64)
     next_strengths = np.empty(grid.max_fired)
     chosen = np.empty(grid.max_fired, dtype=np.int64)
+    step_reward = np.empty(3)
     reward = np.empty(3)
     w = agent.weights
 
-    _observation(state, game, x)
+    _observation(state, game, grid.inputs, x)
     n_fired = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
     n_next = 0
     steps = 0
+    decisions = 0
     scalar_return = 0.0
+    outcome = RUNNING
     while True:
         # each fired rule picks an action; psi = sum_l Phi_l a_l and Q(x, a) together
         steering = 0.0
         q_x = 0.0
         for c in range(n_fired):
-            a = _select_action(q, agent, rules[c], uniforms[steps, c])
+            a = _select_action(q, agent, rules[c], uniforms[decisions, c])
             chosen[c] = a
             steering += strengths[c] * agent.action_values[a]
             q_x += strengths[c] * q[rules[c], a]
-        _step(state, steering, _pursuer_steering(state, game), game, next_state)
-        steps += 1
-        outcome = _outcome(next_state, steps, game)
-        _reward(state, next_state, outcome, game, reward)
+        decisions += 1
+        # the steering is held for the decision's physics steps; their vector rewards are
+        # summed into the decision's, which is scalarised
+        for k in range(agent.decision_interval):
+            _step(state, steering, _pursuer_steering(state, game), game, next_state)
+            steps += 1
+            outcome = _outcome(next_state, steps, game)
+            _reward(state, next_state, outcome, game, step_reward)
+            scalar_return += w[0] * step_reward[0] + w[1] * step_reward[1] + w[2] * step_reward[2]
+            if k == 0:
+                reward[:] = step_reward
+            else:
+                reward += step_reward
+            state, next_state = next_state, state
+            if outcome != RUNNING or steps >= limit:
+                break
         r_w = w[0] * reward[0] + w[1] * reward[1] + w[2] * reward[2]
-        scalar_return += r_w
         target = r_w
         if outcome in (RUNNING, TIMEOUT):
             # a timeout or the budget's cut truncates: the value of x' still counts.
-            # V(x') reads the table before this step's updates, like MO-FQL's Q*(x')
-            _observation(next_state, game, x)
+            # V(x') reads the table before this decision's updates, like MO-FQL's Q*(x')
+            _observation(state, game, grid.inputs, x)
             n_next = _fire(
                 x, grid.lows, grid.highs, grid.n_sets, grid.kind, next_rules, next_strengths
             )
@@ -144,7 +163,6 @@ def _scalarised_episode(
             q[rules[c], chosen[c]] += agent.alpha * strengths[c] * delta
         if outcome != RUNNING or steps >= limit:
             return steps, outcome, scalar_return
-        state, next_state = next_state, state
         rules, next_rules = next_rules, rules
         strengths, next_strengths = next_strengths, strengths
         n_fired = n_next
@@ -197,8 +215,8 @@ class ScalarisedPolicy:
         return _greedy_rows(self.q, self._order)
 
     def steering(self, observation) -> float:
-        """`psi = sum_l Phi_l a_l` over the rules that `observation`
-        (`[d_ET, d_EP, d_EO, b_E]`) fires, each with its greedy action."""
+        """`psi = sum_l Phi_l a_l` over the rules that `observation` (the config's fuzzy
+        inputs, `config.input_names`) fires, each with its greedy action."""
         rules, strengths = fire(self._grid, observation)
         chosen = _greedy_rows(self.q[rules], self._order)
         return float(np.dot(strengths, self._actions[chosen]))
@@ -242,6 +260,7 @@ def train_scalarised(
         alpha=config.alpha,
         gamma=config.gamma,
         epsilon=float(epsilon),
+        decision_interval=config.decision_interval,
     )
     q = np.zeros((config.rule_grid().n_rules, config.n_actions))
     budget = None if total_steps is None else int(total_steps)

@@ -8,8 +8,6 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
 
 from server.jobs.schemas import Angle, FiniteFloat
 
-Distance = Annotated[FiniteFloat, Field(ge=0.0)]
-
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -43,10 +41,19 @@ class GameStateRead(BaseModel):
     pursuer: PlayerRead
 
 
+MAX_INPUTS = 16  # more values than any input set has
+
+
 class ActRequest(_Strict):
     state: GameState | None = Field(None, description="a game state, or give `observation`")
-    observation: tuple[Distance, Distance, Distance, FiniteFloat] | None = Field(
-        None, description="the fuzzy inputs [d_ET, d_EP, d_EO, b_E] instead of a state"
+    observation: Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX_INPUTS)] | None = (
+        Field(
+            None,
+            description="the fuzzy inputs instead of a state, one value per input of the "
+            "policy's config `inputs`: paper [d_ET, d_EP, d_EO, b_E], bearings [d_ET, d_EP, "
+            "d_EO, beta_T, beta_P], bearings_obstacle [d_ET, d_EP, d_EO, beta_T, beta_P, "
+            "beta_O]; the distances (d_*) at least 0",
+        )
     )
     theta: Angle = Field(description="preference angle in [0, pi/2] (theta = 0: obstacle)")
     phi: Angle = Field(description="preference angle in [0, pi/2] (phi = pi/2: target)")
@@ -67,7 +74,7 @@ class FiredRule(BaseModel):
 
 class ActResponse(BaseModel):
     steering: float = Field(description="rad")
-    observation: tuple[float, float, float, float]
+    observation: list[float] = Field(description="the fuzzy inputs, in the policy's order")
     rules: list[FiredRule]
 
 

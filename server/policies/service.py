@@ -9,6 +9,7 @@ from collections import OrderedDict
 import numpy as np
 from pydantic_core import to_json
 
+from mofql.fuzzy import input_kind
 from mofql.pareto import non_dominated
 from mofql.policy import Policy, game_state
 from mofql.starts import evaluation_starts
@@ -83,6 +84,26 @@ def _observe(policy: Policy, state: np.ndarray) -> np.ndarray:
         raise invalid([field_error(["state"], str(error), "range")]) from None
 
 
+def _observation(policy: Policy, values: list[float]) -> np.ndarray:
+    """The `observation` of an act request as the policy's fuzzy input; 422 naming the
+    policy's inputs when it has another number of values, or naming a negative distance."""
+    names = policy.input_names
+    if len(values) != len(names):
+        message = (
+            f"this policy's inputs ({policy.config.inputs}) are {len(names)} values "
+            f"[{', '.join(names)}], got {len(values)}"
+        )
+        raise invalid([field_error(["observation"], message, "length")])
+    errors = [
+        field_error(["observation", i], f"{name} is a distance: at least 0", "greater_than_equal")
+        for i, (name, value) in enumerate(zip(names, values, strict=True))
+        if input_kind(name) == "distance" and value < 0
+    ]
+    if errors:
+        raise invalid(errors)
+    return np.array(values, dtype=np.float64)
+
+
 def _state_read(state: np.ndarray) -> GameStateRead:
     ex, ey, eh, px, py, ph = (float(v) for v in state)
     return GameStateRead(
@@ -96,7 +117,8 @@ def act(policy: Policy, body: ActRequest) -> bytes:
     if body.state is not None:
         observation = _observe(policy, _state(body.state))
     else:
-        observation = np.array(body.observation, dtype=np.float64)
+        assert body.observation is not None  # the request model checks one is given
+        observation = _observation(policy, body.observation)
     explained = policy.explain(observation, body.theta, body.phi)
     rules = [
         {"rule": r, "strength": s, "action": a, "action_steering": v}

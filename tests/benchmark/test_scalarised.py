@@ -22,7 +22,9 @@ EVADE_ONLY = (math.pi / 2, 0.0)
 
 def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
     """Scalarised FQL one Python statement per line of its definition: returns the q-table
-    and each episode's `(steps, outcome)`, outcome "cut" where the budget ended it."""
+    and each episode's `(physics steps, outcome)`, outcome "cut" where the budget ended it.
+    An env step is one decision (`decision_interval` physics steps, fewer at an outcome or
+    where the budget ends: the env is told to hold the steering only that long)."""
     grid = config.rule_grid()
     actions = config.actions
     n = config.n_actions
@@ -50,9 +52,10 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
             pairs = list(zip(rules, chosen, strengths, strict=True))
             psi = sum(s * actions[a] for _, a, s in pairs)
             Q = sum(s * q[rule, a] for rule, a, s in pairs)
+            env.decision_interval = min(config.decision_interval, total_steps - steps)
             x, reward, terminated, truncated, info = env.step(psi)
             t += 1
-            steps += 1
+            steps += info["physics_steps"]
             r_w = sum(w[i] * reward[i] for i in range(3))
             if terminated:
                 V = 0.0
@@ -66,7 +69,7 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
                 q[rule, a] += config.alpha * s * delta
             if terminated or truncated or steps == total_steps:
                 outcome = info["outcome"] or "cut"
-                episodes.append((t, outcome))
+                episodes.append((info["steps"], outcome))
                 break
             rules, strengths = next_rules, next_strengths
     return q, episodes
@@ -85,8 +88,12 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
         ),
         # a short time limit: timeouts, which bootstrap
         TrainConfig(seed=6, max_steps=40, gamma=0.7, alpha=0.3),
+        # a decision every 3 physics steps, the budget cutting into one
+        TrainConfig(seed=8, max_steps=40, decision_interval=3, alpha=0.3),
+        # the bearings of the target, the pursuer and the obstacle: 6 inputs, 64 fired rules
+        TrainConfig(seed=6, max_steps=40, alpha=0.3, inputs="bearings_obstacle"),
     ],
-    ids=["bonuses", "timeouts"],
+    ids=["bonuses", "timeouts", "k3", "bearings_obstacle"],
 )
 def test_compiled_learner_reproduces_the_plain_python_reference(config):
     theta, phi, epsilon, budget = 1.0, 0.7, 0.3, 703

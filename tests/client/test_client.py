@@ -95,6 +95,21 @@ def test_policy_queries_match_the_downloaded_policy(mofql, trained, tmp_path):
     assert mofql.version().api == "v1"
 
 
+def test_act_sends_an_observation_of_any_length(mofql, tmp_path):
+    job = mofql.jobs.submit({**TINY, "inputs": "bearings"})
+    job = mofql.jobs.wait(job.id, timeout=120, progress=False)
+    policy = Policy.load(mofql.policies.download(job.id, tmp_path / "b.npz"))
+    x = [6, 3, 2.5, 1.2, -2.0]
+    action = mofql.policies.act(job.id, theta=0.4, phi=1.2, observation=x)
+    assert action.steering == pytest.approx(policy.act(x, 0.4, 1.2), abs=1e-12)
+    assert action.observation == x
+    by_state = mofql.policies.act(job.id, STATE, theta=0.4, phi=1.2)
+    assert by_state.observation == pytest.approx(policy.observe(game_state(*STATE)).tolist())
+    with pytest.raises(ValidationFailed, match=r"beta_P\], got 4") as wrong:
+        mofql.policies.act(job.id, theta=0.4, phi=1.2, observation=x[:4])
+    assert [e.field for e in wrong.value.errors] == ["observation"]
+
+
 def test_errors_are_the_client_hierarchy(mofql, service):
     with pytest.raises(NotFound, match="job_nope"):
         mofql.jobs.get("job_nope")
