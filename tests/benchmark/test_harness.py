@@ -181,3 +181,22 @@ def test_compare_policy_prints_the_evaluation_a_job_stores(tmp_path, capsys):
 
 def test_harness_names_are_exported():
     assert set(harness.__all__) <= set(dir(harness))
+
+
+def test_the_measurement_game_can_be_changed_and_drops_bonuses():
+    walled = Settings(
+        methods=("controllers",), starts=30, workers=1, evaluation_overrides={"arena_edge": "wall"}
+    )
+    assert walled.evaluation_config().arena_edge == "wall"
+    flee = next(r for r in compare(walled).rows if r.method == "flee")
+    assert flee.outcome_counts["out_of_bounds"] == 0  # in the default game: every episode
+    with pytest.raises(ValueError, match="unknown field"):
+        Settings(evaluation_overrides={"arena_sides": 3})
+    bonus = Settings(evaluation_overrides={"bonus_captured": [-10.0, 0.0, 0.0]})
+    assert bonus.evaluation_config().bonus_captured == (0.0, 0.0, 0.0)
+
+
+def test_a_policy_is_measured_in_its_own_game():
+    policy = run(TrainConfig(episodes=3, n_rays=3, arena_edge="wall")).policy
+    evaluation = evaluate_policy(policy, starts=10)
+    assert all(p["outcome_counts"]["out_of_bounds"] == 0 for p in evaluation["preferences"])
