@@ -147,6 +147,17 @@ class Episodes(NamedTuple):
     least_obstacle_distance: np.ndarray  # (P, S) least d_EO of each episode
 
 
+def new_episodes(evaders: int, starts: int) -> Episodes:
+    """Zeroed `Episodes` of `evaders` x `starts` episodes, to be filled."""
+    return Episodes(
+        outcomes=np.zeros((evaders, starts), dtype=np.int64),
+        steps=np.zeros((evaders, starts), dtype=np.int64),
+        returns=np.zeros((evaders, starts, 3)),
+        discounted_returns=np.zeros((evaders, starts, 3)),
+        least_obstacle_distance=np.zeros((evaders, starts)),
+    )
+
+
 def play_batch(
     config, starts, discount: float, rule_tables=None, controller: int = RULE_TABLE, game=None
 ) -> Episodes:
@@ -168,14 +179,7 @@ def play_batch(
         tables = np.zeros((1, 1), dtype=np.int64)
     if not 0.0 <= discount <= 1.0:
         raise ValueError(f"discount must be in [0, 1], got {discount!r}")
-    p, s = tables.shape[0], starts.shape[0]
-    episodes = Episodes(
-        outcomes=np.empty((p, s), dtype=np.int64),
-        steps=np.empty((p, s), dtype=np.int64),
-        returns=np.empty((p, s, 3)),
-        discounted_returns=np.empty((p, s, 3)),
-        least_obstacle_distance=np.empty((p, s)),
-    )
+    episodes = new_episodes(tables.shape[0], starts.shape[0])
     _play_batch(
         tables,
         controller,

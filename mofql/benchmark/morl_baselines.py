@@ -58,7 +58,7 @@ from mofql.benchmark.scalarised import simplex_weights
 from mofql.config import TrainConfig
 from mofql.env import DiscreteSteering, PursuitEvasionEnv
 from mofql.game import OUTCOMES
-from mofql.rollouts import Episodes
+from mofql.rollouts import Episodes, new_episodes
 
 INSTALL_HINT = "pip install 'mofql[baselines]'"
 
@@ -184,13 +184,7 @@ def play_envelope(
         raise ValueError(f"discount must be in [0, 1], got {discount!r}")
     weights = np.array([simplex_weights(p.theta, p.phi) for p in prefs]).reshape(-1, 3)
     n_prefs, n_starts = weights.shape[0], starts.shape[0]
-    episodes = Episodes(
-        outcomes=np.empty((n_prefs, n_starts), dtype=np.int64),
-        steps=np.zeros((n_prefs, n_starts), dtype=np.int64),
-        returns=np.zeros((n_prefs, n_starts, 3)),
-        discounted_returns=np.zeros((n_prefs, n_starts, 3)),
-        least_obstacle_distance=np.empty((n_prefs, n_starts)),
-    )
+    episodes = new_episodes(n_prefs, n_starts)
     envs = [_agent_env(config) for _ in range(n_starts)]
     net = agent.q_net
     for p in range(n_prefs):
