@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from mofql.benchmark.controllers import CONTROLLERS
 from mofql.benchmark.harness import Comparison, Preference, Row, Settings, _rows, preferences
 from mofql.benchmark.report import csv_text, summarise, verdict
 from mofql.config import TrainConfig
+from mofql.controllers import CONTROLLERS
 from mofql.evaluation import DISCOUNT, held_out_starts, measurement_config
 from mofql.rollouts import play_batch
 from mofql.train import run

@@ -5,7 +5,7 @@ An evader here is one of two kinds, both fixed for the episode:
   gives it for one preference; the steering is `psi = sum_l Phi^l(x) a^l` over the rules
   the input `x` fires (paper eq. global continuous action). MO-FQL for a preference
   (`Policy.rule_actions`) and a scalarised FQL run are both rule tables.
-- a **controller** of `mofql.benchmark.controllers`, which reads the whole game state.
+- a **controller** of `mofql.controllers`, which reads the whole game state.
 
 `play_batch` plays every evader of a batch from every start, so that a policy's whole
 preference grid is one compiled call.
@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from mofql.agent import grid_params
-from mofql.benchmark.controllers import _controller_steering
+from mofql.controllers import _controller_steering
 from mofql.fuzzy import _fire
 from mofql.game import (
     RUNNING,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mofql.benchmark.controllers import CONTROLLERS, controller_steering
+from mofql.controllers import CONTROLLERS, controller_steering
 from mofql.env import PursuitEvasionEnv
 from mofql.evaluation import evaluate, held_out_starts
 from mofql.game import OUTCOMES

@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from mofql.benchmark.controllers import CONTROLLERS
 from mofql.config import TrainConfig
+from mofql.controllers import CONTROLLERS
 from mofql.evaluation import (
     AXES,
     DISCOUNT,

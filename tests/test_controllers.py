@@ -6,8 +6,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from mofql.benchmark.controllers import CONTROLLERS, OBSTACLE_MARGIN, controller_steering
 from mofql.config import TrainConfig
+from mofql.controllers import CONTROLLERS, OBSTACLE_MARGIN, controller_steering
 from mofql.env import PursuitEvasionEnv
 from mofql.starts import evaluation_starts
 
