@@ -531,7 +531,9 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
 MORL_BASELINES_NOTE = (
     "MORL-Baselines' Envelope Q-learning is measured apart (it needs the `baselines` extra, "
     "torch included, and about ten minutes of training per seed): "
-    "`mofql compare --methods mofql,morl-baselines,controllers --seeds 3 --out DIR`."
+    "[quality/morl-baselines/quality.md](quality/morl-baselines/quality.md), made by "
+    "`mofql compare --methods mofql,morl-baselines,controllers --seeds 3 "
+    "--out docs/quality/morl-baselines`."
 )
 
 METHOD_NOTES = {
