@@ -21,7 +21,6 @@ import numpy as np
 
 from mofql.agent import _mean_global_hypervolume
 from mofql.config import BONUS_OUTCOMES, TrainConfig
-from mofql.game import OUTCOMES
 from mofql.pareto import _hypervolume, directions_of, non_dominated
 from mofql.policy import Policy
 from mofql.rollouts import Episodes, play_batch
@@ -62,13 +61,11 @@ def probe(policy: Policy, starts) -> dict[str, float]:
     `QUALITY_REFERENCE` of the three mean returns discounted by `DISCOUNT`."""
     game = measurement_config(policy.config).game_params()
     episodes = play_preferences(policy, list(AXES.values()), starts, DISCOUNT, game)
-    out: dict[str, float] = {}
-    for p, axis in enumerate(AXES):
-        key = axis.replace(" ", "_")
-        for outcome in OUTCOMES[1:]:
-            out[f"{key}.{outcome}"] = float(
-                np.mean(episodes.outcomes[p] == OUTCOMES.index(outcome))
-            )
+    out = {
+        f"{axis.replace(' ', '_')}.{outcome}": rate
+        for p, axis in enumerate(AXES)
+        for outcome, rate in episodes.outcome_rates(p).items()
+    }
     front = non_dominated(episodes.discounted_returns.mean(axis=1))
     out["return_hypervolume"] = float(
         _hypervolume(front, front.shape[0], np.array(QUALITY_REFERENCE))
@@ -139,13 +136,12 @@ def play_preferences(policy: Policy, angles, starts, discount: float = 1.0, game
 
 
 def _preference_evaluation(theta, phi, episodes: Episodes, p: int) -> PreferenceEvaluation:
-    outcomes = episodes.outcomes[p]
     least = episodes.least_obstacle_distance[p]
     return PreferenceEvaluation(
         theta=float(theta),
         phi=float(phi),
         mean_return=tuple(float(v) for v in episodes.returns[p].mean(axis=0)),
-        outcome_rates={o: float(np.mean(outcomes == OUTCOMES.index(o))) for o in OUTCOMES[1:]},
+        outcome_rates=episodes.outcome_rates(p),
         mean_min_obstacle_distance=float(least.mean()),
         min_obstacle_distance=float(least.min()),
         mean_steps=float(episodes.steps[p].mean()),

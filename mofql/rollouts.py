@@ -28,6 +28,7 @@ from mofql.agent import grid_params
 from mofql.controllers import _controller_steering
 from mofql.fuzzy import _fire
 from mofql.game import (
+    OUTCOMES,
     RUNNING,
     _distances,
     _observation,
@@ -145,6 +146,17 @@ class Episodes(NamedTuple):
     returns: np.ndarray  # (P, S, 3) sums of the vector rewards
     discounted_returns: np.ndarray  # (P, S, 3)
     least_obstacle_distance: np.ndarray  # (P, S) least d_EO of each episode
+
+    def outcome_counts(self, p: int) -> dict[str, int]:
+        """How many of evader `p`'s episodes end in each outcome (target, captured,
+        collision, out_of_bounds, timeout)."""
+        codes = np.bincount(self.outcomes[p], minlength=len(OUTCOMES))
+        return {name: int(codes[k]) for k, name in enumerate(OUTCOMES) if k != RUNNING}
+
+    def outcome_rates(self, p: int) -> dict[str, float]:
+        """Evader `p`'s share of its episodes ending in each outcome."""
+        n = self.outcomes.shape[1]
+        return {name: count / n for name, count in self.outcome_counts(p).items()}
 
 
 def new_episodes(evaders: int, starts: int) -> Episodes:

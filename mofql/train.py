@@ -173,8 +173,10 @@ def _run(
     else:
         tables, first, total_steps = initial_tables(config), 0, 0
     eval_rules, eval_strengths, eval_counts = evaluation_firing(config)
-    # the probe's starts: held out, and apart from the harness's (its stream 0)
-    probe_starts = held_out_starts(config, config.probe_starts, seed=1)
+    policy = Policy(config, tables)  # a view of the tables, which the episodes update
+    if config.probe_every:
+        # the probe's starts: held out, and apart from the harness's (its stream 0)
+        probe_starts = held_out_starts(config, config.probe_starts, seed=1)
     run_episode = _run_episode_threads if threads > 1 else _run_episode
 
     metrics: list[EpisodeMetrics] = []
@@ -199,7 +201,7 @@ def _run(
         hv = _mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)
         probed = None
         if config.probe_every and (episode + 1) % config.probe_every == 0:
-            probed = probe(Policy(config, tables), probe_starts)
+            probed = probe(policy, probe_starts)
         record = EpisodeMetrics(
             episode=episode,
             steps=int(steps),
@@ -221,7 +223,7 @@ def _run(
             break
     wall_time = time.perf_counter() - began
     return TrainResult(
-        policy=Policy(config, tables),
+        policy=policy,
         metrics=metrics,
         steps=steps_here,
         wall_time=wall_time,

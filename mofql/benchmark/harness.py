@@ -43,6 +43,7 @@ from mofql.evaluation import (
     QUALITY_REFERENCE,
     held_out_starts,
     measurement_config,
+    play_preferences,
 )
 from mofql.game import OUTCOMES
 from mofql.pareto import directions_of
@@ -156,6 +157,10 @@ class Row:
         return self.outcome_counts[outcome] / self.starts
 
 
+def _angles(prefs: Sequence[Preference]) -> list[tuple[float, float]]:
+    return [(p.theta, p.phi) for p in prefs]
+
+
 def _rows(
     method: str,
     seed: int,
@@ -165,7 +170,6 @@ def _rows(
 ) -> list[Row]:
     rows = []
     for p, pref in enumerate(prefs):
-        outcomes = episodes.outcomes[p]
         n_episodes, steps, seconds = budget[p]
         rows.append(
             Row(
@@ -177,10 +181,8 @@ def _rows(
                 episodes=n_episodes,
                 train_steps=steps,
                 train_seconds=seconds,
-                outcome_counts={
-                    name: int(np.sum(outcomes == OUTCOMES.index(name))) for name in OUTCOME_NAMES
-                },
-                starts=int(outcomes.shape[0]),
+                outcome_counts=episodes.outcome_counts(p),
+                starts=int(episodes.outcomes.shape[1]),
                 mean_least_obstacle_distance=float(episodes.least_obstacle_distance[p].mean()),
                 mean_steps=float(episodes.steps[p].mean()),
                 mean_return=tuple(float(v) for v in episodes.returns[p].mean(axis=0)),
@@ -197,10 +199,8 @@ def _train_mofql(config: TrainConfig, method: str, settings: Settings, starts) -
     result = run(config)
     seconds = time.perf_counter() - began
     prefs = preferences()
-    tables = np.array([result.policy.rule_actions(p.theta, p.phi) for p in prefs])
-    episodes = play_batch(
-        config, starts, settings.discount, tables, game=settings.evaluation_config().game_params()
-    )
+    game = settings.evaluation_config().game_params()
+    episodes = play_preferences(result.policy, _angles(prefs), starts, settings.discount, game)
     budget = [(result.episodes_done, result.steps, seconds)] * len(prefs)
     return _rows(method, config.seed, prefs, episodes, budget)
 
@@ -209,7 +209,7 @@ def _weight_runs(prefs: Sequence[Preference]) -> tuple[list[int], list[int]]:
     """The scalarised runs the preferences need: one per distinct ray direction (the grid's
     theta = 0 row is one direction). Returns (a preference of each run, each preference's
     run)."""
-    directions = np.round(directions_of([(p.theta, p.phi) for p in prefs]), 12)
+    directions = np.round(directions_of(_angles(prefs)), 12)
     first: dict[tuple[float, ...], int] = {}
     run_of = []
     for d in directions:
@@ -385,11 +385,11 @@ def evaluate_policy(
     game = measurement_config(policy.config)
     held_out = held_out_starts(game, starts, start_seed)
     prefs = preferences()
-    tables = np.array([policy.rule_actions(p.theta, p.phi) for p in prefs])
-    episodes = play_batch(policy.config, held_out, discount, tables, game=game.game_params())
+    episodes = play_preferences(policy, _angles(prefs), held_out, discount, game.game_params())
     rows = _rows("policy", policy.config.seed, prefs, episodes, [(0, 0, 0.0)] * len(prefs))
     points = np.array([r.mean_discounted_return for r in rows])
     front = non_dominated(points)
+    front_hypervolume = hypervolume(front, QUALITY_REFERENCE)
     table = []
     for r in rows:
         intervals = {o: wilson_interval(r.outcome_counts[o], r.starts) for o in OUTCOME_NAMES}
@@ -416,7 +416,7 @@ def evaluate_policy(
         "front": {
             "points": front.tolist(),
             "reference": list(QUALITY_REFERENCE),
-            "hypervolume": hypervolume(front, QUALITY_REFERENCE),
+            "hypervolume": front_hypervolume,
             "expected_utility": expected_utility(front, simplex_weights()),
             "sparsity": sparsity(front),
             "cardinality": int(front.shape[0]),
@@ -425,6 +425,6 @@ def evaluate_policy(
             "target_only_target_rate": by_label["target only"].rate("target"),
             "obstacle_only_collision_rate": by_label["obstacle only"].rate("collision"),
             "evade_only_capture_rate": by_label["evade only"].rate("captured"),
-            "return_hypervolume": hypervolume(front, QUALITY_REFERENCE),
+            "return_hypervolume": front_hypervolume,
         },
     }

@@ -8,7 +8,7 @@ the discrete steering choices `config.actions` MO-FQL has, the game's 3-vector r
 `[evade, target, obstacle]` (terminal bonuses of `config` included), seeded random starts. One
 network conditioned on the weight vector serves every preference, as one MO-FQL run does.
 Then, for each preference `(theta, phi)`, the weight vector is its ray direction normalised
-to sum 1 (`mofql.benchmark.scalarised.simplex_weights`), and the agent plays its greedy
+to sum 1 (`mofql.benchmark.scalarised.preference_weights`), and the agent plays its greedy
 action `argmax_a w . Q(x, w, a)` from every start to the episode's end. It returns the
 `Episodes` (as `mofql.rollouts.play_batch` measures them) and the training wall seconds.
 
@@ -54,7 +54,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from mofql.benchmark.scalarised import simplex_weights
+from mofql.benchmark.scalarised import preference_weights
 from mofql.config import TrainConfig
 from mofql.env import DiscreteSteering, PursuitEvasionEnv
 from mofql.game import OUTCOMES
@@ -182,7 +182,7 @@ def play_envelope(
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 6)
     if not 0.0 <= discount <= 1.0:
         raise ValueError(f"discount must be in [0, 1], got {discount!r}")
-    weights = np.array([simplex_weights(p.theta, p.phi) for p in prefs]).reshape(-1, 3)
+    weights = np.array([preference_weights(p.theta, p.phi) for p in prefs]).reshape(-1, 3)
     n_prefs, n_starts = weights.shape[0], starts.shape[0]
     episodes = new_episodes(n_prefs, n_starts)
     envs = [_agent_env(config) for _ in range(n_starts)]
@@ -234,7 +234,7 @@ def train_and_play(
     if not 0.0 <= discount <= 1.0:
         raise ValueError(f"discount must be in [0, 1], got {discount!r}")
     for pref in prefs:
-        simplex_weights(pref.theta, pref.phi)  # a bad angle fails before the training
+        preference_weights(pref.theta, pref.phi)  # a bad angle fails before the training
     began = time.perf_counter()
     agent = train_envelope(config, total_steps, seed)
     seconds = time.perf_counter() - began

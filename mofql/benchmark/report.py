@@ -188,13 +188,13 @@ def summarise(comparison: Comparison, reference: Sequence[float] | None = None) 
     budgets = {}
     for method in methods:
         members = by_method[method]
-        per_seed: dict[int, dict[str, set]] = defaultdict(lambda: defaultdict(set))
+        per_seed: dict[int, set[tuple[int, int, float]]] = defaultdict(set)
         for r in members:
             # rows of one run repeat its budget; distinct runs of a seed add up
-            per_seed[r.seed]["runs"].add((r.train_steps, r.episodes, r.train_seconds))
-        steps = [sum(s for s, _, _ in v["runs"]) for v in per_seed.values()]
-        seconds = [sum(t for _, _, t in v["runs"]) for v in per_seed.values()]
-        runs = [len(v["runs"]) for v in per_seed.values()]
+            per_seed[r.seed].add((r.train_steps, r.episodes, r.train_seconds))
+        steps = [sum(s for s, _, _ in group) for group in per_seed.values()]
+        seconds = [sum(t for _, _, t in group) for group in per_seed.values()]
+        runs = [len(group) for group in per_seed.values()]
         budgets[method] = {
             "steps": float(np.mean(steps)),
             "seconds": float(np.mean(seconds)),

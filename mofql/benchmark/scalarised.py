@@ -168,7 +168,7 @@ def _scalarised_episode(
         n_fired = n_next
 
 
-def simplex_weights(theta: float, phi: float) -> np.ndarray:
+def preference_weights(theta: float, phi: float) -> np.ndarray:
     """The weight vector of the preference `(theta, phi)`: its ray direction normalised to
     sum 1 (a point of the simplex; `theta = phi = pi/2` is the target alone)."""
     direction = ray_direction(_angle(theta, "theta"), _angle(phi, "phi"))
@@ -237,7 +237,7 @@ def train_scalarised(
     for its arguments."""
     if not isinstance(config, TrainConfig):
         raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
-    weights = simplex_weights(theta, phi)
+    weights = preference_weights(theta, phi)
     if total_steps is not None and (
         isinstance(total_steps, bool)
         or not isinstance(total_steps, numbers.Integral)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mofql.agent import centre_out_order
-from mofql.benchmark.scalarised import ScalarisedPolicy, simplex_weights, train_scalarised
+from mofql.benchmark.scalarised import ScalarisedPolicy, preference_weights, train_scalarised
 from mofql.config import TrainConfig
 from mofql.env import PursuitEvasionEnv
 from mofql.fuzzy import fire
@@ -194,10 +194,10 @@ def test_it_learns_its_own_objective():
 
 
 def test_weights_are_the_simplex_point_of_the_ray():
-    np.testing.assert_allclose(simplex_weights(*TARGET_ONLY), [0, 1, 0], atol=1e-15)
-    np.testing.assert_allclose(simplex_weights(*EVADE_ONLY), [1, 0, 0], atol=1e-15)
-    np.testing.assert_allclose(simplex_weights(0.0, 0.3), [0, 0, 1], atol=1e-15)
-    w = simplex_weights(math.atan(math.sqrt(2)), math.pi / 4)
+    np.testing.assert_allclose(preference_weights(*TARGET_ONLY), [0, 1, 0], atol=1e-15)
+    np.testing.assert_allclose(preference_weights(*EVADE_ONLY), [1, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(preference_weights(0.0, 0.3), [0, 0, 1], atol=1e-15)
+    w = preference_weights(math.atan(math.sqrt(2)), math.pi / 4)
     np.testing.assert_allclose(w, [1 / 3, 1 / 3, 1 / 3])
     policy = train_scalarised(TrainConfig(), 1.1, 0.2, total_steps=10)
     np.testing.assert_allclose(policy.weights.sum(), 1.0)
@@ -212,7 +212,7 @@ def test_greedy_actions_tie_to_the_straighter_one():
     q[3, 5] = 1e-9
     q[4] = -1.0
     q[4, [1, 5]] = -0.5
-    policy = ScalarisedPolicy(config, simplex_weights(1.0, 1.0), q, 0, 0, 0.0)
+    policy = ScalarisedPolicy(config, preference_weights(1.0, 1.0), q, 0, 0, 0.0)
     actions = policy.rule_actions()
     assert actions.dtype == np.int64 and actions.shape == (q.shape[0],)
     np.testing.assert_array_equal(actions[:6], [3, 2, 0, 5, 1, 3])
