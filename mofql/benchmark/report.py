@@ -433,7 +433,9 @@ def claims_figure(summary: Summary) -> Any:
         means = [c["hypervolume"].mean for c in cells]
         low = [c["hypervolume"].mean - c["hypervolume"].low for c in cells]
         high = [c["hypervolume"].high - c["hypervolume"].mean for c in cells]
-        ax.errorbar(values, means, yerr=[low, high], marker="o", capsize=4, label="mean, 95%")
+        ax.errorbar(
+            values, means, yerr=[low, high], marker="o", capsize=4, label="mean of the seeds, 95%"
+        )
         for c in cells:
             ax.scatter(
                 [c["value"]] * len(c["hypervolumes"]),
@@ -441,19 +443,25 @@ def claims_figure(summary: Summary) -> Any:
                 s=10,
                 color="grey",
                 alpha=0.6,
+                label="one seed" if c is cells[0] else None,
             )
-        ax.set_xlabel({"n_rays": "H (rays)", "gamma": "gamma", "tau": "tau"}[name])
-        ax.set_ylabel("return-front hypervolume")
+        ax.set_xlabel({"n_rays": "H (rays)", "gamma": "gamma", "tau": "tau (log scale)"}[name])
+        ax.set_ylabel("return-front hypervolume (m³)")
         if name == "tau":
             ax.set_xscale("log")
+            ax.set_xticks(values, [f"{v:g}" for v in values])
+            ax.minorticks_off()
         ax.grid(alpha=0.3)
         ax.set_title(f"{name} alone from the paper preset", fontsize=10)
+    handles, names = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    figure.legend(handles, names, loc="lower center", ncol=2, fontsize=8)
+    seeds = len(next(iter(summary.claims.values()))[0]["hypervolumes"])
     figure.suptitle(
-        "The paper's sweeps measured by policy: hypervolume of the evaluated "
-        "return front (seeds in grey)",
+        "The paper's sweeps measured by policy: hypervolume of the evaluated return front "
+        f"({seeds} seeds, held-out starts, 28 preferences, reference (-4.5, -2, -3))",
         fontsize=10,
     )
-    figure.tight_layout()
+    figure.tight_layout(rect=(0, 0.08, 1, 1))
     return figure
 
 
