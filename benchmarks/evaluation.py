@@ -31,7 +31,7 @@ def _median_seconds(call, repeats: int = REPEATS) -> float:
 
 
 def bench_evaluation() -> dict:
-    config = TrainConfig()  # the project defaults: H = 10, 1000 episodes
+    config = TrainConfig()  # the project defaults: H = 10, 5000 episodes
     policy = run(config).policy
     evaluate_policy(policy)  # compiled once before timing
     batched = _median_seconds(lambda: evaluate_policy(policy))
@@ -52,6 +52,7 @@ def bench_evaluation() -> dict:
             into.append(result.wall_time)
     row = {
         "measured": f"{datetime.now(UTC):%Y-%m-%d}",
+        "episodes": config.episodes,
         "preferences": len(prefs),
         "starts": len(starts),
         "batched_seconds": batched,
@@ -79,7 +80,8 @@ def evaluation_section(row: dict) -> list[str]:
         "",
         "The harness's measurement of one policy (`mofql.benchmark.harness.evaluate_policy`, "
         "what `mofql compare --policy` prints and a finished job stores): the project "
-        f"defaults' 1000-episode policy (H = 10), {row['preferences']} preferences x "
+        f"defaults' policy ({row.get('episodes', 5000)} episodes, H = 10), "
+        f"{row['preferences']} preferences x "
         f"{row['starts']} held-out starts, greedy, every preference's rule table computed "
         "once and all episodes in one compiled call on one thread; median of "
         f"{REPEATS} calls. Beside it the same episodes one `Policy.rollout` call at a time. "

@@ -9,6 +9,7 @@ Sections (each saves its results under benchmarks/results/ so the report can be 
 2. training: microseconds per step, seconds per episode, steps per episode, peak memory
    and policy file size at H in {5, 10, 20, 30, 50} (the paper preset otherwise), each H
    in a fresh process;
+   defaults: the project's defaults beside the paper preset at H = 10;
 3. cold start: time from a new process to its first training step, with an empty and
    with a warm numba cache;
 4. profile: the parts of one rule update at H = 5 and H = 50;
@@ -50,6 +51,7 @@ KERNEL_SIZES = (25, 50, 500, 2500, 10000)
 TRAIN_EPISODES = {5: 200, 10: 150, 20: 80, 30: 50, 50: 30}
 TRAIN_THREADS = 2  # the cores of the machine the targets are for
 TRAIN_REPEATS = 3
+DEFAULTS_EPISODES = {"default": 400, "paper": 150}  # each about 10-30 s at H = 10
 
 
 # --- inputs -------------------------------------------------------------------------
@@ -134,7 +136,8 @@ import json, os, resource, sys, tempfile, time
 from mofql.config import TrainConfig
 from mofql.train import run
 h, episodes, threads = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-config = TrainConfig.preset("paper", n_rays=h, episodes=episodes, seed=0)
+preset = sys.argv[4] if len(sys.argv) > 4 else "paper"
+config = TrainConfig.preset(preset, n_rays=h, episodes=episodes, seed=0, probe_every=0)
 run(config.replace(episodes=1), threads=threads)  # compiled kernels loaded
 result = run(config, threads=threads)
 with tempfile.TemporaryDirectory() as folder:
@@ -143,15 +146,19 @@ with tempfile.TemporaryDirectory() as folder:
     size = os.path.getsize(path)
 print(json.dumps({
     "H": h, "episodes": episodes, "steps": result.steps, "seconds": result.wall_time,
+    "preset": preset, "decision_interval": config.decision_interval,
+    "decisions": sum(-(-m.steps // config.decision_interval) for m in result.metrics),
+    "rules": config.rule_count(),
     "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     "policy_file_mb": size / 2**20,
 }))
 """
 
 
-def _train_child(h: int, threads: int) -> dict:
+def _train_child(h: int, threads: int, preset: str = "paper", episodes: int = 0) -> dict:
+    episodes = episodes or TRAIN_EPISODES[h]
     out = subprocess.run(
-        [sys.executable, "-c", _TRAIN_CHILD, str(h), str(TRAIN_EPISODES[h]), str(threads)],
+        [sys.executable, "-c", _TRAIN_CHILD, str(h), str(episodes), str(threads), preset],
         capture_output=True,
         text=True,
         check=True,
@@ -187,6 +194,31 @@ def bench_training() -> list[dict]:
             f"{TRAIN_THREADS} threads), {row['seconds_per_episode']:.4f} s/episode, "
             f"{row['steps_per_episode']:.1f} steps/episode, peak {row['peak_rss_mb']:.0f} MB, "
             f"policy file {row['policy_file_mb']:.2f} MB",
+            flush=True,
+        )
+    return rows
+
+
+def bench_defaults() -> list[dict]:
+    """The project's defaults beside the paper preset at H = 10, one thread, each in a
+    fresh process, TRAIN_REPEATS rounds alternating; medians per physics step."""
+    runs: dict[str, list[dict]] = {"default": [], "paper": []}
+    for _ in range(TRAIN_REPEATS):
+        for preset in runs:
+            runs[preset].append(_train_child(10, 1, preset, DEFAULTS_EPISODES[preset]))
+    rows = []
+    for preset, results in runs.items():
+        row = dict(results[0])
+        row["us_per_step"] = statistics.median(1e6 * r["seconds"] / r["steps"] for r in results)
+        row["us_per_decision"] = statistics.median(
+            1e6 * r["seconds"] / r["decisions"] for r in results
+        )
+        row["steps_per_episode"] = statistics.median(r["steps"] / r["episodes"] for r in results)
+        row["repeats"] = TRAIN_REPEATS
+        rows.append(row)
+        print(
+            f"{preset}: {row['us_per_step']:.1f} us per physics step, "
+            f"{row['us_per_decision']:.1f} us per decision, {row['rules']} rules",
             flush=True,
         )
     return rows
@@ -471,6 +503,7 @@ def protocol_tables(cells: dict, training: list[dict] | None) -> tuple[str, dict
 def write_report() -> None:
     kernels = _load("kernels")
     training = _load("training")
+    defaults = _load("defaults")
     cold = _load("cold_start")
     profile = _load("profile")
     protocol_meta = _load("protocol_meta")
@@ -537,6 +570,26 @@ def write_report() -> None:
                 )
                 + f"{r['seconds_per_episode']:.4f} | {r['steps_per_episode']:.1f} | "
                 f"{r['episodes']} | {r['peak_rss_mb']:.0f} | {r['policy_file_mb']:.2f} |"
+            )
+        out.append("")
+    if defaults:
+        out += [
+            "## Training throughput: the project's defaults beside the paper preset",
+            "",
+            "H = 10, one thread, each run in a fresh process after one warm-up episode, "
+            f"{TRAIN_REPEATS} rounds alternating, medians. A step is one physics step "
+            "(0.1 s of game time); the defaults decide every `decision_interval` steps, and "
+            "their rules fire on five inputs instead of four (docs/algorithm.md).",
+            "",
+            "| preset | rules | decision interval | us / physics step | us / decision | "
+            "steps / episode | episodes timed |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in defaults:
+            out.append(
+                f"| {r['preset']} | {r['rules']} | {r['decision_interval']} | "
+                f"{r['us_per_step']:.1f} | {r['us_per_decision']:.1f} | "
+                f"{r['steps_per_episode']:.1f} | {r['episodes']} |"
             )
         out.append("")
     if cold:
@@ -634,6 +687,7 @@ def write_report() -> None:
 SECTIONS = (
     "kernels",
     "training",
+    "defaults",
     "cold_start",
     "profile",
     "evaluation",
@@ -656,6 +710,7 @@ def main() -> None:
     sections = {
         "kernels": bench_kernels,
         "training": bench_training,
+        "defaults": bench_defaults,
         "cold_start": bench_cold_start,
         "profile": bench_profile,
         "evaluation": bench_evaluation,

@@ -6,10 +6,16 @@ episode and in the walled one; beside them the go-to-target controller in each g
 
     .venv/bin/python experiments/ablation.py --episodes 3000 --seeds 5 --out docs/quality
     .venv/bin/python experiments/ablation.py --variants defaults decision_interval=5 --seeds 2
+    .venv/bin/python experiments/ablation.py --variants --variant 'mine={"gamma": 0.9}' \
+        --base defaults --episodes 1000 2000 5000 --stem curves   # a learning curve
 
-Writes OUT/ablation.md (one table per measurement game: target-only target rate,
-obstacle-only collisions, the grid's target rate, return-front hypervolume, the theta and
-phi trends, training time) and OUT/ablation.csv (the harness's rows)."""
+A variant's settings change its base (`--base`): by default the paper preset with alpha 0.2,
+which were the project's defaults when the study began (the variant named `defaults` is
+that base unchanged); `--base defaults` starts from today's defaults. Writes OUT/STEM.md
+(one table per measurement game: target-only target rate, obstacle-only collisions, the
+grid's target rate, return-front hypervolume, the theta and phi trends, training time),
+OUT/STEM.csv (the harness's rows) and, given several episode counts, OUT/STEM.png (the
+learning curves)."""
 
 from __future__ import annotations
 
@@ -31,12 +37,13 @@ from mofql.benchmark.report import csv_text, summarise, verdict
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import DISCOUNT, held_out_starts, measurement_config
+from mofql.policy import Policy
 from mofql.rollouts import play_batch
-from mofql.train import run
+from mofql.train import Checkpoint, Reporter, run
 
 # each remedy alone, then together (docs/algorithm.md names each setting)
 VARIANTS: dict[str, dict[str, Any]] = {
-    "defaults": {},
+    "defaults": {},  # the base unchanged (with --base paper: the defaults before the study)
     "decision_interval=5": {"decision_interval": 5},
     "arena_edge=wall": {"arena_edge": "wall"},
     "preference_measure=linear": {"preference_measure": "linear"},
@@ -50,21 +57,59 @@ VARIANTS: dict[str, dict[str, Any]] = {
 GAMES = {"edge ends": {"arena_edge": "end"}, "walled": {"arena_edge": "wall"}}
 
 
-def _train(name: str, overrides: dict[str, Any], seed: int, episodes: int, starts: int):
-    """One variant and seed: train, then measure the policy in every game of GAMES."""
-    config = TrainConfig.from_dict({"episodes": episodes, "probe_every": 0, **overrides})
-    config = config.replace(seed=seed)
-    result = run(config)
+def _measure(name: str, config: TrainConfig, policy: Policy, seed: int, budget, starts: int):
+    """One policy at the harness's preferences, in every game of GAMES: its rows per game."""
     prefs = preferences()
-    tables = np.array([result.policy.rule_actions(p.theta, p.phi) for p in prefs])
+    tables = np.array([policy.rule_actions(p.theta, p.phi) for p in prefs])
     out = {}
     for game_name, game_overrides in GAMES.items():
         game = measurement_config(TrainConfig.from_dict(game_overrides))
         held_out = held_out_starts(game, starts, 0)
         episodes_played = play_batch(config, held_out, DISCOUNT, tables, game=game.game_params())
-        budget = [(result.episodes_done, result.steps, result.wall_time)] * len(prefs)
-        out[game_name] = _rows(name, seed, prefs, episodes_played, budget)
+        out[game_name] = _rows(name, seed, prefs, episodes_played, [budget] * len(prefs))
     return out
+
+
+class _Snapshots(Reporter):
+    """Measures the policy after each episode count of `at` (a learning curve)."""
+
+    def __init__(self, name: str, config: TrainConfig, at: list[int], starts: int) -> None:
+        self.name, self.config, self.at, self.starts = name, config, at, starts
+        self.checkpoint_every = math.gcd(*at)
+        self.began = time.perf_counter()
+        self.rows: dict[str, list[Row]] = {game: [] for game in GAMES}
+
+    def checkpoint(self, checkpoint: Checkpoint) -> None:
+        if checkpoint.episodes_done not in self.at:
+            return
+        seconds = time.perf_counter() - self.began  # measurements included; see the tables
+        budget = (checkpoint.episodes_done, checkpoint.total_steps, seconds)
+        label = f"{self.name} @{checkpoint.episodes_done}"
+        policy = Policy(self.config, checkpoint.tables)
+        measured = _measure(label, self.config, policy, self.config.seed, budget, self.starts)
+        for game, rows in measured.items():
+            self.rows[game] += rows
+
+
+def base_config(base: str, overrides: dict[str, Any]) -> TrainConfig:
+    """The variant's settings on its base: `paper`, the paper's choices with alpha 0.2 (the
+    project's defaults before this study changed them), or `defaults`, today's."""
+    if base == "paper":
+        return TrainConfig.preset("paper", **{"alpha": 0.2, **overrides})
+    return TrainConfig.from_dict(overrides)
+
+
+def _train(name: str, overrides: dict[str, Any], base: str, seed: int, at: list[int], starts: int):
+    """One variant and seed: train to the last of `at` episodes, measuring the policy after
+    each of them (the label `name @episodes`; only `name` when `at` has one entry)."""
+    config = base_config(base, {**overrides, "episodes": at[-1], "probe_every": 0, "seed": seed})
+    if len(at) == 1:
+        result = run(config)
+        budget = (result.episodes_done, result.steps, result.wall_time)
+        return _measure(name, config, result.policy, seed, budget, starts)
+    snapshots = _Snapshots(name, config, at, starts)
+    run(config, snapshots)
+    return snapshots.rows
 
 
 def _controller_rows(starts: int) -> dict[str, list[Row]]:
@@ -116,6 +161,78 @@ def table(rows: list[Row], variants: list[str], seeds: int) -> list[str]:
     return lines
 
 
+def curves_figure(
+    rows: dict[str, list[Row]],
+    variants: list[str],
+    at: list[int],
+    seeds: int,
+    starts: int,
+    path: Path,
+) -> None:
+    """Learning curves: per measurement game (a row of panels), the target-only target rate
+    and the obstacle-only collision rate (pooled over seeds, 95% Wilson band) and the
+    return-front hypervolume (mean over seeds, 95% bootstrap band) against training episodes,
+    the go-to-target controller dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [
+        ("target only: target", "target-only preference:\nreaches the target (%)"),
+        ("obstacle only: collision", "obstacle-only preference:\ncollides (%)"),
+        ("hypervolume", "return-front hypervolume (m³)"),
+    ]
+    fig, axes = plt.subplots(len(rows), 3, figsize=(13, 3.6 * len(rows)), squeeze=False)
+    for g, (game_name, game_rows) in enumerate(rows.items()):
+        comparison = Comparison(
+            Settings(methods=("mofql",), seeds=seeds), game_rows, np.empty(0), 0.0
+        )
+        summary = summarise(comparison)
+        controller = summary.headline["go_to_target"]
+        for c, (key, ylabel) in enumerate(panels):
+            ax = axes[g][c]
+            for v, name in enumerate(variants):
+                labels = [f"{name} @{n}" for n in at]
+                if key == "hypervolume":
+                    cells = [summary.front_intervals[label]["hypervolume"] for label in labels]
+                    scale = 1.0
+                else:
+                    cells = [summary.headline[label][key] for label in labels]
+                    scale = 100.0
+                mean = [scale * cell.mean for cell in cells]
+                ax.plot(at, mean, marker="o", color=f"C{v}", label=name)
+                ax.fill_between(
+                    at,
+                    [scale * cell.low for cell in cells],
+                    [scale * cell.high for cell in cells],
+                    color=f"C{v}",
+                    alpha=0.15,
+                )
+            if key != "hypervolume":
+                base = controller["all: target" if "target" in key else "all: collision"]
+                ax.axhline(
+                    100 * base.mean, color="k", ls="--", lw=1, label="go_to_target (full state)"
+                )
+            ax.set_xscale("log")
+            ax.set_xticks(at, [f"{n:,}" for n in at])
+            ax.minorticks_off()
+            ax.set_xlabel("training episodes")
+            ax.set_ylabel(ylabel)
+            ax.set_title(f"measured where {game_name}", fontsize=10)
+            ax.grid(alpha=0.3)
+    handles, names = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=min(4, len(names)), frameon=False)
+    fig.suptitle(
+        f"MO-FQL learning curves: {seeds} seeds, {starts} held-out starts, greedy; rates pooled "
+        "over seeds (95% Wilson band), hypervolume mean over seeds (95% bootstrap band)",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, 0.08, 1, 0.96))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _short(text: str) -> str:
     return {"the paper's direction": "paper's way", "against the paper": "against"}.get(
         text, "none"
@@ -124,7 +241,7 @@ def _short(text: str) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), metavar="NAME")
+    parser.add_argument("--variants", nargs="*", default=list(VARIANTS), metavar="NAME")
     parser.add_argument(
         "--variant",
         action="append",
@@ -132,7 +249,23 @@ def main() -> None:
         metavar="NAME=JSON",
         help="another variant: a name and its settings, e.g. all='{\"decision_interval\": 5}'",
     )
-    parser.add_argument("--episodes", type=int, default=3000)
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        nargs="+",
+        default=[3000],
+        help="training episodes; several: one run to the largest, measured after each "
+        "(a learning curve, drawn into OUT/STEM.png)",
+    )
+    parser.add_argument("--stem", default="ablation", help="the output files' name")
+    parser.add_argument(
+        "--base",
+        choices=("paper", "defaults"),
+        default="paper",
+        help="what a variant's settings change: paper, the paper preset with alpha 0.2 (the "
+        "project's defaults before this study; the tables of docs/quality/ablation.md), or "
+        "defaults, today's project defaults",
+    )
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--starts", type=int, default=200)
     parser.add_argument("--workers", type=int, default=2)
@@ -144,13 +277,21 @@ def main() -> None:
         sys.exit(f"ablation: unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
     for item in args.variant:
         name, _, text = item.partition("=")
+        if name.startswith("paper "):  # the report reads these as the paper preset's sweeps
+            sys.exit(f"ablation: a variant's name may not begin with 'paper ', got {name!r}")
         variants[name] = json.loads(text)
     began = time.perf_counter()
     rows: dict[str, list[Row]] = _controller_rows(args.starts)
+    at = sorted(set(args.episodes))
+    labels = (
+        [name for name in variants]
+        if len(at) == 1
+        else [f"{name} @{n}" for name in variants for n in at]
+    )
     tasks = [(name, o, seed) for name, o in variants.items() for seed in range(args.seeds)]
     with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
         futures = {
-            pool.submit(_train, name, o, seed, args.episodes, args.starts): (name, seed)
+            pool.submit(_train, name, o, args.base, seed, at, args.starts): (name, seed)
             for name, o, seed in tasks
         }
         for k, future in enumerate(as_completed(futures)):
@@ -164,8 +305,14 @@ def main() -> None:
         "# Ablation: each remedy alone and together",
         "",
         f"Regenerate: `{command}` ({(time.perf_counter() - began) / 60:.0f} min here, "
-        f"{args.workers} processes). MO-FQL with the project's defaults but the variant's "
-        f"settings, {args.episodes} training episodes, seeds 0..{args.seeds - 1}; every policy "
+        f"{args.workers} processes). MO-FQL with the variant's settings on "
+        + (
+            "the paper preset with alpha 0.2 (the project's defaults before this study)"
+            if args.base == "paper"
+            else "the project's defaults"
+        )
+        + f", {', '.join(map(str, at))} training episodes, seeds 0..{args.seeds - 1}; "
+        f"every policy "
         f"measured at the 28 preferences from {args.starts} held-out starts, greedy, in each "
         "measurement game (no terminal bonuses); outcome rates pooled over seeds with 95% "
         "Wilson intervals, hypervolume (reference (-4.5, -2, -3), returns discounted by 0.99 "
@@ -179,10 +326,13 @@ def main() -> None:
     ]
     for game_name, game_rows in rows.items():
         lines += [f"## Measured where {game_name}", ""]
-        lines += table(game_rows, list(variants), args.seeds)
+        lines += table(game_rows, labels, args.seeds)
         lines.append("")
-    (out / "ablation.md").write_text("\n".join(lines))
-    (out / "ablation.csv").write_text(
+    if len(at) > 1:
+        curves_figure(rows, list(variants), at, args.seeds, args.starts, out / f"{args.stem}.png")
+        lines += [f"![learning curves]({args.stem}.png)", ""]
+    (out / f"{args.stem}.md").write_text("\n".join(lines))
+    (out / f"{args.stem}.csv").write_text(
         "game,"
         + csv_text(rows["edge ends"]).splitlines()[0]
         + "\n"
@@ -192,7 +342,7 @@ def main() -> None:
             for line in csv_text(game_rows).splitlines()[1:]
         )
     )
-    print(f"wrote {out / 'ablation.md'}")
+    print(f"wrote {out / args.stem}.md")
 
 
 if __name__ == "__main__":

@@ -76,7 +76,9 @@ def main() -> None:
     rows = []
     for alpha in args.alphas:
         for seed in args.seeds:
-            row = study(TrainConfig(alpha=alpha, seed=seed, episodes=args.episodes), args.starts)
+            # the paper preset at each alpha: the defaults when the study was made
+            config = TrainConfig.preset("paper", alpha=alpha, seed=seed, episodes=args.episodes)
+            row = study(config, args.starts)
             rows.append(row)
             if args.json:
                 print(json.dumps(row), flush=True)

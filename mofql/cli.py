@@ -410,7 +410,12 @@ def build_parser() -> argparse.ArgumentParser:
         "(the baselines extra), controllers",
     )
     compare.add_argument("--seeds", type=int, default=5, help="seeds per learning method")
-    compare.add_argument("--episodes", type=int, default=1000, help="MO-FQL training episodes")
+    compare.add_argument(
+        "--episodes",
+        type=int,
+        help="training episodes of MO-FQL and of the paper preset (default: each its own, "
+        "5000 and the paper's 1000)",
+    )
     compare.add_argument("--starts", type=int, default=200, help="held-out evaluation starts")
     compare.add_argument("--start-seed", type=int, default=0, help="seed of the held-out starts")
     compare.add_argument(

@@ -1,8 +1,10 @@
 """`TrainConfig`: every setting of a training run, validated, serialisable to JSON.
 
-One flat, frozen dataclass (so that a sweep can vary any field by name). Each field has its
-SPEC default; `TrainConfig.preset("paper")` gives the paper's values. The project default
-differs from the paper only in the learning rate: see docs/algorithm.md for why.
+One flat, frozen dataclass (so that a sweep can vary any field by name).
+`TrainConfig.preset("paper")` gives the paper's values. The project's defaults differ from
+them in the learning rate and in what the ablation of docs/algorithm.md chose (a decision
+every 5 steps, walls, the bearing inputs, the linear preference measure, min-max
+exploration, gamma 0.97 per decision, 5000 episodes); that page says why.
 """
 
 from __future__ import annotations
@@ -30,6 +32,15 @@ from mofql.selection import EXPLORATIONS
 
 BONUS_OUTCOMES = ("target", "captured", "collision", "out_of_bounds")
 PRESETS = ("default", "paper")
+# the value of each setting added after runs were first stored: what every run stored
+# before the setting existed was trained with (TrainConfig.from_stored)
+BEFORE_SETTING: dict[str, Any] = {
+    "inputs": "paper",
+    "decision_interval": 1,
+    "arena_edge": "end",
+    "preference_measure": "ray",
+    "exploration": "boltzmann",
+}
 MAX_RULES = 50_000  # the Q-tables hold rules x actions x H points
 
 
@@ -54,7 +65,7 @@ class TrainConfig:
         10.0, "arena height (m); y in [0, height]", "float", 0, None, open_low=True
     )
     arena_edge: str = _setting(
-        "end",
+        "wall",
         "end: leaving the arena ends the episode (outcome out_of_bounds); wall: the evader's "
         "position is clamped to the arena (heading unchanged) and the game goes on",
         "choice",
@@ -87,7 +98,7 @@ class TrainConfig:
         400, "time limit of an episode (steps); then outcome timeout", "int", 1, 10_000
     )
     decision_interval: int = _setting(
-        1,
+        5,
         "physics steps per decision: the evader's steering is held for this many dt steps, "
         "their rewards summed into one decision's reward, gamma applied per decision "
         "(the outcome is still checked after every step)",
@@ -129,7 +140,7 @@ class TrainConfig:
         open_low=True,
     )
     inputs: str = _setting(
-        "paper",
+        "bearings",
         "the fuzzy inputs: paper [d_ET, d_EP, d_EO, b_E] (b_E the heading); bearings "
         "[d_ET, d_EP, d_EO, beta_T, beta_P], the bearings of the target centre and of the "
         "pursuer relative to the evader's heading, in (-pi, pi], positive to the left; "
@@ -155,10 +166,10 @@ class TrainConfig:
     tau: float = _setting(
         2.0, "softmax temperature of hypervolume action selection", "float", 0, 1e6
     )
-    gamma: float = _setting(0.9, "discount factor", "float", 0, 1, open_high=True)
+    gamma: float = _setting(0.97, "discount factor (per decision)", "float", 0, 1, open_high=True)
     alpha: float = _setting(0.2, "learning rate (the paper: 0.01)", "float", 0, 1, open_low=True)
     exploration: str = _setting(
-        "boltzmann",
+        "minmax",
         "boltzmann samples Pr(a|l) = softmax(tau HV / sum HV) (the paper); greedy takes the "
         "most probable; minmax samples softmax(tau (HV - min) / (max - min)) per rule, so "
         "tau acts; epsilon takes the action a preference drawn per episode picks, a uniform "
@@ -173,7 +184,7 @@ class TrainConfig:
         None, "reference point R; default -rmax / (1 - gamma)", "vec3_or_none"
     )
     preference_measure: str = _setting(
-        "ray",
+        "linear",
         "how a preference (theta, phi), with unit direction d and weights w = d / sum(d), "
         "picks a point of a set, alike in the pruning to H, the front point G*_l(i) per "
         "training ray and the served action: ray (the paper's) the least distance "
@@ -186,7 +197,7 @@ class TrainConfig:
     )
 
     # --- training and evaluation (SPEC section 8) ---
-    episodes: int = _setting(1000, "training episodes", "int", 1, 10_000_000)
+    episodes: int = _setting(5000, "training episodes", "int", 1, 10_000_000)
     seed: int = _setting(0, "seed of training starts and exploration", "int", 0, 2**63 - 1)
     eval_starts: int = _setting(10, "fixed evaluation starts", "int", 1, 100_000)
     eval_seed: int = _setting(12345, "seed of the fixed evaluation starts", "int", 0, 2**63 - 1)
@@ -349,14 +360,15 @@ class TrainConfig:
     # --- construction and serialisation ---
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> TrainConfig:
-        """`default` (the project's defaults) or `paper` (the paper's values: alpha 0.01, a
-        decision every step, leaving the arena ends the episode, the preference measure
-        "ray", the inputs "paper", Boltzmann exploration with the sum-normalised
-        hypervolumes, tau 2, gamma 0.9, H 10; set explicitly so that a change of the project's
-        defaults leaves the paper preset the paper)."""
+        """`default` (the project's defaults) or `paper` (the paper's values: 1000
+        episodes, alpha 0.01, a decision every step, leaving the arena ends the episode, the
+        preference measure "ray", the inputs "paper", Boltzmann exploration with the
+        sum-normalised hypervolumes, tau 2, gamma 0.9, H 10; set explicitly so that a change
+        of the project's defaults leaves the paper preset the paper)."""
         if name not in PRESETS:
             raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
         paper = {
+            "episodes": 1000,
             "alpha": 0.01,
             "decision_interval": 1,
             "arena_edge": "end",
@@ -381,6 +393,15 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"invalid training config: unknown field(s) {', '.join(unknown)}")
         return cls(**values)
+
+    @classmethod
+    def from_stored(cls, values: Any) -> TrainConfig:
+        """A config read back from storage (a policy file, a checkpoint, a job's row): a
+        setting it lacks is older than the stored run, which was therefore trained with
+        `BEFORE_SETTING`'s value, not today's default."""
+        if isinstance(values, dict):
+            values = {**BEFORE_SETTING, **values}
+        return cls.from_dict(values)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types: tuples become lists."""

@@ -274,7 +274,7 @@ def sweep_figure(cells: Sequence[dict[str, Any]]) -> Any:
         raise ValueError("no finished cell to draw")
     figure, axes = plt.subplots(1, 3, figsize=(15, 4.2))
 
-    defaults = TrainConfig()
+    defaults = TrainConfig.preset("paper")  # the paper's slices: its gamma and tau
 
     def fixed_value(index: int, default: float) -> float:
         counts: dict[float, int] = defaultdict(int)

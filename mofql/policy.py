@@ -52,9 +52,6 @@ from mofql.rollouts import RULE_TABLE, _play
 FORMAT = "mofql-policy"
 FORMAT_VERSION = 1
 _ARRAYS = ("points", "counts", "front_points", "front_actions", "front_counts")
-# the value of a setting newer than the file format, for a file whose config lacks it: what
-# every policy was trained with before the setting existed
-_BEFORE_SETTING = {"inputs": "paper"}
 
 
 @njit(cache=True)
@@ -309,10 +306,7 @@ class Policy:
                 f"{FORMAT_VERSION} and older: upgrade mofql to read it"
             )
         try:
-            values = header["config"]
-            if isinstance(values, dict):
-                values = {**_BEFORE_SETTING, **values}
-            config = TrainConfig.from_dict(values)
+            config = TrainConfig.from_stored(header["config"])
         except (KeyError, ValueError) as error:
             raise ValueError(f"{source} holds an invalid training config: {error}") from None
         n_rules = config.rule_grid().n_rules

@@ -175,8 +175,9 @@ def play_batch(
 ) -> Episodes:
     """Greedy episodes from every start (`(S, 6)` game states) of each row of `rule_tables`
     (`(P, rules)` action indices of the rule grid and actions of `config`), or of
-    `controller` (P = 1). The game is `game` (`GameParams`), by default `config`'s; the
-    evader decides every `config.decision_interval` physics steps whatever the game."""
+    `controller` (P = 1). The game is `game` (`GameParams`), by default `config`'s; a
+    policy's evader decides every `config.decision_interval` physics steps whatever the
+    game, a controller at every physics step (it learns nothing and has no interval)."""
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 6)
     if controller == RULE_TABLE:
         if rule_tables is None:
@@ -198,7 +199,7 @@ def play_batch(
         config.actions,
         config.game_params() if game is None else game,
         grid_params(config),
-        config.decision_interval,
+        config.decision_interval if controller == RULE_TABLE else 1,
         starts,
         float(discount),
         *episodes,

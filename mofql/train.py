@@ -79,7 +79,7 @@ class Checkpoint:
         try:
             archive = np.load(io.BytesIO(data), allow_pickle=False)
             header = json.loads(bytes(archive["header"]).decode())
-            config = TrainConfig.from_dict(header["config"])
+            config = TrainConfig.from_stored(header["config"])
             tables = new_tables(config.rule_grid().n_rules, config.n_actions, config.n_rays)
             points, counts = archive["points"], archive["counts"]
         except Exception as error:  # any damage reads as one clear error

@@ -7,6 +7,7 @@ import pytest
 
 from mofql.config import TrainConfig
 from mofql.train import run
+from tests.configs import paper_game
 from tests.service import POSTGRES_URL_VARIABLE, Service, fresh_postgres_database
 
 # the databases the service runs on; a test taking `database_url` or `backend_service` runs
@@ -16,13 +17,26 @@ BACKENDS = ("sqlite", "postgresql")
 
 @pytest.fixture(scope="session")
 def small_config() -> TrainConfig:
-    """A short run on the real game: few episodes, H = 4."""
+    """A short run of the project's defaults on the real game: few episodes, H = 4."""
     return TrainConfig(episodes=15, n_rays=4, seed=3, eval_starts=4)
 
 
 @pytest.fixture(scope="session")
 def small_result(small_config):
     return run(small_config)
+
+
+@pytest.fixture(scope="session")
+def small_paper_config() -> TrainConfig:
+    """`small_config` on the paper's game (`tests.configs.paper_game`): the 4 inputs
+    [d_ET, d_EP, d_EO, b_E], a decision every physics step, leaving the arena ends the
+    episode, the ray measure, Boltzmann exploration."""
+    return paper_game(episodes=15, n_rays=4, seed=3, eval_starts=4)
+
+
+@pytest.fixture(scope="session")
+def small_paper_result(small_paper_config):
+    return run(small_paper_config)
 
 
 @pytest.fixture(scope="session")

@@ -7,35 +7,38 @@ from mofql.agent import _run_episode, agent_params, centre_out_order, grid_param
 from mofql.config import TrainConfig
 from mofql.game import OUT_OF_BOUNDS
 from mofql.starts import episode_preference, training_episode
+from tests.configs import paper_game
 from tests.reference import ReferenceAgent
 
 
 @pytest.mark.parametrize(
     "config",
     [
-        TrainConfig(n_rays=3, alpha=0.3, seed=1),
-        TrainConfig(n_rays=5, alpha=0.2, tau=5.0, gamma=0.7, seed=2),
-        TrainConfig(n_rays=12, alpha=0.3, seed=4),  # up to 144 candidates: the sweeps
+        paper_game(n_rays=3, alpha=0.3, seed=1),
+        paper_game(n_rays=5, alpha=0.2, tau=5.0, gamma=0.7, seed=2),
+        paper_game(n_rays=12, alpha=0.3, seed=4),  # up to 144 candidates: the sweeps
         # a decision every 3 physics steps: summed rewards, uniforms per decision
-        TrainConfig(n_rays=5, alpha=0.3, seed=1, decision_interval=3),
+        paper_game(n_rays=5, alpha=0.3, seed=1, decision_interval=3),
         # walls: this seed's first episode leaves the arena when the edge ends the game
-        TrainConfig(n_rays=4, alpha=0.3, seed=4, arena_edge="wall"),
+        paper_game(n_rays=4, alpha=0.3, seed=4, arena_edge="wall"),
         # every preference measure, in the pruning, the fronts per ray and the targets
-        TrainConfig(n_rays=3, alpha=0.3, seed=1, preference_measure="linear"),
-        TrainConfig(n_rays=12, alpha=0.3, seed=4, preference_measure="linear"),
-        TrainConfig(n_rays=5, tau=5.0, gamma=0.7, seed=2, preference_measure="chebyshev"),
-        TrainConfig(n_rays=12, alpha=0.3, seed=4, preference_measure="chebyshev"),
-        TrainConfig(n_rays=3, alpha=0.3, seed=1, preference_measure="box"),
-        TrainConfig(n_rays=12, alpha=0.3, seed=4, preference_measure="box"),
+        paper_game(n_rays=3, alpha=0.3, seed=1, preference_measure="linear"),
+        paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="linear"),
+        paper_game(n_rays=5, tau=5.0, gamma=0.7, seed=2, preference_measure="chebyshev"),
+        paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="chebyshev"),
+        paper_game(n_rays=3, alpha=0.3, seed=1, preference_measure="box"),
+        paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="box"),
         # every exploration
-        TrainConfig(n_rays=5, alpha=0.3, seed=2, tau=5.0, exploration="minmax"),
-        TrainConfig(n_rays=5, alpha=0.3, seed=2, exploration="greedy"),
-        TrainConfig(n_rays=5, alpha=0.3, seed=3, exploration="epsilon", epsilon=0.3),
-        TrainConfig(
-            n_rays=4, alpha=0.3, seed=3, exploration="epsilon", preference_measure="linear"
-        ),
+        paper_game(n_rays=5, alpha=0.3, seed=2, tau=5.0, exploration="minmax"),
+        paper_game(n_rays=5, alpha=0.3, seed=2, exploration="greedy"),
+        paper_game(n_rays=5, alpha=0.3, seed=3, exploration="epsilon", epsilon=0.3),
+        paper_game(n_rays=4, alpha=0.3, seed=3, exploration="epsilon", preference_measure="linear"),
         # the bearings of the target and the pursuer in place of the heading: 5 inputs
-        TrainConfig(n_rays=4, alpha=0.3, seed=1, inputs="bearings"),
+        paper_game(n_rays=4, alpha=0.3, seed=1, inputs="bearings"),
+        # the project's defaults: a decision every 5 physics steps, walls, the bearings, the
+        # linear measure, minmax exploration; seed 0, as its first episode leaves the arena
+        # when the edge ends the game (seed 1's collides with the obstacle)
+        TrainConfig(n_rays=3, alpha=0.3, seed=0),
     ],
     ids=[
         "H3",
@@ -54,6 +57,7 @@ from tests.reference import ReferenceAgent
         "epsilon",
         "epsilon-linear",
         "bearings",
+        "defaults",
     ],
 )
 def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
@@ -84,7 +88,15 @@ def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
         end = config.replace(arena_edge="end")
         start, uniforms = training_episode(end, 0, grid.max_fired)
         _, outcome, _ = _run_episode(
-            initial_tables(end), agent, end.game_params(), grid, start, uniforms, 1, 1, np.ones(3)
+            initial_tables(end),
+            agent,
+            end.game_params(),
+            grid,
+            start,
+            uniforms,
+            1,
+            end.decision_interval,
+            np.ones(3),
         )
         assert outcome == OUT_OF_BOUNDS
 

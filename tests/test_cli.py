@@ -101,11 +101,12 @@ def test_act_from_a_state_and_from_an_observation(policy_file, capsys):
             [
                 "act",
                 str(policy_file),
-                "--observation",
+                "--observation",  # the default inputs: d_ET, d_EP, d_EO, beta_T, beta_P
                 "9",
                 "4",
                 "3",
                 "0",
+                "1.5",
                 "--theta",
                 "0.3",
                 "--phi",
@@ -118,17 +119,18 @@ def test_act_from_a_state_and_from_an_observation(policy_file, capsys):
 
 
 def test_act_takes_as_many_observation_values_as_the_policys_inputs(tmp_path, capsys):
-    path = tmp_path / "bearings.npz"
-    train = ["train", "--episodes", "2", "--rays", "2", "--set", "inputs=bearings", "--quiet"]
+    # the inputs other than the default's (bearings, 5 values): the paper's 4, with the heading
+    path = tmp_path / "paper.npz"
+    train = ["train", "--episodes", "2", "--rays", "2", "--set", "inputs=paper", "--quiet"]
     assert main([*train, "--set", "eval_starts=1", "--out", str(path)]) == 0
     capsys.readouterr()
     act = ["act", str(path), "--theta", "0.3", "--phi", "1.2", "--json", "--observation"]
-    assert main([*act, "9", "4", "3", "0", "1.5"]) == 0
+    assert main([*act, "9", "4", "3", "0"]) == 0
     answer = json.loads(capsys.readouterr().out)
-    assert abs(answer["steering"]) <= 1.0472 and 1 <= len(answer["rules"]) <= 32
-    assert main([*act, "9", "4", "3", "0"]) == 2
+    assert abs(answer["steering"]) <= 1.0472 and 1 <= len(answer["rules"]) <= 16
+    assert main([*act, "9", "4", "3", "0", "1.5"]) == 2
     err = capsys.readouterr().err
-    assert "holds 5 values [d_ET, d_EP, d_EO, beta_T, beta_P] (inputs 'bearings'), got 4" in err
+    assert "holds 4 values [d_ET, d_EP, d_EO, b_E] (inputs 'paper'), got 5" in err
 
 
 def test_rollout_prints_the_outcome(policy_file, capsys):
@@ -166,13 +168,16 @@ def test_rollout_prints_the_outcome(policy_file, capsys):
         (["evaluate", "/no/such.npz"], "cannot read policy file"),
         (["evaluate", "POLICY", "--theta", "0.3"], "both --theta and --phi"),
         (
-            ["act", "POLICY", "--theta", "3", "--phi", "0", "--observation", "1", "2", "3", "0"],
+            [
+                *("act", "POLICY", "--theta", "3", "--phi", "0"),
+                *("--observation", "1", "2", "3", "0", "0"),
+            ],
             "theta must be an angle",
         ),
         (["act", "POLICY", "--theta", "0.1", "--phi", "0"], "either --state or --observation"),
         (
             ["act", "POLICY", "--theta", "0.1", "--phi", "0", "--observation", "1", "2", "3"],
-            "holds 4 values [d_ET, d_EP, d_EO, b_E] (inputs 'paper'), got 3",
+            "holds 5 values [d_ET, d_EP, d_EO, beta_T, beta_P] (inputs 'bearings'), got 3",
         ),
         (["act", "POLICY", "--theta", "0.1", "--phi", "0", "--state", "1", "2"], "--state takes"),
         (["fly"], "invalid choice"),

@@ -6,20 +6,41 @@ import math
 import numpy as np
 import pytest
 
-from mofql.config import TrainConfig, fields_documentation
+from mofql.config import BEFORE_SETTING, TrainConfig, fields_documentation
 
 
-def test_defaults_are_the_spec_values():
+def test_defaults_are_the_spec_scenario_with_the_projects_agent_settings():
     c = TrainConfig()
     assert (c.arena_width, c.arena_height, c.dt, c.wheelbase) == (10, 10, 0.1, 0.5)
     assert (c.evader_speed, c.pursuer_speed, c.max_steering) == (1.0, 1.1, math.pi / 3)
     assert (c.target_x, c.target_y, c.target_radius) == (10, 5, 2)
     assert (c.obstacle_x, c.obstacle_y, c.obstacle_radius, c.capture_radius) == (5, 5, 1, 0.5)
     assert (c.max_steps, c.pursuer, c.n_actions, c.n_rays) == (400, "pure_pursuit", 7, 10)
-    assert (c.tau, c.gamma, c.episodes, c.exploration) == (2.0, 0.9, 1000, "boltzmann")
+    assert (c.tau, c.alpha) == (2.0, 0.2)
     assert (c.distance_sets, c.angle_sets, c.membership) == (6, 5, "triangular")
-    np.testing.assert_allclose(c.reference_point, [-2.1, -1.0, -1.0])
+    assert c.bearing_sets == 6
+    # the project's defaults where they differ from the paper's game
+    assert (c.decision_interval, c.arena_edge, c.inputs) == (5, "wall", "bearings")
+    assert (c.preference_measure, c.exploration) == ("linear", "minmax")
+    assert (c.gamma, c.episodes) == (0.97, 5000)
+    # a decision sums 5 steps' rewards: R = -5 rmax / (1 - gamma)
+    np.testing.assert_allclose(c.reference_point, [-35.0, -50 / 3, -50 / 3])
     np.testing.assert_allclose(c.actions, np.linspace(-math.pi / 3, math.pi / 3, 7))
+    assert c.rule_count() == 6**5
+
+
+def test_the_paper_preset_keeps_the_papers_values():
+    p = TrainConfig.preset("paper")
+    assert (p.alpha, p.tau, p.gamma, p.n_rays, p.episodes) == (0.01, 2.0, 0.9, 10, 1000)
+    assert (p.decision_interval, p.arena_edge, p.inputs) == (1, "end", "paper")
+    assert (p.preference_measure, p.exploration) == ("ray", "boltzmann")
+    np.testing.assert_allclose(p.reference_point, [-2.1, -1.0, -1.0])
+    assert p.rule_count() == 6**3 * 5
+    # otherwise the project's defaults: the same scenario
+    default = TrainConfig()
+    differ = {k for k, v in p.to_dict().items() if default.to_dict()[k] != v}
+    assert differ == {"alpha", "gamma", "episodes", *BEFORE_SETTING}
+    assert TrainConfig.preset("default") == default
 
 
 def test_paper_preset_uses_the_papers_learning_rate():
@@ -42,16 +63,18 @@ def test_paper_preset_sets_the_papers_game_explicitly(monkeypatch):
     assert (given["decision_interval"], given["arena_edge"]) == (1, "end")
 
 
-def test_scenario_settings_default_to_the_paper_and_scale_the_reference():
+def test_scenario_settings_default_to_the_projects_game_and_scale_the_reference():
     c = TrainConfig()
-    assert (c.decision_interval, c.arena_edge) == (1, "end")
+    assert (c.decision_interval, c.arena_edge) == (5, "wall")
+    paper = TrainConfig.preset("paper")
+    assert (paper.decision_interval, paper.arena_edge) == (1, "end")
     # a decision's reward sums k steps' rewards: R moves out k times as far
-    np.testing.assert_allclose(
-        TrainConfig(decision_interval=5).reference_point, [-10.5, -5.0, -5.0]
-    )
-    again = TrainConfig(decision_interval=4, arena_edge="wall")
+    one, five = TrainConfig(decision_interval=1, gamma=0.9), TrainConfig(gamma=0.9)
+    np.testing.assert_allclose(one.reference_point, [-2.1, -1.0, -1.0])
+    np.testing.assert_allclose(five.reference_point, [-10.5, -5.0, -5.0])
+    again = TrainConfig(decision_interval=4, arena_edge="end")
     assert TrainConfig.from_json(again.to_json()) == again
-    assert json.loads(again.to_json())["arena_edge"] == "wall"
+    assert json.loads(again.to_json())["arena_edge"] == "end"
 
 
 def test_json_round_trip():
@@ -94,7 +117,14 @@ def test_every_setting_is_documented():
         ({"bonus_target": [1, 2]}, "bonus_target must be a list of 3"),
         ({"reference": [0, 0, float("inf")]}, "reference\\[2\\] must be finite"),
         ({"start_evader_y_min": 8.0, "start_evader_y_max": 2.0}, "must not exceed"),
-        ({"distance_sets": 20, "angle_sets": 20}, "160000 rules; at most 50000"),
+        (
+            {"inputs": "paper", "distance_sets": 20, "angle_sets": 20},
+            "distance_sets\\^3 \\* angle_sets = 20\\^3 \\* 20 = 160000 rules; at most 50000",
+        ),
+        (
+            {"distance_sets": 20},
+            "distance_sets\\^3 \\* bearing_sets\\^2 = 20\\^3 \\* 6\\^2 = 288000 rules",
+        ),
         ({"n_rays": 201}, "n_rays must be at most 200"),
         ({"start_min_distance": 50.0}, "farthest a pursuer can start from the evader"),
     ],

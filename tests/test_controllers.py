@@ -6,15 +6,17 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS, OBSTACLE_MARGIN, controller_steering
 from mofql.env import PursuitEvasionEnv
 from mofql.starts import evaluation_starts
+from tests.configs import paper_game
 
-DEFAULT = TrainConfig()
+# the paper's game: one env step is one physics step (the controllers steer anew every dt),
+# and leaving the arena ends the episode
+GAME = paper_game()
 
 
-def rollout(name, start, config=DEFAULT, pursuer=None, steps=None):
+def rollout(name, start, config=GAME, pursuer=None, steps=None):
     """The infos of an episode of controller `name` from `start`: the reset's, then one per
     step until the episode ends (or after `steps` steps)."""
     env = PursuitEvasionEnv(config, pursuer=pursuer)
@@ -58,7 +60,7 @@ def test_go_to_target_goes_around_an_obstacle_in_the_way():
 
 def test_flee_turns_away_from_the_pursuer_and_gains_distance():
     # a pursuer slower than the evader, so fleeing straight away gains (1 - 0.5) dt a step
-    config = TrainConfig(pursuer_speed=0.5)
+    config = paper_game(pursuer_speed=0.5)
     infos = rollout("flee", [3.0, 8.0, math.pi / 4, 1.0, 8.0, 0.0], config, steps=20)
     d_ep = np.array([info["d_EP"] for info in infos])
     assert len(d_ep) == 21 and np.all(np.diff(d_ep) > 0.0)
@@ -68,7 +70,7 @@ def test_flee_turns_away_from_the_pursuer_and_gains_distance():
 
 
 def test_go_to_target_from_the_standard_starts_never_collides_nor_leaves_the_arena():
-    config = TrainConfig(eval_starts=200, eval_seed=4242)
+    config = paper_game(eval_starts=200, eval_seed=4242)
     outcomes = Counter(
         rollout("go_to_target", start, config)[-1]["outcome"] for start in evaluation_starts(config)
     )
@@ -82,10 +84,10 @@ def test_the_controllers_are_checked_by_name_and_state():
     state = [1.0, 5.0, 0.0, 0.5, 0.5, 0.0]
     assert set(CONTROLLERS) == {"straight", "go_to_target", "flee"}
     with pytest.raises(ValueError, match="unknown controller"):
-        controller_steering("chase", state, DEFAULT)
+        controller_steering("chase", state, GAME)
     for bad in ([1.0, 2.0], [1.0, 5.0, 0.0, 0.5, np.nan, 0.0]):
         with pytest.raises(ValueError, match="6 finite numbers"):
-            controller_steering("flee", bad, DEFAULT)
+            controller_steering("flee", bad, GAME)
     # steering stays within the limit even for a target right behind
-    behind = controller_steering("go_to_target", [8.0, 5.0, math.pi, 0.5, 0.5, 0.0], DEFAULT)
-    assert abs(behind) == pytest.approx(DEFAULT.max_steering)
+    behind = controller_steering("go_to_target", [8.0, 5.0, math.pi, 0.5, 0.5, 0.0], GAME)
+    assert abs(behind) == pytest.approx(GAME.max_steering)

@@ -1,11 +1,11 @@
 """The scenario settings `decision_interval` (the evader decides every k physics steps) and
 `arena_edge` ("end": leaving the arena ends the episode; "wall": the evader is held in it),
-in every place that plays the game: the env, training, greedy rollouts, the baseline."""
+in every place that plays the game: the env, training, greedy rollouts, the baseline. Each
+test names the setting it varies on the paper's game (a decision every physics step, leaving
+the arena ends the episode: `tests.configs.paper_game`), whatever the project's defaults."""
 
 from __future__ import annotations
 
-import io
-import json
 import math
 
 import numpy as np
@@ -17,10 +17,10 @@ from mofql.config import TrainConfig
 from mofql.env import PursuitEvasionEnv
 from mofql.evaluation import held_out_starts
 from mofql.game import CAPTURED, OUT_OF_BOUNDS, OUTCOMES, _distances, _step
-from mofql.policy import Policy
 from mofql.rollouts import play_batch
 from mofql.starts import training_episode
 from mofql.train import run
+from tests.configs import paper_game
 
 # Head-on along y = 8 with a lateral offset of 0.45 m and a straight pursuer: the gap
 # closes by 0.21 m per physics step, so d_EP is 0.546 m after step 3, 0.461 m (captured)
@@ -50,8 +50,8 @@ def _rollout_in_env(env, steering_of, rng_seed=None):
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("k", [2, 5])
 def test_one_env_step_is_k_physics_steps_of_the_k1_env_with_the_action_held(seed, k):
-    coarse = PursuitEvasionEnv(TrainConfig(decision_interval=k))
-    fine = PursuitEvasionEnv(TrainConfig())
+    coarse = PursuitEvasionEnv(paper_game(decision_interval=k))
+    fine = PursuitEvasionEnv(paper_game())
     coarse.reset(seed=seed)
     fine.reset(seed=seed)
     rng = np.random.default_rng(seed)
@@ -77,7 +77,7 @@ def test_one_env_step_is_k_physics_steps_of_the_k1_env_with_the_action_held(seed
 
 
 def test_an_env_decision_stops_at_a_capture_between_decisions():
-    env = PursuitEvasionEnv(TrainConfig(decision_interval=3), pursuer="straight")
+    env = PursuitEvasionEnv(paper_game(decision_interval=3), pursuer="straight")
     env.reset(options={"state": PASSING})
     _, _, terminated, _, info = env.step(0.0)
     assert not terminated and info["physics_steps"] == 3 and info["d_EP"] > 0.5
@@ -88,7 +88,7 @@ def test_an_env_decision_stops_at_a_capture_between_decisions():
 
 def test_the_passing_state_is_captured_only_between_decisions():
     """The construction above: captured at physics step 4 and free again by step 6."""
-    game = TrainConfig(pursuer="straight").game_params()
+    game = paper_game(pursuer="straight").game_params()
     state, out = PASSING.copy(), np.empty(6)
     distance = []
     for _ in range(6):
@@ -100,7 +100,7 @@ def test_the_passing_state_is_captured_only_between_decisions():
 
 
 def test_training_rollouts_and_the_baseline_see_a_capture_between_decisions():
-    config = TrainConfig(decision_interval=3, pursuer="straight", exploration="greedy")
+    config = paper_game(decision_interval=3, pursuer="straight", exploration="greedy")
     game, grid = config.game_params(), grid_params(config)
     uniforms = np.zeros((config.max_steps, grid.max_fired))
     # MO-FQL training: the first decision's actions all tie, so it steers straight
@@ -139,7 +139,7 @@ def test_training_rollouts_and_the_baseline_see_a_capture_between_decisions():
 
 
 def test_a_wall_clamps_the_position_and_keeps_the_heading():
-    env = PursuitEvasionEnv(TrainConfig(arena_edge="wall"), pursuer="straight")
+    env = PursuitEvasionEnv(paper_game(arena_edge="wall"), pursuer="straight")
     env.reset(options={"state": [0.05, 8.0, math.pi - 0.3, 9.0, 1.0, 0.0]})
     env.step(0.0)
     assert env.state[0] == 0.0 and env.state[2] == math.pi - 0.3
@@ -158,8 +158,8 @@ def test_a_walled_game_never_ends_out_of_bounds_and_keeps_the_evader_inside(k):
     def wander(_observation, rng):
         return rng.uniform(-math.pi / 3, math.pi / 3)
 
-    walled = PursuitEvasionEnv(TrainConfig(arena_edge="wall", decision_interval=k))
-    ending = PursuitEvasionEnv(TrainConfig(decision_interval=k))
+    walled = PursuitEvasionEnv(paper_game(arena_edge="wall", decision_interval=k))
+    ending = PursuitEvasionEnv(paper_game(decision_interval=k))
     left, touched = 0, 0
     for seed in range(120):
         walled.reset(seed=seed)
@@ -175,7 +175,7 @@ def test_a_walled_game_never_ends_out_of_bounds_and_keeps_the_evader_inside(k):
 
 
 def test_walled_greedy_episodes_never_end_out_of_bounds():
-    config = TrainConfig(arena_edge="wall")
+    config = paper_game(arena_edge="wall")
     starts = held_out_starts(config, 100)
     n_rules = config.rule_grid().n_rules
     tables = np.random.default_rng(0).integers(0, config.n_actions, (8, n_rules))
@@ -188,11 +188,13 @@ def test_walled_greedy_episodes_never_end_out_of_bounds():
 # --- both, in learned policies --------------------------------------------------------
 
 
-@pytest.fixture(scope="module", params=["k3", "wall"])
+@pytest.fixture(scope="module", params=["k3", "wall", "defaults"])
 def trained(request):
+    settings = dict(episodes=15, n_rays=4, seed=3, eval_starts=4)
+    if request.param == "defaults":  # both: a decision every 5 physics steps, and walls
+        return run(TrainConfig(**settings)).policy
     changes = {"k3": {"decision_interval": 3}, "wall": {"arena_edge": "wall"}}[request.param]
-    config = TrainConfig(episodes=15, n_rays=4, seed=3, eval_starts=4, **changes)
-    return run(config).policy
+    return run(paper_game(**settings, **changes)).policy
 
 
 PREFERENCES = [(math.pi / 2, math.pi / 2), (0.0, 0.0), (0.7, 0.3), (math.pi / 2, 0.0)]
@@ -226,26 +228,8 @@ def test_policy_rollout_play_batch_and_the_env_agree(trained):
     assert config.arena_edge == "end" or on_wall > 0  # the walls were met
 
 
-def test_an_old_policy_file_loads_with_the_defaults(small_result, tmp_path):
-    path = tmp_path / "old.npz"
-    small_result.policy.save(path)
-    archive = dict(np.load(path, allow_pickle=False))
-    header = json.loads(bytes(archive["header"]).decode())
-    for name in ("decision_interval", "arena_edge"):
-        assert name in header["config"]
-        del header["config"][name]
-    archive["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **archive)
-    path.write_bytes(buffer.getvalue())
-    loaded = Policy.load(path)
-    assert (loaded.config.decision_interval, loaded.config.arena_edge) == (1, "end")
-    assert loaded.config == small_result.policy.config
-    np.testing.assert_array_equal(loaded.tables.points, small_result.policy.tables.points)
-
-
 def test_uniform_rows_cover_every_decision():
     """At most max_steps decisions, one row each: enough rows for any interval."""
-    config = TrainConfig(decision_interval=7, max_steps=30)
+    config = paper_game(decision_interval=7, max_steps=30)
     _, uniforms = training_episode(config, 0, 16)
     assert uniforms.shape[0] >= math.ceil(config.max_steps / config.decision_interval)

@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 import mofql  # noqa: F401  (registers the environment)
 from mofql.config import TrainConfig
 from mofql.env import DiscreteSteering, PursuitEvasionEnv
+from tests.configs import paper_game
 
 
 def run_to_end(env, steering=0.0):
@@ -25,7 +26,7 @@ def run_to_end(env, steering=0.0):
 def test_registered_with_a_vector_reward_space():
     env = gym.make("mofql/PursuitEvasion-v0")
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (4,)
+    assert obs.shape == (5,)  # the default inputs [d_ET, d_EP, d_EO, beta_T, beta_P]
     assert env.unwrapped.reward_space.shape == (3,)
     _, reward, *_ = env.step(env.action_space.sample())
     assert reward.shape == (3,)
@@ -46,7 +47,7 @@ def test_seeded_reset_is_reproducible_and_follows_the_start_rules():
 
 
 def test_straight_line_motion():
-    env = PursuitEvasionEnv(pursuer="straight")
+    env = PursuitEvasionEnv(paper_game(), pursuer="straight")  # one env step: one dt
     env.reset(options={"state": [1.0, 8.0, 0.0, 1.0, 1.0, 0.0]})
     for _ in range(10):
         env.step(0.0)
@@ -56,7 +57,7 @@ def test_straight_line_motion():
 
 
 def test_turning_rate_is_v_psi_over_l_and_steering_is_clipped():
-    env = PursuitEvasionEnv(pursuer="straight")
+    env = PursuitEvasionEnv(paper_game(), pursuer="straight")  # one env step: one dt
     env.reset(options={"state": [3.0, 8.0, 0.0, 1.0, 1.0, 0.0]})
     env.step(0.2)
     assert env.state[2] == pytest.approx(0.1 * 1.0 * 0.2 / 0.5)
@@ -102,7 +103,8 @@ def test_rewards_telescope_to_the_change_of_each_distance(seed):
     ],
 )
 def test_every_outcome_is_reachable(state, steering, config, outcome, truncated):
-    env = PursuitEvasionEnv(TrainConfig(**config), pursuer="straight")
+    # the paper's game: leaving the arena ends the episode
+    env = PursuitEvasionEnv(paper_game(**config), pursuer="straight")
     env.reset(options={"state": state})
     _, info, terminated, was_truncated = run_to_end(env, steering)
     assert info["outcome"] == outcome
@@ -119,7 +121,7 @@ def test_terminal_bonus_is_added_on_its_outcome():
 
 
 def test_a_callable_pursuer_strategy_steers_the_pursuer():
-    env = PursuitEvasionEnv(pursuer=lambda state, params: params.max_steering)
+    env = PursuitEvasionEnv(paper_game(), pursuer=lambda state, params: params.max_steering)
     env.reset(options={"state": [1.0, 8.0, 0.0, 1.0, 1.0, 0.0]})
     env.step(0.0)
     assert env.state[5] == pytest.approx(0.1 * 1.1 * (math.pi / 3) / 0.5)
@@ -182,14 +184,15 @@ def test_discrete_steering_with_fewer_actions_spreads_them_over_the_limit():
 
 
 def test_the_discrete_env_is_registered():
-    env = gym.make("mofql/PursuitEvasionDiscrete-v0", config=TrainConfig(n_actions=5))
+    env = gym.make("mofql/PursuitEvasionDiscrete-v0", config=paper_game(n_actions=5))
     assert env.action_space == gym.spaces.Discrete(5)
     assert env.get_wrapper_attr("reward_dim") == 3
     reward_space = env.get_wrapper_attr("reward_space")
     env.reset(seed=0)
     _, reward, *_ = env.step(4)
     assert reward.shape == (3,) and reward_space.contains(reward)
-    assert env.unwrapped.state[2] == pytest.approx(0.1 * (math.pi / 3) / 0.5)  # 4: full left
+    # 4: full left, for one physics step (a decision every step)
+    assert env.unwrapped.state[2] == pytest.approx(0.1 * (math.pi / 3) / 0.5)
 
 
 @pytest.mark.parametrize("action", [-1, 7, np.int64(7), 1.0, True, np.array([1, 2]), "1"])

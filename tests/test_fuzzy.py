@@ -93,7 +93,9 @@ def test_the_bearings_grids_follow_the_input_set_and_bearing_sets():
     np.testing.assert_allclose(memberships(bearings, 3, -4.0), [1, 0, 0, 0, 0, 0])
     np.testing.assert_allclose(memberships(bearings, 4, 0.0), [0, 0, 0.5, 0.5, 0, 0])
     np.testing.assert_allclose(memberships(bearings, 4, 4 * math.pi / 5), [0, 0, 0, 0, 0.5, 0.5])
-    assert TrainConfig().rule_grid().n_rules == 1080  # the default stays the paper's
+    # the default is the bearings grid; the paper preset keeps the paper's
+    assert TrainConfig().rule_grid().n_rules == 7776
+    assert TrainConfig.preset("paper").rule_grid().n_rules == 1080
     with pytest.raises(ValueError, match=r"inputs 'bearings_obstacle'.*bearing_sets\^3.*74088"):
         TrainConfig(inputs="bearings_obstacle", bearing_sets=7)
     with pytest.raises(ValueError, match="bearing_sets must be at most 20"):

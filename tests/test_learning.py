@@ -1,23 +1,31 @@
-"""Learning is real: with the project's default settings the learned policies differ by
-preference in the direction the paper claims (docs/algorithm.md, "Learning rate")."""
+"""Learning is real: with the project's default settings the served policy does what each
+preference asks, measured as the quality harness does (docs/quality.md): greedy episodes
+from held-out starts, beside the full-state go-to-target controller on the same starts."""
 
 from __future__ import annotations
 
 from mofql.config import TrainConfig
-from mofql.evaluation import evaluate, leaning_groups
-from mofql.starts import evaluation_starts
+from mofql.controllers import CONTROLLERS
+from mofql.evaluation import AXES, DISCOUNT, held_out_starts, measurement_config, play_preferences
+from mofql.rollouts import play_batch
 from mofql.train import run
 
 
-def test_default_training_separates_the_preferences_as_the_paper_claims():
-    config = TrainConfig()  # the project defaults: 1000 episodes, H = 10, alpha = 0.2
-    result = run(config)
-    starts = evaluation_starts(config.replace(eval_starts=100, eval_seed=777))
-    groups = leaning_groups(evaluate(result.policy, None, starts))
-    evade, target, obstacle = groups["evade"], groups["target"], groups["obstacle"]
-    # a target-leaning ray reaches the target more often than an evade-leaning one
-    assert target["target_rate"] >= 2 * evade["target_rate"]
-    assert target["target_rate"] - evade["target_rate"] >= 0.05
-    # obstacle-leaning rays keep a larger least distance to the obstacle
-    assert obstacle["mean_min_obstacle_distance"] >= target["mean_min_obstacle_distance"] + 0.1
-    assert obstacle["collision_rate"] < target["collision_rate"]
+def test_the_default_policy_does_what_each_preference_asks():
+    config = TrainConfig().replace(probe_every=0)  # the defaults; probes change nothing
+    policy = run(config).policy
+    game = measurement_config(config)
+    starts = held_out_starts(game, 100)
+    names = ("evade only", "target only", "obstacle only")
+    episodes = play_preferences(policy, [AXES[n] for n in names], starts, DISCOUNT)
+    evade, target, obstacle = (episodes.outcome_rates(p) for p in range(3))
+    controller = play_batch(game, starts, DISCOUNT, controller=CONTROLLERS["go_to_target"])
+    # target only: about as often at the target as the controller that sees positions
+    # (measured: 65% against the controller's 43% from these starts; evade only 2%)
+    assert target["target"] >= controller.outcome_rates(0)["target"] - 0.1
+    assert target["target"] >= evade["target"] + 0.3
+    # obstacle only: never collides, and keeps farther from the obstacle than target only
+    # (measured: least distance 3.07 m against 1.39 m)
+    assert obstacle["collision"] == 0
+    least = episodes.least_obstacle_distance.mean(axis=1)
+    assert least[2] >= least[1] + 0.3

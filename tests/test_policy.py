@@ -8,7 +8,9 @@ import zipfile
 import numpy as np
 import pytest
 
+from mofql.config import BEFORE_SETTING, TrainConfig
 from mofql.policy import Policy, game_state
+from mofql.train import Checkpoint, run
 
 
 def test_act_for_any_preference_is_a_steering_angle_in_range(small_result):
@@ -20,17 +22,19 @@ def test_act_for_any_preference_is_a_steering_angle_in_range(small_result):
             assert abs(steering) <= policy.config.max_steering + 1e-12
 
 
-def test_explanation_adds_up_to_the_steering(small_result):
-    e = small_result.policy.explain([6.0, 4.0, 3.0, 0.1], 0.6, 0.9)
+def test_explanation_adds_up_to_the_steering(small_paper_result):
+    e = small_paper_result.policy.explain([6.0, 4.0, 3.0, 0.1], 0.6, 0.9)
     assert e.strengths.sum() == pytest.approx(1.0)
     assert e.steering == pytest.approx(float(e.strengths @ e.action_values))
 
 
-def test_act_follows_the_front_point_closest_to_the_preference(small_result):
+def test_act_follows_the_front_point_closest_to_the_preference(small_paper_result):
+    """The paper's measure: the front point closest to the preference's ray."""
     from mofql.fuzzy import fire
     from mofql.pareto import closest_to_ray
 
-    policy = small_result.policy
+    policy = small_paper_result.policy
+    assert policy.config.preference_measure == "ray"
     x = np.array([7.0, 3.0, 2.5, 0.0])
     rules, strengths = fire(policy.grid, x)
     expected = 0.0
@@ -60,7 +64,7 @@ def test_save_and_load_round_trip(small_result, tmp_path):
     assert loaded.config == policy.config
     for name in policy.tables._fields:
         np.testing.assert_array_equal(getattr(loaded.tables, name), getattr(policy.tables, name))
-    x = [5.0, 4.0, 2.0, -0.3]
+    x = [5.0, 4.0, 2.0, -0.3, 1.2]  # the default inputs [d_ET, d_EP, d_EO, beta_T, beta_P]
     assert loaded.act(x, 0.3, 1.1) == policy.act(x, 0.3, 1.1)
 
 
@@ -106,8 +110,8 @@ def test_newer_broken_and_foreign_files_are_refused(small_result, tmp_path):
 def test_queries_validate_their_input(small_result):
     policy = small_result.policy
     with pytest.raises(ValueError, match="theta"):
-        policy.act([1, 2, 3, 0], 2.0, 0.1)
-    with pytest.raises(ValueError, match="4 values"):
+        policy.act([1, 2, 3, 0, 0], 2.0, 0.1)
+    with pytest.raises(ValueError, match="5 values"):  # the default inputs: 5
         policy.act([1, 2, 3], 0.1, 0.1)
     with pytest.raises(ValueError, match="rule must be"):
         policy.q_sets(99999)
@@ -145,17 +149,30 @@ def test_a_bearings_policy_takes_its_five_inputs_and_names_them_otherwise():
     assert loaded.config.inputs == "bearings" and loaded.act(x, 0.4, 1.2) == e.steering
 
 
-def test_a_policy_file_from_before_the_inputs_setting_loads_as_paper(small_result, tmp_path):
-    policy = small_result.policy
+def test_a_file_from_before_a_setting_loads_with_what_it_was_trained_with(tmp_path):
+    """A policy file or checkpoint whose config lacks settings newer than it was trained
+    with their values of then (the paper's), not with today's defaults."""
+    assert all(getattr(TrainConfig(), k) != v for k, v in BEFORE_SETTING.items())
+    result = run(TrainConfig.preset("paper", episodes=4, n_rays=3, seed=2, eval_starts=2))
+    policy = result.policy
     config = policy.config.to_dict()
-    del config["inputs"], config["bearing_sets"]
+    for name in BEFORE_SETTING:
+        del config[name]
     old = _rewrite(
         policy.to_bytes(), header=_header(format="mofql-policy", version=1, config=config)
     )
     path = tmp_path / "old.npz"
     path.write_bytes(old)
     loaded = Policy.load(path)
-    assert loaded.config.inputs == "paper" and loaded.input_names == ("d_ET", "d_EP", "d_EO", "b_E")
     assert loaded.config == policy.config
+    assert loaded.input_names == ("d_ET", "d_EP", "d_EO", "b_E")
     x = [5.0, 4.0, 2.0, -0.3]
     assert loaded.act(x, 0.3, 1.1) == policy.act(x, 0.3, 1.1)
+    checkpoint = Checkpoint(policy.config, 4, result.steps, policy.tables)
+    archive = dict(np.load(io.BytesIO(checkpoint.to_bytes())))
+    header = json.loads(bytes(archive["header"]).decode())
+    header["config"] = config
+    archive["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    buffer = io.BytesIO()
+    np.savez(buffer, **archive)
+    assert Checkpoint.from_bytes(buffer.getvalue()).config == policy.config

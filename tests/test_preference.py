@@ -3,8 +3,6 @@ the axis preferences, and the one rule they share in pruning, fronts per ray and
 
 from __future__ import annotations
 
-import io
-import json
 import math
 
 import numpy as np
@@ -28,10 +26,11 @@ from mofql.pareto import (
 )
 from mofql.policy import Policy
 from mofql.train import run
+from tests.configs import paper_game
 
 MEASURES = PREFERENCE_MEASURES
 NON_RAY = ("linear", "chebyshev", "box")
-REFERENCE = np.array([-2.1, -1.0, -1.0])  # the default config's R
+REFERENCE = np.array([-2.1, -1.0, -1.0])  # R of the paper's game (a decision every step)
 AXES = {0: (math.pi / 2, 0.0), 1: (math.pi / 2, math.pi / 2), 2: (0.0, 0.0)}
 
 
@@ -189,8 +188,9 @@ def test_a_bad_measure_is_refused():
 # --- the setting ---
 
 
-def test_the_setting_is_a_choice_with_the_papers_default():
-    assert TrainConfig().preference_measure == "ray"
+def test_the_setting_is_a_choice_defaulting_to_linear_with_the_papers_ray_in_its_preset():
+    assert TrainConfig().preference_measure == "linear"
+    assert TrainConfig.preset("paper").preference_measure == "ray"
     assert TrainConfig(preference_measure="box").preference_measure == "box"
     with pytest.raises(
         ValueError, match="preference_measure must be one of ray, linear, chebyshev, box"
@@ -217,7 +217,8 @@ def test_the_paper_preset_sets_the_ray_measure_explicitly(monkeypatch):
 
 @pytest.fixture(scope="module", params=MEASURES)
 def trained(request) -> Policy:
-    config = TrainConfig(episodes=15, n_rays=4, seed=3, eval_starts=4, probe_every=0)
+    # the paper's game: the 4 inputs [d_ET, d_EP, d_EO, b_E] of the observations below
+    config = paper_game(episodes=15, n_rays=4, seed=3, eval_starts=4, probe_every=0)
     return run(config.replace(preference_measure=request.param)).policy
 
 
@@ -257,19 +258,3 @@ def test_a_policy_file_keeps_its_measure(trained, tmp_path):
     assert loaded.config.preference_measure == trained.config.preference_measure
     x = [5.0, 4.0, 2.0, -0.3]
     assert loaded.act(x, 0.0, 0.0) == trained.act(x, 0.0, 0.0)
-
-
-def test_a_policy_file_from_before_the_setting_loads_as_ray(small_result, tmp_path):
-    archive = dict(np.load(io.BytesIO(small_result.policy.to_bytes())))
-    header = json.loads(bytes(archive["header"]).decode())
-    del header["config"]["preference_measure"]
-    archive["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    buffer = io.BytesIO()
-    np.savez(buffer, **archive)
-    path = tmp_path / "old.npz"
-    path.write_bytes(buffer.getvalue())
-    loaded = Policy.load(path)
-    assert loaded.config.preference_measure == "ray"
-    assert loaded.config == small_result.policy.config
-    x = [5.0, 4.0, 2.0, -0.3]
-    assert loaded.act(x, 0.3, 1.1) == small_result.policy.act(x, 0.3, 1.1)

@@ -21,3 +21,9 @@ def test_readme_example_runs(block, tmp_path, monkeypatch, capsys, request):
     if "from client import" in block:  # a client example talks to the real service
         monkeypatch.setenv("MOFQL_URL", request.getfixturevalue("service").url)
     exec(compile(block, str(README), "exec"), {"__name__": "readme"})
+    if "AXES" in block:  # the core quickstart: what its comments say it prints
+        out = capsys.readouterr().out
+        said = re.findall(r"^# ((?:evade|target|obstacle) only: \w+ after \d+ steps)", block, re.M)
+        assert len(said) == 3 and "target only: target" in said[1]
+        for line in said:
+            assert line in out

@@ -32,8 +32,9 @@ def test_a_batch_plays_what_policy_rollout_plays(small_result):
             )
 
 
-def test_the_discounted_return_discounts_each_reward_by_its_step(small_result):
-    policy = small_result.policy
+def test_the_discounted_return_discounts_each_reward_by_its_step(small_paper_result):
+    # the paper's game: one env step is one physics step, the step the discount counts
+    policy = small_paper_result.policy
     start = held_out_starts(policy.config, 1)[0]
     table = policy.rule_actions(0.7, 0.3)[None]
     discounted = play_batch(policy.config, start[None], 0.9, table).discounted_returns[0, 0]
@@ -48,20 +49,37 @@ def test_the_discounted_return_discounts_each_reward_by_its_step(small_result):
     np.testing.assert_allclose(discounted, expected, atol=1e-9)
 
 
-def test_a_controller_batch_plays_the_controller(small_config):
-    starts = held_out_starts(small_config, 5)
-    episodes = play_batch(small_config, starts, 1.0, controller=CONTROLLERS["go_to_target"])
-    env = PursuitEvasionEnv(small_config)
+def test_a_controller_batch_plays_the_controller(small_paper_config):
+    # the paper's game: the controller steers anew at every env step, one physics step
+    config = small_paper_config
+    starts = held_out_starts(config, 5)
+    episodes = play_batch(config, starts, 1.0, controller=CONTROLLERS["go_to_target"])
+    env = PursuitEvasionEnv(config)
     for s, start in enumerate(starts):
         _, info = env.reset(options={"state": start})
         steps, done = 0, False
         while not done:
-            steering = controller_steering("go_to_target", info["state"], small_config)
+            steering = controller_steering("go_to_target", info["state"], config)
             _, _, terminated, truncated, info = env.step(steering)
             steps += 1
             done = terminated or truncated
         assert episodes.steps[0, s] == steps
         assert OUTCOMES[episodes.outcomes[0, s]] == info["outcome"]
+
+
+def test_a_controller_steers_every_physics_step_whatever_the_decision_interval(
+    small_paper_config,
+):
+    """The controllers see the full state and learn nothing: a policy's decision interval
+    is not theirs, so they play alike in a game whose config decides every fifth step."""
+    one = small_paper_config.replace(arena_edge="wall")
+    five = one.replace(decision_interval=5)
+    starts = held_out_starts(one, 20)
+    for name in CONTROLLERS:
+        a = play_batch(one, starts, 0.99, controller=CONTROLLERS[name])
+        b = play_batch(five, starts, 0.99, controller=CONTROLLERS[name])
+        np.testing.assert_array_equal(a.outcomes, b.outcomes)
+        np.testing.assert_array_equal(a.steps, b.steps)
 
 
 def test_evaluate_reports_the_rollouts_of_each_preference(small_result):

@@ -95,7 +95,7 @@ class Settings:
 
     methods: tuple[str, ...] = DEFAULT_METHODS
     seeds: int = 5
-    episodes: int = 1000
+    episodes: int | None = None  # of MO-FQL and the paper preset; None: each its own default
     starts: int = 200
     start_seed: int = 0
     discount: float = 0.99
@@ -113,6 +113,8 @@ class Settings:
             )
         for name in ("seeds", "episodes", "starts", "workers"):
             value = getattr(self, name)
+            if name == "episodes" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if not 0.0 < self.discount <= 1.0:
@@ -121,12 +123,15 @@ class Settings:
         self.evaluation_config()
 
     def mofql_config(self, seed: int) -> TrainConfig:
-        return TrainConfig.preset(
-            "default", **{"episodes": self.episodes, **self.mofql_overrides, "seed": seed}
-        )
+        values = {**self._episodes, **self.mofql_overrides, "seed": seed}
+        return TrainConfig.preset("default", **values)
 
     def paper_config(self, seed: int, **changes: Any) -> TrainConfig:
-        return TrainConfig.preset("paper", episodes=self.episodes, seed=seed, **changes)
+        return TrainConfig.preset("paper", **{**self._episodes, "seed": seed, **changes})
+
+    @property
+    def _episodes(self) -> dict[str, int]:
+        return {} if self.episodes is None else {"episodes": self.episodes}
 
     def evaluation_config(self) -> TrainConfig:
         """The game every method is measured in: the default scenario (changed by

@@ -34,6 +34,7 @@ from mofql.benchmark.harness import (
     OUTCOME_NAMES,
     Comparison,
     Row,
+    Settings,
     claim_label,
 )
 from mofql.benchmark.metrics import (
@@ -74,6 +75,15 @@ class Interval:
         if percent:
             return f"{100 * self.mean:.0f}% [{100 * self.low:.0f}, {100 * self.high:.0f}]"
         return f"{self.mean:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
+
+
+def _scenario(settings: Settings) -> str:
+    game = settings.evaluation_config()
+    edge = {
+        "end": "leaving the arena ends the episode",
+        "wall": "walls: the evader's position is clamped to the arena",
+    }[game.arena_edge]
+    return f"{game.pursuer.replace('_', '-')} pursuer, {edge}"
 
 
 def _across(values: Sequence[float], seed: int = 0) -> Interval:
@@ -480,10 +490,11 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
         "## What was fixed",
         "",
         f"- {s.starts} held-out starts (seed {s.start_seed}, a stream no training draws "
-        "from), the same for every method; the default scenario (pure-pursuit pursuer, "
-        "leaving the arena ends the episode), no terminal bonuses in the measurement.",
-        f"- {s.seeds} seeds (0..{s.seeds - 1}) per learning method, {s.episodes} training "
-        "episodes of MO-FQL per seed.",
+        f"from), the same for every method; the scenario: {_scenario(s)}, no terminal "
+        "bonuses in the measurement.",
+        f"- {s.seeds} seeds (0..{s.seeds - 1}) per learning method; training episodes per "
+        f"seed: MO-FQL {s.mofql_config(0).episodes}, the paper preset "
+        f"{s.paper_config(0).episodes}.",
         "- 28 preferences: the paper's 5 x 5 grid (theta in {π/4, 3π/16, π/8, π/16, 0}, "
         "phi in {π/2, 3π/8, π/4, π/8, 0}) and evade only (π/2, 0), target only (π/2, π/2), "
         "obstacle only (0, 0).",
@@ -538,7 +549,10 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
 
 MORL_BASELINES_NOTE = (
     "MORL-Baselines' Envelope Q-learning is measured apart (it needs the `baselines` extra, "
-    "torch included, and about ten minutes of training per seed): "
+    "torch included, and trains for as many steps as the MO-FQL run, about ten minutes per "
+    "seed at 1000 episodes of the earlier defaults; the committed run predates today's "
+    "defaults and measured the earlier ones, in the game where leaving the arena ends the "
+    "episode): "
     "[quality/morl-baselines/quality.md](quality/morl-baselines/quality.md), made by "
     "`mofql compare --methods mofql,morl-baselines,controllers --seeds 3 "
     "--out docs/quality/morl-baselines`."

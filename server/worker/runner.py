@@ -245,7 +245,7 @@ class JobRunner:
             self._finish(job, JobStatus.failed if final else JobStatus.queued, message)
 
     def _train(self, job: Job) -> None:
-        config = TrainConfig.from_dict(job.config)
+        config = TrainConfig.from_stored(job.config)
         stored = self.db.transaction(lambda s: jobs.latest_checkpoint(s, job.pk))
         resume = None if stored is None else Checkpoint.from_bytes(stored.data)
         first = 0 if resume is None else resume.episodes_done

@@ -184,12 +184,17 @@ def test_harness_names_are_exported():
 
 
 def test_the_measurement_game_can_be_changed_and_drops_bonuses():
-    walled = Settings(
-        methods=("controllers",), starts=30, workers=1, evaluation_overrides={"arena_edge": "wall"}
+    def flee(settings: Settings) -> dict:
+        return next(r for r in compare(settings).rows if r.method == "flee").outcome_counts
+
+    walled = Settings(methods=("controllers",), starts=30, workers=1)
+    assert walled.evaluation_config().arena_edge == "wall"  # the default game
+    assert flee(walled)["out_of_bounds"] == 0
+    ending = Settings(
+        methods=("controllers",), starts=30, workers=1, evaluation_overrides={"arena_edge": "end"}
     )
-    assert walled.evaluation_config().arena_edge == "wall"
-    flee = next(r for r in compare(walled).rows if r.method == "flee")
-    assert flee.outcome_counts["out_of_bounds"] == 0  # in the default game: every episode
+    assert ending.evaluation_config().arena_edge == "end"
+    assert flee(ending)["out_of_bounds"] == 30  # every episode leaves an ending arena
     with pytest.raises(ValueError, match="unknown field"):
         Settings(evaluation_overrides={"arena_sides": 3})
     bonus = Settings(evaluation_overrides={"bonus_captured": [-10.0, 0.0, 0.0]})
@@ -200,3 +205,7 @@ def test_a_policy_is_measured_in_its_own_game():
     policy = run(TrainConfig(episodes=3, n_rays=3, arena_edge="wall")).policy
     evaluation = evaluate_policy(policy, starts=10)
     assert all(p["outcome_counts"]["out_of_bounds"] == 0 for p in evaluation["preferences"])
+    # and a policy of an ending arena (not the default) in its own, which it leaves
+    policy = run(TrainConfig(episodes=3, n_rays=3, arena_edge="end")).policy
+    evaluation = evaluate_policy(policy, starts=10)
+    assert any(p["outcome_counts"]["out_of_bounds"] > 0 for p in evaluation["preferences"])

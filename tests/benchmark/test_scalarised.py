@@ -15,6 +15,7 @@ from mofql.env import PursuitEvasionEnv
 from mofql.fuzzy import fire
 from mofql.pareto import ray_direction
 from mofql.starts import evaluation_starts, training_episode
+from tests.configs import paper_game
 
 TARGET_ONLY = (math.pi / 2, math.pi / 2)
 EVADE_ONLY = (math.pi / 2, 0.0)
@@ -79,7 +80,7 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
     "config",
     [
         # terminal bonuses on every objective, so the weights and the terminal cut matter
-        TrainConfig(
+        paper_game(
             seed=5,
             bonus_target=(0.0, 5.0, 0.0),
             bonus_captured=(-5.0, 0.0, 0.0),
@@ -87,13 +88,15 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
             bonus_out_of_bounds=(-1.0, -1.0, -1.0),
         ),
         # a short time limit: timeouts, which bootstrap
-        TrainConfig(seed=6, max_steps=40, gamma=0.7, alpha=0.3),
+        paper_game(seed=6, max_steps=40, gamma=0.7, alpha=0.3),
         # a decision every 3 physics steps, the budget cutting into one
-        TrainConfig(seed=8, max_steps=40, decision_interval=3, alpha=0.3),
+        paper_game(seed=8, max_steps=40, decision_interval=3, alpha=0.3),
         # the bearings of the target, the pursuer and the obstacle: 6 inputs, 64 fired rules
-        TrainConfig(seed=6, max_steps=40, alpha=0.3, inputs="bearings_obstacle"),
+        paper_game(seed=6, max_steps=40, alpha=0.3, inputs="bearings_obstacle"),
+        # the project's defaults: a decision every 5 physics steps, walls, 5 inputs
+        TrainConfig(seed=6, max_steps=40, alpha=0.3),
     ],
-    ids=["bonuses", "timeouts", "k3", "bearings_obstacle"],
+    ids=["bonuses", "timeouts", "k3", "bearings_obstacle", "defaults"],
 )
 def test_compiled_learner_reproduces_the_plain_python_reference(config):
     theta, phi, epsilon, budget = 1.0, 0.7, 0.3, 703
@@ -115,8 +118,9 @@ def test_compiled_learner_reproduces_the_plain_python_reference(config):
 def test_the_first_update_by_hand(epsilon):
     """From q = 0 the first step has Q(x, a) = 0 and V(x') = 0, so every fired rule's entry
     becomes alpha Phi_l r_w: at the centre action when greedy (all actions tie), at
-    min(int(7 u), 6) when exploring."""
-    config = TrainConfig(seed=2)
+    min(int(7 u), 6) when exploring. The paper's game: the one physics step of the budget is
+    one env step."""
+    config = paper_game(seed=2)
     theta, phi = 1.2, 0.4
     policy = train_scalarised(config, theta, phi, total_steps=1, epsilon=epsilon)
     grid = config.rule_grid()
@@ -220,7 +224,7 @@ def test_greedy_actions_tie_to_the_straighter_one():
 
 
 def test_steering_blends_the_greedy_actions_by_firing_strength():
-    config = TrainConfig()
+    config = paper_game()  # the observations below: the paper's inputs [d_ET, d_EP, d_EO, b_E]
     policy = train_scalarised(config, 1.0, 1.0, total_steps=30_000)
     grid = config.rule_grid()
     greedy = policy.rule_actions()

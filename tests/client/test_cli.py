@@ -67,6 +67,7 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
             "3",
             "2.5",
             "0.2",
+            "-1.0",
             "--theta",
             "0",
             "--phi",
@@ -78,7 +79,9 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
     policy = Policy.load(tmp_path / "p.npz")
     import numpy as np
 
-    assert act_json["steering"] == pytest.approx(policy.act(np.array([6, 3, 2.5, 0.2]), 0, 0))
+    # the default inputs: d_ET, d_EP, d_EO, beta_T, beta_P
+    x = np.array([6, 3, 2.5, 0.2, -1.0])
+    assert act_json["steering"] == pytest.approx(policy.act(x, 0, 0))
     # the same verb on the downloaded file answers locally, the same steering
     local = json.loads(
         cli(
@@ -89,6 +92,7 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
             "3",
             "2.5",
             "0.2",
+            "-1.0",
             "--theta",
             "0",
             "--phi",

@@ -80,8 +80,9 @@ def test_policy_queries_match_the_downloaded_policy(mofql, trained, tmp_path):
     for state in (STATE, GameState.of(*STATE)):
         action = mofql.policies.act(trained.id, state, theta=0.7, phi=0.3)
         assert action.steering == pytest.approx(policy.act(x, 0.7, 0.3), abs=1e-12)
-    by_observation = mofql.policies.act(trained.id, theta=0, phi=0, observation=[6, 3, 2.5, 0.2])
-    assert by_observation.steering == pytest.approx(policy.act(np.array([6, 3, 2.5, 0.2]), 0, 0))
+    observation = [6, 3, 2.5, 0.2, -1.0]  # the default inputs: d_ET, d_EP, d_EO, beta_T, beta_P
+    by_observation = mofql.policies.act(trained.id, theta=0, phi=0, observation=observation)
+    assert by_observation.steering == pytest.approx(policy.act(np.array(observation), 0, 0))
     rollout = mofql.policies.rollout(trained.id, STATE, theta=math.pi / 4, phi=math.pi / 4)
     local = policy.rollout(game_state(*STATE), math.pi / 4, math.pi / 4)
     assert (rollout.outcome, rollout.steps) == (local.outcome, local.steps)
@@ -96,17 +97,18 @@ def test_policy_queries_match_the_downloaded_policy(mofql, trained, tmp_path):
 
 
 def test_act_sends_an_observation_of_any_length(mofql, tmp_path):
-    job = mofql.jobs.submit({**TINY, "inputs": "bearings"})
+    # the inputs other than the default's (the bearings, 5 values): the paper's 4
+    job = mofql.jobs.submit({**TINY, "inputs": "paper"})
     job = mofql.jobs.wait(job.id, timeout=120, progress=False)
-    policy = Policy.load(mofql.policies.download(job.id, tmp_path / "b.npz"))
-    x = [6, 3, 2.5, 1.2, -2.0]
+    policy = Policy.load(mofql.policies.download(job.id, tmp_path / "p.npz"))
+    x = [6, 3, 2.5, 0.2]
     action = mofql.policies.act(job.id, theta=0.4, phi=1.2, observation=x)
     assert action.steering == pytest.approx(policy.act(x, 0.4, 1.2), abs=1e-12)
     assert action.observation == x
     by_state = mofql.policies.act(job.id, STATE, theta=0.4, phi=1.2)
     assert by_state.observation == pytest.approx(policy.observe(game_state(*STATE)).tolist())
-    with pytest.raises(ValidationFailed, match=r"beta_P\], got 4") as wrong:
-        mofql.policies.act(job.id, theta=0.4, phi=1.2, observation=x[:4])
+    with pytest.raises(ValidationFailed, match=r"b_E\], got 5") as wrong:
+        mofql.policies.act(job.id, theta=0.4, phi=1.2, observation=[*x, -2.0])
     assert [e.field for e in wrong.value.errors] == ["observation"]
 
 

@@ -120,12 +120,13 @@ ACT_CASES = [
     ({"state": STATE, "phi": 0}, "theta"),
     ({"state": STATE, "theta": 0, "phi": 0, "extra": 1}, "extra"),
     ({"theta": 0, "phi": 0}, "body"),
-    ({"state": STATE, "observation": [1, 1, 1, 0], "theta": 0, "phi": 0}, "body"),
-    ({"observation": [1, 1, 1], "theta": 0, "phi": 0}, "observation"),
-    ({"observation": [1, 1, 1, 0, 0], "theta": 0, "phi": 0}, "observation"),
+    # the shared job's policy has the default inputs: 5 values
+    ({"state": STATE, "observation": [1, 1, 1, 0, 0], "theta": 0, "phi": 0}, "body"),
+    ({"observation": [1, 1, 1, 0], "theta": 0, "phi": 0}, "observation"),
+    ({"observation": [1, 1, 1, 0, 0, 0], "theta": 0, "phi": 0}, "observation"),
     ({"observation": [], "theta": 0, "phi": 0}, "observation"),
-    ({"observation": [1, 1, "a", 0], "theta": 0, "phi": 0}, "observation.2"),
-    ({"observation": [1, -1, 1, 0], "theta": 0, "phi": 0}, "observation.1"),
+    ({"observation": [1, 1, "a", 0, 0], "theta": 0, "phi": 0}, "observation.2"),
+    ({"observation": [1, -1, 1, 0, 0], "theta": 0, "phi": 0}, "observation.1"),
     (
         {"state": {"evader": {"x": 1, "y": 5}, "pursuer": {"x": 3, "y": 1}}, "theta": 0, "phi": 0},
         "state.evader.heading",
@@ -142,12 +143,13 @@ def test_bad_act_bodies_name_the_field(client, finished_job, body, field):
 
 
 def test_an_observation_of_another_length_names_the_policys_inputs(client, finished_job):
-    body = {"observation": [1.0, 1.0, 1.0, 0.0, 0.5], "theta": 0.0, "phi": 0.0}
+    body = {"observation": [1.0, 1.0, 1.0, 0.0], "theta": 0.0, "phi": 0.0}
     answer = client.post(f"/v1/policies/{finished_job['id']}/act", json=body)
     assert answer.status_code == 422 and answer.headers["content-type"] == PROBLEM
     (error,) = answer.json()["errors"]
     assert error["field"] == "observation"
-    assert "(paper) are 4 values [d_ET, d_EP, d_EO, b_E], got 5" in error["message"]
+    message = "(bearings) are 5 values [d_ET, d_EP, d_EO, beta_T, beta_P], got 4"
+    assert message in error["message"]
 
 
 def test_bad_rollout_bodies(client, finished_job):

@@ -101,7 +101,7 @@ def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_pat
             assert _episodes(client, finished["id"]) == list(range(TINY["episodes"]))
             act = client.post(
                 f"/v1/policies/{finished['id']}/act",
-                json={"observation": [5, 5, 5, 0], "theta": 0, "phi": 0},
+                json={"observation": [5, 5, 5, 0, 0], "theta": 0, "phi": 0},
             )
             assert act.status_code == 200
             assert client.get(f"/v1/jobs/{queued['id']}").json()["status"] in (

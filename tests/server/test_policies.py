@@ -50,34 +50,37 @@ def test_act_on_a_state_answers_the_policys_steering_and_rules(
 
 
 def test_act_on_an_observation(client, finished_job, policy):
-    body = {"observation": [6.0, 3.0, 2.5, 0.2], "theta": 0.4, "phi": 1.2}
+    # the default inputs: d_ET, d_EP, d_EO, beta_T, beta_P
+    body = {"observation": [6.0, 3.0, 2.5, 0.2, -1.0], "theta": 0.4, "phi": 1.2}
     answer = client.post(f"/v1/policies/{finished_job['id']}/act", json=body).json()
     assert answer["steering"] == pytest.approx(policy.act(np.array(body["observation"]), 0.4, 1.2))
 
 
-def test_act_on_an_observation_of_a_bearings_policy_takes_its_five_inputs(client):
+def test_act_on_an_observation_of_a_paper_inputs_policy_takes_its_four_inputs(client):
+    """The inputs other than the default's (the bearings, 5 values): the paper's 4, with the
+    heading."""
     from tests.service import wait_for
 
-    job = wait_for(client, submit(client, {**TINY, "inputs": "bearings"})["id"])
+    job = wait_for(client, submit(client, {**TINY, "inputs": "paper"})["id"])
     assert job["status"] == "succeeded", job
     download = client.get(f"/v1/policies/{job['id']}/download")
     policy = Policy.from_bytes(download.content)
-    assert policy.config.inputs == "bearings"
+    assert policy.config.inputs == "paper"
     url = f"/v1/policies/{job['id']}/act"
-    x = [6.0, 3.0, 2.5, 1.2, -2.0]
+    x = [6.0, 3.0, 2.5, 0.2]
     answer = client.post(url, json={"observation": x, "theta": 0.4, "phi": 1.2})
     assert answer.status_code == 200, answer.text
     assert answer.json()["steering"] == pytest.approx(policy.act(x, 0.4, 1.2), abs=1e-12)
     assert answer.json()["observation"] == x
     by_state = client.post(url, json={"state": STATE, "theta": 0.4, "phi": 1.2}).json()
     observed = policy.observe(game_state((1.0, 5.0, 0.0), (3.0, 1.0)))
-    assert by_state["observation"] == pytest.approx(observed.tolist()) and len(observed) == 5
-    wrong = client.post(url, json={"observation": x[:4], "theta": 0.4, "phi": 1.2})
+    assert by_state["observation"] == pytest.approx(observed.tolist()) and len(observed) == 4
+    wrong = client.post(url, json={"observation": [*x, -2.0], "theta": 0.4, "phi": 1.2})
     assert wrong.status_code == 422
     (error,) = wrong.json()["errors"]
     assert error["field"] == "observation"
-    assert "(bearings) are 5 values [d_ET, d_EP, d_EO, beta_T, beta_P], got 4" in error["message"]
-    negative_distance = {"observation": [6.0, 3.0, -1.0, 0.0, 0.0], "theta": 0.0, "phi": 0.0}
+    assert "(paper) are 4 values [d_ET, d_EP, d_EO, b_E], got 5" in error["message"]
+    negative_distance = {"observation": [6.0, 3.0, -1.0, 0.0], "theta": 0.0, "phi": 0.0}
     negative = client.post(url, json=negative_distance)
     assert negative.status_code == 422
     assert [e["field"] for e in negative.json()["errors"]] == ["observation.2"]
