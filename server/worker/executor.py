@@ -10,10 +10,12 @@ a job whose process or task died is found by its expired lease and resumed."""
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -32,36 +34,58 @@ class Executor(Protocol):
     def stop(self, timeout: float = 30.0) -> None: ...
 
 
-def _stop_event() -> threading.Event:
-    """Set by SIGTERM or SIGINT, or when the parent process has died."""
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+_PR_SET_PDEATHSIG = 1  # prctl(2): the signal this process gets when its parent dies
+
+
+def _signal_on_parent_death(sig: int) -> None:
+    """Ask Linux to send `sig` to this process when its parent dies (nothing elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
+    except (OSError, AttributeError):  # no prctl: the polling thread still watches
+        log.warning("prctl(PR_SET_PDEATHSIG) is not available; polling the parent instead")
+
+
+def _stop_event(parent: int) -> threading.Event:
+    """Set by SIGTERM or SIGINT, or when the parent process `parent` (its pid, given by the
+    parent itself, so that a parent that died before this process read its own parent is
+    still noticed) has died: Linux signals it at once, and a thread checks every second."""
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    threading.Thread(target=_stop_when_orphaned, args=(stop,), daemon=True).start()
+    _signal_on_parent_death(signal.SIGTERM)
+    if os.getppid() != parent:  # died before the signal was asked for
+        stop.set()
+    threading.Thread(target=_stop_when_orphaned, args=(stop, parent), daemon=True).start()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     return stop
 
 
-def worker_main(settings_values: dict[str, Any]) -> None:
+def worker_main(settings_values: dict[str, Any], parent: int) -> None:
     """The body of a worker process: a signal ends it after the current episode, with its
-    job handed back (checkpointed) for another worker."""
+    job handed back (checkpointed) for another worker; so does its parent's death."""
+    stop = _stop_event(parent)  # before the heavy imports, so a dead parent ends it now
+    if stop.is_set():
+        return
     from server.worker.runner import JobRunner
 
-    stop = _stop_event()
     JobRunner(Settings(**settings_values), stop).serve_forever()
 
 
-def dispatcher_main(settings_values: dict[str, Any]) -> None:
+def dispatcher_main(settings_values: dict[str, Any], parent: int) -> None:
     """The body of the Ray dispatcher process."""
+    stop = _stop_event(parent)
+    if stop.is_set():
+        return
     from server.worker.ray_dispatch import Dispatcher
 
-    stop = _stop_event()
     Dispatcher(Settings(**settings_values)).serve_forever(stop)
 
 
-def _stop_when_orphaned(stop: threading.Event) -> None:
+def _stop_when_orphaned(stop: threading.Event, parent: int) -> None:
     """A process whose parent died (killed without a chance to stop it) stops too."""
-    parent = os.getppid()
     while not stop.wait(1.0):
         if os.getppid() != parent:
             stop.set()
@@ -82,7 +106,9 @@ class ProcessExecutor:
 
     def _spawn(self) -> multiprocessing.process.BaseProcess:
         process = self._context.Process(
-            target=type(self).target, args=(self.settings.model_dump(),), name=self.name
+            target=type(self).target,
+            args=(self.settings.model_dump(), os.getpid()),
+            name=self.name,
         )
         process.start()
         return process

@@ -4,15 +4,20 @@ killed worker and the restart run on SQLite and on PostgreSQL (`backend_service`
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
+import subprocess
+import sys
 import time
+import uuid
 
 import numpy as np
+import pytest
 
 import mofql
 from mofql.policy import Policy
-from tests.service import TINY, Service, submit, wait_for
+from tests.service import MOFQL, TINY, Service, free_port, submit, wait_for
 
 LONG = {**TINY, "episodes": 150, "n_rays": 5, "max_steps": 400}
 
@@ -152,3 +157,61 @@ def test_an_episode_longer_than_the_lease_keeps_its_job(tmp_path):
             assert _episodes(client, job["id"]) == [0]
     finally:
         service.stop()
+
+
+def _processes_with(marker: str) -> list[int]:
+    """The pids of live processes whose environment holds `marker` (what a process started
+    by `mofql serve` inherits)."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/environ", "rb") as f:
+                environment = f.read()
+            with open(f"/proc/{entry}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+        except OSError:  # gone, or not ours to read
+            continue
+        if marker.encode() in environment and state != "Z":
+            pids.append(int(entry))
+    return pids
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_no_worker_outlives_a_service_killed_at_any_moment_of_its_start_up(tmp_path):
+    """SIGKILL `mofql serve` (the process alone, as an OOM killer would) before, while and
+    after it starts its workers: 10 s later no process it started is alive."""
+    service = Service(tmp_path, workers=2)
+    service.command("db", "upgrade")  # so that start-up reaches the workers sooner
+    delays = (0.1, 0.3, 0.6, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0)
+    left: dict[float, list[int]] = {}
+    try:
+        for delay in delays:
+            marker = f"MOFQL_TEST_MARKER={uuid.uuid4().hex}"
+            name, _, value = marker.partition("=")
+            serve = subprocess.Popen(
+                [MOFQL, "serve", "--port", str(free_port()), "--workers", "2"],
+                env={**service.env, name: value},
+                cwd=tmp_path,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+            time.sleep(delay)
+            started = [p for p in _processes_with(marker) if p != serve.pid]
+            serve.kill()
+            serve.wait()
+            deadline = time.monotonic() + 10
+            while _processes_with(marker) and time.monotonic() < deadline:
+                time.sleep(0.2)
+            if _processes_with(marker):
+                left[delay] = _processes_with(marker)
+            if delay == delays[-1]:
+                assert len(started) >= 2  # by then the workers were running
+    finally:
+        for pids in left.values():
+            for pid in pids:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+    assert left == {}
