@@ -173,8 +173,13 @@ def _front(policy: Policy, state: np.ndarray, q: np.ndarray) -> FrontResponse:
 
 
 def start_of(policy: Policy, state: GameState | None) -> np.ndarray:
-    """The game state given, or the policy's default start state."""
-    return evaluation_starts(policy.config)[0] if state is None else _state(state)
+    """The game state given (a 422 when the core refuses it, as every policy route
+    answers), or the policy's default start state."""
+    if state is None:
+        return evaluation_starts(policy.config)[0]
+    start = _state(state)
+    _observe(policy, start)
+    return start
 
 
 def observe_state(policy: Policy, state: np.ndarray) -> np.ndarray:

@@ -75,6 +75,9 @@ KNOWN = [
     ("POST /v1/policies/{job_id}/act", {"body": {"state": FAR, "theta": 0.5, "phi": 0.5}}),
     ("POST /v1/policies/{job_id}/rollout", {"body": {"state": FAR, "theta": 0.0, "phi": 0.0}}),
     ("GET /v1/policies/{job_id}/front", {"query": {**FAR_QUERY, "pursuer_y": HUGE}}),
+    # the figures once drew it and answered 500 (and the connection was dropped)
+    ("GET /v1/policies/{job_id}/trajectories.png", {"query": {**FAR_QUERY, "pursuer_y": HUGE}}),
+    ("GET /v1/policies/{job_id}/front.png", {"query": {**FAR_QUERY, "pursuer_y": HUGE}}),
     ("GET /v1/jobs", {"query": {"cursor": TOO_LARGE_CURSOR}}),
     ("GET /v1/sweeps", {"query": {"cursor": TOO_LARGE_CURSOR}}),
     ("GET /v1/jobs/{job_id}/metrics", {"query": {"cursor": TOO_LARGE_CURSOR}}),
