@@ -68,6 +68,29 @@ class _TooLarge(Exception):
     pass
 
 
+class NoSniff:
+    """`X-Content-Type-Options: nosniff` on every answer: a browser takes a download (a
+    policy file, a figure, JSON) for what its Content-Type says, never for HTML or script."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def send_with_header(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                message["headers"] = [*message.get("headers", []), _NOSNIFF]
+            await send(message)
+
+        await self.app(scope, receive, send_with_header)
+
+
+_NOSNIFF = (b"x-content-type-options", b"nosniff")
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
 
@@ -98,4 +121,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(router, prefix="/v1")
     app.add_middleware(TokenAuth, prefix="/v1")
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(NoSniff)  # outermost: on every answer, a 413 or 401 included
     return app

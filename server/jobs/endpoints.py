@@ -21,6 +21,7 @@ IdempotencyKey = Annotated[
     str | None,
     Header(
         alias="Idempotency-Key",
+        min_length=1,  # an empty key would be one key shared by every client that sends it
         max_length=255,
         description="resubmitting with the same key and body returns the first answer",
     ),

@@ -191,6 +191,32 @@ def test_the_same_idempotency_key_replays_the_first_answer(client):
     assert "Idempotency-Key" in other.json()["detail"]
 
 
+def test_an_empty_idempotency_key_is_refused_naming_the_header(client):
+    body = {"config": {**TINY, "seed": 42}, "name": "empty key"}
+    answer = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": ""})
+    assert answer.status_code == 422
+    assert answer.headers["content-type"].startswith("application/problem+json")
+    assert answer.json()["errors"][0]["field"].endswith("Idempotency-Key"), answer.json()
+    named = client.get("/v1/jobs", params={"limit": 200}).json()["items"]
+    assert not any(j["name"] == "empty key" for j in named)  # nothing was stored
+
+
+def test_every_answer_tells_browsers_not_to_sniff_its_type(client):
+    job = wait_for(client, submit(client, {**TINY, "seed": 43})["id"])
+    for path in (
+        "/healthz",
+        "/v1/jobs",
+        "/v1/jobs/job_nope",  # a problem
+        f"/v1/policies/{job['id']}/download",
+        f"/v1/policies/{job['id']}/front.png",
+    ):
+        answer = client.get(path)
+        assert answer.headers["x-content-type-options"] == "nosniff", path
+    too_large = client.post("/v1/jobs", content=b"x" * 2_000_000)
+    assert too_large.status_code == 413
+    assert too_large.headers["x-content-type-options"] == "nosniff"
+
+
 def test_unknown_ids_are_404_problems(client):
     for method, path in [
         ("GET", "/v1/jobs/job_nope"),
