@@ -51,11 +51,16 @@ def _signal_on_parent_death(sig: int) -> None:
 def _stop_event(parent: int) -> threading.Event:
     """Set by SIGTERM or SIGINT, or when the parent process `parent` (its pid, given by the
     parent itself, so that a parent that died before this process read its own parent is
-    still noticed) has died: Linux signals it at once, and a thread checks every second."""
+    still noticed) has died. On Linux the parent's death kills this process at once
+    (SIGKILL: a graceful stop can wait on an import or a locked database for longer than
+    an operator would; a job it was training resumes from its last checkpoint once its
+    lease expires, as after any crash of a worker); elsewhere, and for a parent that died
+    before this process asked for that, a thread checks every second and stops it after
+    its current episode."""
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    _signal_on_parent_death(signal.SIGTERM)
+    _signal_on_parent_death(signal.SIGKILL)
     if os.getppid() != parent:  # died before the signal was asked for
         stop.set()
     threading.Thread(target=_stop_when_orphaned, args=(stop, parent), daemon=True).start()

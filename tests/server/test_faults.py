@@ -185,7 +185,7 @@ def test_no_worker_outlives_a_service_killed_at_any_moment_of_its_start_up(tmp_p
     service = Service(tmp_path, workers=2)
     service.command("db", "upgrade")  # so that start-up reaches the workers sooner
     delays = (0.1, 0.3, 0.6, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0)
-    left: dict[float, list[int]] = {}
+    left: dict[float, list[str]] = {}
     try:
         for delay in delays:
             marker = f"MOFQL_TEST_MARKER={uuid.uuid4().hex}"
@@ -205,13 +205,14 @@ def test_no_worker_outlives_a_service_killed_at_any_moment_of_its_start_up(tmp_p
             deadline = time.monotonic() + 10
             while _processes_with(marker) and time.monotonic() < deadline:
                 time.sleep(0.2)
-            if _processes_with(marker):
-                left[delay] = _processes_with(marker)
+            for pid in _processes_with(marker):  # what is left, for the failure message
+                with contextlib.suppress(OSError), open(f"/proc/{pid}/cmdline", "rb") as f:
+                    left.setdefault(delay, []).append(f"{pid}: {f.read()[:120]!r}")
             if delay == delays[-1]:
                 assert len(started) >= 2  # by then the workers were running
     finally:
-        for pids in left.values():
-            for pid in pids:
+        for described in left.values():
+            for pid in (int(d.split(":")[0]) for d in described):
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(pid, signal.SIGKILL)
     assert left == {}
