@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from mofql.benchmark.harness import Comparison, Preference, Row, Settings, _rows, preferences
-from mofql.benchmark.report import csv_text, summarise, verdict
+from mofql.benchmark.report import Summary, csv_text, summarise, verdict
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import DISCOUNT, held_out_starts, measurement_config
@@ -123,9 +123,12 @@ def _controller_rows(starts: int) -> dict[str, list[Row]]:
     return out
 
 
-def table(rows: list[Row], variants: list[str], seeds: int) -> list[str]:
-    comparison = Comparison(Settings(methods=("mofql",), seeds=seeds), rows, np.empty(0), 0.0)
-    summary = summarise(comparison)
+def summary_of(rows: list[Row], seeds: int) -> Summary:
+    """The harness's summary of one measurement game's rows (intervals, trends, fronts)."""
+    return summarise(Comparison(Settings(methods=("mofql",), seeds=seeds), rows, np.empty(0), 0.0))
+
+
+def table(summary: Summary, rows: list[Row], variants: list[str]) -> list[str]:
     lines = [
         "| variant | target only: target | obstacle only: collision | grid: target | "
         "grid: out of bounds | return-front hypervolume | target rate vs phi | least d_EO vs "
@@ -162,7 +165,7 @@ def table(rows: list[Row], variants: list[str], seeds: int) -> list[str]:
 
 
 def curves_figure(
-    rows: dict[str, list[Row]],
+    summaries: dict[str, Summary],
     variants: list[str],
     at: list[int],
     seeds: int,
@@ -183,12 +186,8 @@ def curves_figure(
         ("obstacle only: collision", "obstacle-only preference:\ncollides (%)"),
         ("hypervolume", "return-front hypervolume (m³)"),
     ]
-    fig, axes = plt.subplots(len(rows), 3, figsize=(13, 3.6 * len(rows)), squeeze=False)
-    for g, (game_name, game_rows) in enumerate(rows.items()):
-        comparison = Comparison(
-            Settings(methods=("mofql",), seeds=seeds), game_rows, np.empty(0), 0.0
-        )
-        summary = summarise(comparison)
+    fig, axes = plt.subplots(len(summaries), 3, figsize=(13, 3.6 * len(summaries)), squeeze=False)
+    for g, (game_name, summary) in enumerate(summaries.items()):
         controller = summary.headline["go_to_target"]
         for c, (key, ylabel) in enumerate(panels):
             ax = axes[g][c]
@@ -324,12 +323,14 @@ def main() -> None:
         + "; ".join(f"`{n}` = `{json.dumps(o)}`" for n, o in variants.items()),
         "",
     ]
+    summaries = {game: summary_of(game_rows, args.seeds) for game, game_rows in rows.items()}
     for game_name, game_rows in rows.items():
         lines += [f"## Measured where {game_name}", ""]
-        lines += table(game_rows, labels, args.seeds)
+        lines += table(summaries[game_name], game_rows, labels)
         lines.append("")
     if len(at) > 1:
-        curves_figure(rows, list(variants), at, args.seeds, args.starts, out / f"{args.stem}.png")
+        figure = out / f"{args.stem}.png"
+        curves_figure(summaries, list(variants), at, args.seeds, args.starts, figure)
         lines += [f"![learning curves]({args.stem}.png)", ""]
     (out / f"{args.stem}.md").write_text("\n".join(lines))
     (out / f"{args.stem}.csv").write_text(
