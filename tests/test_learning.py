@@ -21,7 +21,7 @@ def test_the_default_policy_does_what_each_preference_asks():
     evade, target, obstacle = (episodes.outcome_rates(p) for p in range(3))
     controller = play_batch(game, starts, DISCOUNT, controller=CONTROLLERS["go_to_target"])
     # target only: about as often at the target as the controller that sees positions
-    # (measured: 65% against the controller's 43% from these starts; evade only 2%)
+    # (measured: 65% against the controller's 59% from these starts; evade only 2%)
     assert target["target"] >= controller.outcome_rates(0)["target"] - 0.1
     assert target["target"] >= evade["target"] + 0.3
     # obstacle only: never collides, and keeps farther from the obstacle than target only
