@@ -99,7 +99,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         db = Database(settings)
         db.check_schema()  # refuse to serve a schema this code was not written for
         app.state.db = db
-        app.state.policies = PolicyCache(db, settings.policy_cache_size)
+        app.state.policies = PolicyCache(db, settings.policy_cache_bytes)
         app.state.tokens = TokenCache(db, settings.token_cache_seconds, settings.token_required)
         yield
         db.dispose()

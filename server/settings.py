@@ -27,6 +27,21 @@ class Settings(BaseSettings):
     max_page_size: int = Field(200, ge=1, description="largest `limit` of a list")
     max_sweep_cells: int = Field(1000, ge=1, description="most jobs one sweep may create")
     max_rollout_steps: int = Field(10_000, ge=1, description="longest rollout answered")
+    max_job_memory_bytes: int = Field(
+        2 * 1024**3,
+        ge=1024**2,
+        description="most memory one job may need, as estimated before it runs (mofql.cost)",
+    )
+    max_job_seconds: float = Field(
+        7 * 86400.0,
+        gt=0,
+        description="most time on one core one job may need at most, as estimated (mofql.cost)",
+    )
+    max_sweep_seconds: float = Field(
+        30 * 86400.0,
+        gt=0,
+        description="most estimated time on one core of all the jobs of one sweep",
+    )
     # --- workers ---
     lease_seconds: float = Field(
         30.0, gt=0, description="a running job whose lease is this old is resumed elsewhere"
@@ -48,7 +63,9 @@ class Settings(BaseSettings):
         None, ge=1, description="Ray tasks running at once (default: the cluster's CPUs)"
     )
     # --- API process ---
-    policy_cache_size: int = Field(32, ge=1, description="policies kept in memory")
+    policy_cache_bytes: int = Field(
+        1024**3, ge=0, description="most memory the policies kept in memory may hold"
+    )
     token_cache_seconds: float = Field(
         2.0, ge=0, description="how long the API trusts its in-memory copy of the tokens"
     )

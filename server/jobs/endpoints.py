@@ -23,7 +23,7 @@ IdempotencyKey = Annotated[
         alias="Idempotency-Key",
         min_length=1,  # an empty key would be one key shared by every client that sends it
         max_length=255,
-        description="resubmitting with the same key and body returns the first answer",
+        description="resubmitting with the same key and body answers the same job, created once",
     ),
 ]
 
@@ -40,8 +40,9 @@ def _limit(limit: int, settings) -> int:
 def submit_job(
     body: JobCreate, db: DatabaseDep, settings: SettingsDep, idempotency_key: IdempotencyKey = None
 ) -> JSONResponse:
-    status, answer = service.submit(db, settings, body, idempotency_key)
-    return JSONResponse(answer, status_code=status)
+    submitted = service.submit(db, settings, body, idempotency_key)
+    headers = {"Idempotent-Replayed": "true"} if submitted.replayed else None
+    return JSONResponse(submitted.job, status_code=submitted.status, headers=headers)
 
 
 @router.get("", response_model=JobList, summary="List jobs, newest first")

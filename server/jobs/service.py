@@ -13,6 +13,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig
+from mofql.cost import Cost, estimate, format_bytes
 from server.db import Database
 from server.jobs import repository
 from server.jobs.schemas import (
@@ -58,7 +59,38 @@ def make_config(
         )
     if errors:
         raise invalid(errors)
+    cost_errors(estimate(config), settings, where)
     return config
+
+
+def cost_errors(cost: Cost, settings: Settings, where: str) -> None:
+    """422 when a job's estimated memory or time (`mofql.cost`) is over the server's
+    limits, naming the fields that drive it and the estimate."""
+    errors = []
+    if cost.memory_bytes > settings.max_job_memory_bytes:
+        errors.append(
+            field_error(
+                [where],
+                f"this job would need {cost.describe()} (its Q-tables alone "
+                f"{format_bytes(cost.table_bytes)}: rules x n_actions x n_rays, the rules "
+                "set by the *_sets fields; its metrics grow with episodes); this server "
+                f"allows {format_bytes(settings.max_job_memory_bytes)} per job",
+                "cost",
+            )
+        )
+    if cost.seconds > settings.max_job_seconds:
+        errors.append(
+            field_error(
+                [where],
+                f"this job could need {cost.describe()} (episodes x max_steps / "
+                "decision_interval decisions, each costing with n_rays, n_actions and the "
+                "fired rules; and eval_starts per episode); this server allows "
+                f"{settings.max_job_seconds / 3600:.1f} hours of one core per job",
+                "cost",
+            )
+        )
+    if errors:
+        raise invalid(errors)
 
 
 def encode_cursor(value: int) -> str:
@@ -109,17 +141,28 @@ def _read(session: Session, job: Job) -> JobRead:
     return to_read(job, sweep.get(job.sweep_pk) if job.sweep_pk else None)
 
 
+@dataclass(frozen=True)
+class Submitted:
+    """The answer to a submission: its status, the job, and whether it replays an earlier
+    submission with the same Idempotency-Key."""
+
+    status: int
+    job: dict[str, Any]
+    replayed: bool
+
+
 def submit(
     db: Database, settings: Settings, body: JobCreate, idempotency_key: str | None
-) -> tuple[int, dict[str, Any]]:
-    """Create a job; with a key, the first answer for that key and body is replayed."""
+) -> Submitted:
+    """Create a job; with a key, a resubmission of the same body gets the first answer's
+    status and the same job, as it is now, and creates nothing."""
     config = make_config(body.config.model_dump(exclude_unset=True), body.preset, settings)
     values = config.to_dict()
     request_hash = hashlib.sha256(
         json.dumps({"config": values, "name": body.name}, sort_keys=True).encode()
     ).hexdigest()
 
-    def replay(session: Session) -> tuple[int, dict[str, Any]] | None:
+    def replay(session: Session) -> Submitted | None:
         stored = repository.idempotent_answer(session, idempotency_key)  # type: ignore[arg-type]
         if stored is None:
             return None
@@ -130,9 +173,12 @@ def submit(
                 "this Idempotency-Key was already used with another request body",
                 "urn:mofql:idempotency-key-reused",
             )
-        return stored.status_code, stored.response
+        # the first answer's status, and the job as it is now (not as first stored)
+        job = repository.get_job(session, stored.response["id"])
+        answer = stored.response if job is None else _read(session, job).model_dump(mode="json")
+        return Submitted(stored.status_code, answer, replayed=True)
 
-    def create(session: Session) -> tuple[int, dict[str, Any]]:
+    def create(session: Session) -> Submitted:
         if idempotency_key is not None:
             earlier = replay(session)
             if earlier is not None:
@@ -141,7 +187,7 @@ def submit(
         answer = to_read(job).model_dump(mode="json")
         if idempotency_key is not None:
             repository.remember_answer(session, idempotency_key, request_hash, 201, answer)
-        return 201, answer
+        return Submitted(201, answer, replayed=False)
 
     try:
         return db.transaction(create)

@@ -37,9 +37,13 @@ def _no_policy(job_id: str, status: str) -> Problem:
 
 
 class PolicyCache:
-    def __init__(self, db: Database, size: int) -> None:
-        self.db, self.size = db, size
+    """The policies of recent queries, least recently used dropped first, holding at most
+    `budget` bytes of Q-tables (a policy larger than the budget is answered, not kept)."""
+
+    def __init__(self, db: Database, budget: int) -> None:
+        self.db, self.budget = db, budget
         self._policies: OrderedDict[str, Policy] = OrderedDict()
+        self._held = 0
         self._lock = threading.Lock()
 
     def warm(self, job_id: str) -> Policy | None:
@@ -53,11 +57,19 @@ class PolicyCache:
                 self._policies.move_to_end(job_id)
                 return policy
         policy = Policy.from_bytes(self.data(job_id), source=f"the policy of job {job_id}")
+        size = policy_bytes(policy)
         with self._lock:
-            self._policies[job_id] = policy
-            while len(self._policies) > self.size:
-                self._policies.popitem(last=False)
+            if size <= self.budget and job_id not in self._policies:
+                self._policies[job_id] = policy
+                self._held += size
+                while self._held > self.budget:
+                    _, dropped = self._policies.popitem(last=False)
+                    self._held -= policy_bytes(dropped)
         return policy
+
+    @property
+    def held_bytes(self) -> int:
+        return self._held
 
     def data(self, job_id: str) -> bytes:
         """The policy file of a succeeded job, from the database."""
@@ -67,6 +79,11 @@ class PolicyCache:
             if job.status != JobStatus.succeeded or data is None:
                 raise _no_policy(job_id, job.status)
         return data
+
+
+def policy_bytes(policy: Policy) -> int:
+    """The memory a loaded policy holds: its Q-tables and their caches."""
+    return sum(array.nbytes for array in policy.tables)
 
 
 def _state(state: GameState) -> np.ndarray:

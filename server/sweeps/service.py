@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig
+from mofql.cost import estimate
 from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.schemas import TrainConfigBody
@@ -48,6 +49,7 @@ def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
     base = body.base.model_dump(exclude_unset=True)
     names = list(body.grid)
     cells = []
+    seconds = 0.0
     for combination in itertools.product(*(enumerate(body.grid[k]) for k in names)):
         values = {k: v for k, (_, v) in zip(names, combination, strict=True)}
         where = "grid[" + ", ".join(f"{k}={v!r}" for k, v in values.items()) + "]"
@@ -61,7 +63,15 @@ def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
                 ]
             ) from None
         config = make_config(checked.model_dump(exclude_unset=True), body.preset, settings, where)
+        seconds += estimate(config).seconds
         cells.append((values, config.to_dict()))
+    if seconds > settings.max_sweep_seconds:
+        message = (
+            f"the {len(cells)} cells could need {seconds / 3600:.1f} hours of one core in all "
+            f"(mofql.cost); this server allows {settings.max_sweep_seconds / 3600:.1f} hours "
+            "per sweep: fewer cells, episodes or max_steps"
+        )
+        raise invalid([field_error(["grid"], message, "cost")])
     return cells
 
 

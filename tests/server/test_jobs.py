@@ -172,12 +172,21 @@ def test_a_queued_job_is_cancelled_at_once(client):
             wait_for(client, blocker["id"], timeout=20)
 
 
-def test_the_same_idempotency_key_replays_the_first_answer(client):
+def test_the_same_idempotency_key_answers_the_same_job_as_it_is_now(client):
     body = {"config": {**TINY, "seed": 41}, "name": "once"}
     first = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": "k-41"})
     second = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": "k-41"})
     assert first.status_code == second.status_code == 201
-    assert first.json() == second.json()
+    assert second.json()["id"] == first.json()["id"]
+    assert "idempotent-replayed" not in first.headers
+    assert second.headers["idempotent-replayed"] == "true"
+    # once the job has succeeded, a replay shows it succeeded, not queued as first stored
+    finished = wait_for(client, first.json()["id"])
+    assert finished["status"] == "succeeded"
+    third = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": "k-41"})
+    assert third.status_code == 201
+    assert third.json()["status"] == "succeeded"
+    assert third.json()["progress"] == finished["progress"]
     named = [
         j
         for j in client.get("/v1/jobs", params={"limit": 200}).json()["items"]

@@ -1,0 +1,125 @@
+"""Limits by cost: a job or sweep whose estimated memory or time (mofql.cost) is over the
+server's limits is refused with a 422 before anything is stored; the API's policy cache
+holds at most its budget of bytes."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import httpx
+import pytest
+
+from mofql.starts import evaluation_starts
+from server.db import Database
+from server.policies.service import PolicyCache, policy_bytes
+from server.settings import Settings
+from tests.service import TINY, Service, submit, wait_for
+
+# the issue's job: 48,000 rules x 101 actions x H = 200, two tables of 23 GB each
+HUGE_TABLES = {
+    "inputs": "paper",
+    "distance_sets": 20,
+    "angle_sets": 6,
+    "n_actions": 101,
+    "n_rays": 200,
+    "episodes": 1,
+}
+
+
+@pytest.fixture(scope="module")
+def limited(tmp_path_factory) -> Iterator[Service]:
+    # the sweep limit at 2 hours of one core
+    service = Service(tmp_path_factory.mktemp("limits"), workers=1, MOFQL_MAX_SWEEP_SECONDS="7200")
+    service.start()
+    yield service
+    service.stop()
+
+
+@pytest.fixture
+def http(limited: Service) -> Iterator[httpx.Client]:
+    with limited.client() as c:
+        yield c
+
+
+def _refused(answer: httpx.Response, field: str) -> list[dict]:
+    assert answer.status_code == 422, answer.text
+    assert answer.headers["content-type"] == "application/problem+json"
+    errors = answer.json()["errors"]
+    assert {e["field"] for e in errors} == {field}
+    assert all(e["type"] == "cost" for e in errors)
+    return errors
+
+
+def test_a_job_whose_tables_would_not_fit_is_refused_naming_its_size(limited, http):
+    before = limited.sql("SELECT COUNT(*) FROM jobs")[0][0]
+    (error,) = _refused(http.post("/v1/jobs", json={"config": HUGE_TABLES}), "config")
+    assert "GiB of memory" in error["message"]
+    assert "n_actions" in error["message"] and "n_rays" in error["message"]
+    assert "allows 2.0 GiB per job" in error["message"]
+    assert limited.sql("SELECT COUNT(*) FROM jobs")[0][0] == before  # nothing stored
+
+
+def test_a_job_that_could_run_for_weeks_is_refused_naming_its_time(http):
+    # each within its field's range; together 1e6 episodes x 10,000 steps at H = 200
+    long = {"episodes": 1_000_000, "max_steps": 10_000, "n_rays": 200}
+    errors = _refused(http.post("/v1/jobs", json={"config": long}), "config")
+    assert any("days of one core" in e["message"] for e in errors)
+    assert any("168.0 hours of one core per job" in e["message"] for e in errors)
+    # the issue's eval_starts: its mean global hypervolume over 100,000 starts per episode
+    many_starts = {"eval_starts": 100_000, "episodes": 1_000_000}
+    (error,) = _refused(http.post("/v1/jobs", json={"config": many_starts}), "config")
+    assert "eval_starts" in error["message"]
+
+
+def test_a_sweep_is_limited_by_its_total_and_each_cell_by_its_own(limited, http):
+    before = limited.sql("SELECT COUNT(*) FROM jobs")[0][0]
+    # 40 cells of an hour each (the README's default job is minutes): 40 hours > 2
+    total = http.post(
+        "/v1/sweeps",
+        json={"base": {"episodes": 40_000}, "grid": {"seed": list(range(40))}},
+    )
+    (error,) = _refused(total, "grid")
+    assert "the 40 cells could need" in error["message"]
+    assert "allows 2.0 hours per sweep" in error["message"]
+    # one cell over the job limit is named by its cell
+    cell = http.post("/v1/sweeps", json={"base": HUGE_TABLES, "grid": {"n_rays": [2, 200]}})
+    (error,) = _refused(cell, "grid[n_rays=200]")
+    assert "GiB of memory" in error["message"]
+    assert limited.sql("SELECT COUNT(*) FROM jobs")[0][0] == before
+    # within the limits the same sweep is stored
+    fine = http.post("/v1/sweeps", json={"base": TINY, "grid": {"seed": list(range(40))}})
+    assert fine.status_code == 201, fine.text
+
+
+def test_the_limits_are_settings(tmp_path):
+    service = Service(tmp_path, workers=1, MOFQL_MAX_JOB_MEMORY_BYTES=str(32 * 1024**2))
+    service.start()
+    try:
+        with service.client() as http:
+            # the defaults' 7776 rules need about 60 MiB
+            (error,) = _refused(http.post("/v1/jobs", json={"config": {}}), "config")
+            assert "allows 32.0 MiB per job" in error["message"]
+            assert http.post("/v1/jobs", json={"config": TINY}).status_code == 201
+    finally:
+        service.stop()
+
+
+def test_the_policy_cache_holds_at_most_its_budget_in_bytes(service: Service):
+    with service.client() as http:
+        ids = [wait_for(http, submit(http, {**TINY, "seed": s})["id"])["id"] for s in range(3)]
+    db = Database(Settings(database_url=service.database_url))
+    try:
+        one = policy_bytes(PolicyCache(db, 0).get(ids[0]))
+        cache = PolicyCache(db, 2 * one)  # room for two
+        policies = [cache.get(i) for i in ids]
+        assert cache.held_bytes == 2 * one
+        assert cache.warm(ids[0]) is None  # the least recently used went
+        assert cache.warm(ids[2]) is policies[2]
+        # a policy larger than the whole budget is answered, and not kept
+        small = PolicyCache(db, one - 1)
+        observation = policies[1].observe(evaluation_starts(policies[1].config)[0])
+        served = small.get(ids[1])
+        assert served.act(observation, 0.5, 0.5) == policies[1].act(observation, 0.5, 0.5)
+        assert small.held_bytes == 0 and small.warm(ids[1]) is None
+    finally:
+        db.dispose()
