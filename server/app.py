@@ -21,7 +21,10 @@ from server.sweeps.endpoints import router as sweeps_router
 
 
 class BodyLimit:
-    """Answer 413 to a request body larger than `limit` bytes, declared or streamed."""
+    """Answer 413 to a request body larger than `limit` bytes. A declared Content-Length
+    over it is answered at once. A chunked body (no length declared) is read here, up to the
+    limit, before the app sees it: a route reads it whole from here, and an overlong one is
+    answered 413 here, not left to fail inside the framework's parsing as a 400."""
 
     def __init__(self, app: ASGIApp, limit: int) -> None:
         self.app, self.limit = app, limit
@@ -30,42 +33,44 @@ class BodyLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        declared = dict(scope["headers"]).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            await self._too_large(scope, send)
-            return
-        seen = 0
-        started = False
-
-        async def counted_receive() -> Message:
-            nonlocal seen
-            message = await receive()
-            if message["type"] == "http.request":
-                seen += len(message.get("body", b""))
-                if seen > self.limit:
-                    raise _TooLarge
-            return message
-
-        async def tracked_send(message: Message) -> None:
-            nonlocal started
-            started = started or message["type"] == "http.response.start"
-            await send(message)
-
-        try:
-            await self.app(scope, counted_receive, tracked_send)
-        except _TooLarge:
-            if not started:
+        headers = dict(scope["headers"])
+        declared = headers.get(b"content-length")
+        if declared is not None or b"transfer-encoding" not in headers:
+            if declared is not None and declared.isdigit() and int(declared) > self.limit:
                 await self._too_large(scope, send)
+                return
+            await self.app(scope, receive, send)  # the server reads no more than declared
+            return
+        body = bytearray()
+        more = True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":
+                return  # the client left
+            body += message.get("body", b"")
+            if len(body) > self.limit:
+                await self._too_large(scope, send)
+                return
+            more = message.get("more_body", False)
+        read = False
+
+        async def read_body() -> Message:
+            nonlocal read
+            if read:
+                return await receive()
+            read = True
+            return {"type": "http.request", "body": bytes(body), "more_body": False}
+
+        await self.app(scope, read_body, send)
 
     async def _too_large(self, scope: Scope, send: Send) -> None:
         problem = problems.Problem(
-            413, "Content Too Large", f"the request body is larger than {self.limit} bytes"
+            413,
+            "Content Too Large",
+            f"the request body is larger than {self.limit} bytes",
+            "urn:mofql:too-large",
         )
         await problems.send_raw(send, problem, scope["path"])
-
-
-class _TooLarge(Exception):
-    pass
 
 
 class NoSniff:
@@ -121,5 +126,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(router, prefix="/v1")
     app.add_middleware(TokenAuth, prefix="/v1")
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
-    app.add_middleware(NoSniff)  # outermost: on every answer, a 413 or 401 included
+    app.add_middleware(problems.ServerErrors)  # a 500 from any layer inside it
+    app.add_middleware(NoSniff)  # outermost: on every answer, a 413, 401 or 500 included
     return app

@@ -1,19 +1,24 @@
 """Errors as RFC 9457 problem documents (`application/problem+json`).
 
 Every error the API answers goes through here: a `Problem` raised by a service, a request
-that failed validation (422, each bad field named), an HTTP error of the framework (404 for
-an unknown route, 405), and anything unexpected (500, without internals)."""
+that failed validation (422, each bad field named), a body that is not JSON (400, saying
+why), an HTTP error of the framework (404 for an unknown route, 405 with every method of the
+path in `Allow`), and anything unexpected (500, without internals; `ServerErrors`). Each
+has a `urn:mofql:*` type."""
 
 from __future__ import annotations
 
 import json
 import logging
+import sys
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 MEDIA_TYPE = "application/problem+json"
 log = logging.getLogger("server")
@@ -61,7 +66,7 @@ class Problem(Exception):
         status: int,
         title: str,
         detail: str,
-        type: str = "about:blank",
+        type: str,
         errors: list[dict[str, Any]] | None = None,
         headers: dict[str, str] | None = None,
     ) -> None:
@@ -69,6 +74,11 @@ class Problem(Exception):
         self.status, self.title, self.detail, self.type = status, title, detail, type
         self.errors = errors
         self.headers = headers
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # raised in a figure process, it reaches the API pickled
+        args = (self.status, self.title, self.detail, self.type, self.errors, self.headers)
+        return (Problem, args)
 
     def body(self, instance: str) -> dict[str, Any]:
         body: dict[str, Any] = {
@@ -130,6 +140,38 @@ def respond(request: Request, problem: Problem) -> JSONResponse:
     )
 
 
+def malformed(detail: str) -> Problem:
+    return Problem(400, "Bad Request", f"the body is not valid JSON: {detail}", "urn:mofql:json")
+
+
+def _unreadable_body(error: BaseException | None) -> Problem:
+    """The 400 for a body the framework could not parse, saying why (`error` is what the
+    JSON parser raised)."""
+    if isinstance(error, UnicodeDecodeError):
+        return malformed(f"it is not UTF-8 (byte {error.start}: {error.reason})")
+    if isinstance(error, RecursionError):
+        return malformed("its arrays or objects are nested too deeply")
+    if isinstance(error, ValueError) and "integer string conversion" in str(error):
+        return malformed(f"an integer has more than {sys.get_int_max_str_digits()} digits")
+    return Problem(400, "Bad Request", "the body could not be read", "urn:mofql:bad-request")
+
+
+_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
+def _allowed(request: Request) -> str:
+    """Every method a route at the request's path answers (Starlette's 405 names one
+    route's alone, where GET /v1/jobs and POST /v1/jobs are two routes)."""
+    routes = request.app.router.routes
+    return ", ".join(
+        method
+        for method in _METHODS
+        if any(
+            route.matches({**request.scope, "method": method})[0] is Match.FULL for route in routes
+        )
+    )
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(Problem)
     async def _problem(request: Request, problem: Problem) -> JSONResponse:
@@ -140,25 +182,70 @@ def install(app: FastAPI) -> None:
         errors = []
         for e in error.errors():
             if e["type"] == "json_invalid":
-                detail = e.get("ctx", {}).get("error", "invalid JSON")
-                malformed = Problem(
-                    400, "Bad Request", f"the body is not valid JSON: {detail}", "urn:mofql:json"
-                )
-                return respond(request, malformed)
+                return respond(request, malformed(e.get("ctx", {}).get("error", "invalid JSON")))
             errors.append(field_error(e["loc"], e["msg"], e["type"]))
         return respond(request, invalid(errors))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, error: StarletteHTTPException) -> JSONResponse:
-        titles = {404: "Not Found", 405: "Method Not Allowed", 413: "Content Too Large"}
-        title = titles.get(error.status_code, "Error")
-        detail = error.detail if isinstance(error.detail, str) else title
-        if error.status_code == 404 and detail == "Not Found":
+        status = error.status_code
+        if status == 400:  # the framework's 400: a body it could not parse
+            return respond(request, _unreadable_body(error.__cause__))
+        if status == 404:
             detail = f"no route {request.method} {request.url.path}"
-        return respond(request, Problem(error.status_code, title, detail, headers=error.headers))
-
-    @app.exception_handler(Exception)
-    async def _unexpected(request: Request, error: Exception) -> JSONResponse:
-        log.exception("unexpected error on %s %s", request.method, request.url.path)
-        problem = Problem(500, "Internal Server Error", "the server failed to answer; see its log")
+            return respond(request, Problem(404, "Not Found", detail, "urn:mofql:not-found"))
+        if status == 405:
+            allowed = _allowed(request)
+            detail = f"{request.url.path} answers {allowed}, not {request.method}"
+            problem = Problem(
+                405,
+                "Method Not Allowed",
+                detail,
+                "urn:mofql:method-not-allowed",
+                headers={"Allow": allowed},
+            )
+            return respond(request, problem)
+        detail = error.detail if isinstance(error.detail, str) else "an HTTP error"
+        headers = dict(error.headers) if error.headers else None
+        problem = Problem(status, "Error", detail, "urn:mofql:http", headers=headers)
         return respond(request, problem)
+
+
+class ServerErrors:
+    """ASGI middleware: anything unexpected is logged and answered 500, and the connection
+    stays open. (Starlette's own handler of unexpected errors answers, then raises the error
+    again for the server to log; uvicorn then closes the connection, and a client's next
+    request on it fails.) An error after the answer was complete is logged only; one in the
+    middle of an answer is raised, since only closing the connection can tell the client."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = complete = False
+
+        async def tracked_send(message: Message) -> None:
+            nonlocal started, complete
+            if message["type"] == "http.response.start":
+                started = True
+            elif message["type"] == "http.response.body" and not message.get("more_body"):
+                complete = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracked_send)
+        except Exception:
+            log.exception("unexpected error on %s %s", scope["method"], scope["path"])
+            if started and not complete:
+                raise
+            if not started:
+                problem = Problem(
+                    500,
+                    "Internal Server Error",
+                    "the server failed to answer; see its log",
+                    "urn:mofql:internal",
+                )
+                await send_raw(send, problem, scope["path"])

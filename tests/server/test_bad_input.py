@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import socket
 
 import pytest
 
 from mofql.config import TrainConfig
-from tests.service import TINY
+from tests.service import TINY, submit, wait_for
 
 PROBLEM = "application/problem+json"
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
@@ -102,6 +104,61 @@ def test_a_body_over_the_limit_is_413(client):
     assert answer.headers["content-type"] == PROBLEM
 
 
+def _chunks(body: bytes, size: int = 64_000):
+    """`body` as a generator: httpx sends it chunked, without a Content-Length."""
+    for start in range(0, len(body), size):
+        yield body[start : start + size]
+
+
+BODY_ROUTES = ["/v1/jobs", "/v1/sweeps", "/v1/policies/{id}/act", "/v1/policies/{id}/rollout"]
+
+
+@pytest.mark.parametrize("route", BODY_ROUTES)
+def test_a_chunked_body_over_the_limit_is_413(client, finished_job, route):
+    before = _count_jobs(client)
+    body = json.dumps({"config": TINY, "name": "x" * 2_000_000}).encode()
+    answer = client.post(
+        route.format(id=finished_job["id"]),
+        content=_chunks(body),
+        headers={"content-type": "application/json"},
+    )
+    assert answer.status_code == 413, answer.text
+    assert "content-length" not in answer.request.headers  # it was sent chunked
+    assert answer.headers["content-type"] == PROBLEM
+    assert answer.json()["type"] == "urn:mofql:too-large"
+    assert "larger than 1000000 bytes" in answer.json()["detail"]
+    assert _count_jobs(client) == before
+
+
+def test_a_chunked_body_under_the_limit_is_read_whole(client, finished_job):
+    url = f"/v1/policies/{finished_job['id']}/act"
+    body = {"state": STATE, "theta": 0.3, "phi": 1.2}
+    padded = json.dumps(body).encode() + b" " * 500_000  # whitespace: the same JSON
+    chunked = client.post(
+        url, content=_chunks(padded, 1000), headers={"content-type": "application/json"}
+    )
+    assert chunked.status_code == 200, chunked.text
+    assert chunked.json() == client.post(url, json=body).json()
+
+
+NOT_JSON = [
+    ("[" * 1000 + "]" * 1000, "its arrays or objects are nested too deeply"),
+    ('{"config": {"episodes": ' + "9" * 5000 + "}}", "an integer has more than 4300 digits"),
+    (b'{"config": {}, "name": "caf\xe9"}', "it is not UTF-8 (byte 27: invalid continuation byte)"),
+    ("{not json", "Expecting property name enclosed in double quotes"),
+]
+
+
+@pytest.mark.parametrize("body, why", NOT_JSON, ids=["deep", "huge integer", "latin-1", "syntax"])
+def test_a_body_that_is_not_json_is_400_saying_why(client, body, why):
+    answer = client.post("/v1/jobs", content=body, headers={"content-type": "application/json"})
+    assert answer.status_code == 400
+    assert answer.headers["content-type"] == PROBLEM
+    problem = answer.json()
+    assert problem["type"] == "urn:mofql:json"
+    assert problem["detail"] == f"the body is not valid JSON: {why}"
+
+
 def test_list_parameters_are_checked(client):
     assert client.get("/v1/jobs", params={"limit": 0}).status_code == 422
     over = client.get("/v1/jobs", params={"limit": 10_000})
@@ -163,5 +220,96 @@ def test_bad_rollout_bodies(client, finished_job):
 def test_unknown_routes_and_methods_are_problems(client):
     missing = client.get("/v1/nothing-here")
     assert missing.status_code == 404 and missing.headers["content-type"] == PROBLEM
+    assert missing.json()["type"] == "urn:mofql:not-found"
+    assert missing.json()["detail"] == "no route GET /v1/nothing-here"
     wrong = client.delete("/v1/jobs")
     assert wrong.status_code == 405 and wrong.headers["content-type"] == PROBLEM
+    assert wrong.json()["type"] == "urn:mofql:method-not-allowed"
+    assert wrong.headers["allow"] == "GET, POST"  # GET and POST /v1/jobs are two routes
+    assert client.put("/v1/jobs/job_x").headers["allow"] == "GET"
+
+
+class Connection:
+    """One keep-alive HTTP/1.1 connection, spoken by hand: each request on the same socket."""
+
+    def __init__(self, port: int) -> None:
+        self.socket = socket.create_connection(("127.0.0.1", port), timeout=30)
+        self.reader = self.socket.makefile("rb")
+
+    def exchange(self, head: str, body: bytes = b"") -> tuple[int, dict[str, str], bytes]:
+        self.socket.sendall(f"{head}\r\nhost: 127.0.0.1\r\n\r\n".encode() + body)
+        status_line = self.reader.readline()
+        assert status_line, "the server closed the connection without an answer"
+        headers = {}
+        while (line := self.reader.readline()) not in (b"\r\n", b""):
+            name, _, value = line.decode("latin-1").partition(":")
+            headers[name.strip().lower()] = value.strip()
+        return (
+            int(status_line.split()[1]),
+            headers,
+            self.reader.read(int(headers["content-length"])),
+        )
+
+    def close(self) -> None:
+        self.reader.close()
+        self.socket.close()
+
+
+def _chunked(body: bytes) -> bytes:
+    return b"".join(b"%x\r\n%s\r\n" % (len(chunk), chunk) for chunk in _chunks(body)) + b"0\r\n\r\n"
+
+
+def _job_with_a_damaged_policy(service, client) -> dict:
+    """A succeeded job whose stored policy file was damaged since: loading it fails."""
+    job = wait_for(client, submit(client, name="damaged-policy")["id"])
+    service.sql(
+        "UPDATE policies SET data = X'00' WHERE job_pk = (SELECT pk FROM jobs WHERE id = :id)",
+        id=job["id"],
+    )
+    return job
+
+
+def test_every_error_is_answered_and_the_connection_stays_open(service, client):
+    """A 500 (a policy damaged in the database), a 413, a 400, 404 and 405, one after the
+    other on one connection: each is a problem document, and the next request still works."""
+    job = _job_with_a_damaged_policy(service, client)
+    act = json.dumps({"observation": [1, 1, 1, 0, 0], "theta": 0, "phi": 0}).encode()
+    big = json.dumps({"config": TINY, "name": "x" * 2_000_000}).encode()
+    json_head = "content-type: application/json\r\n"
+    requests = [
+        (
+            f"POST /v1/policies/{job['id']}/act HTTP/1.1\r\n{json_head}content-length: {len(act)}",
+            act,
+        ),
+        (f"POST /v1/jobs HTTP/1.1\r\n{json_head}transfer-encoding: chunked", _chunked(big)),
+        (f"POST /v1/jobs HTTP/1.1\r\n{json_head}content-length: 3", b"\xff{}"),
+        ("GET /v1/nothing-here HTTP/1.1", b""),
+        ("DELETE /v1/jobs HTTP/1.1", b""),
+    ]
+    connection = Connection(service.port)
+    try:
+        statuses = []
+        for head, body in requests:
+            status, headers, answer = connection.exchange(head, body)
+            assert headers["content-type"] == PROBLEM, (status, answer)
+            problem = json.loads(answer)
+            assert problem["type"].startswith("urn:mofql:") and problem["status"] == status
+            statuses.append(status)
+        assert statuses == [500, 413, 400, 404, 405]
+        status, _, answer = connection.exchange("GET /healthz HTTP/1.1")
+        assert (status, json.loads(answer)) == (200, {"status": "ok"})
+    finally:
+        connection.close()
+
+
+def test_a_500_says_to_see_the_log_and_nothing_else(service, client):
+    job = _job_with_a_damaged_policy(service, client)
+    answer = client.get(f"/v1/policies/{job['id']}/front")
+    assert answer.status_code == 500 and answer.headers["content-type"] == PROBLEM
+    assert answer.json() == {
+        "type": "urn:mofql:internal",
+        "title": "Internal Server Error",
+        "status": 500,
+        "detail": "the server failed to answer; see its log",
+        "instance": f"/v1/policies/{job['id']}/front",
+    }
