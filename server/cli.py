@@ -8,15 +8,20 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import signal
 import sys
 import threading
-from typing import Any
+from datetime import datetime, timedelta
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
 from mofql.cli import UsageError
 from server.settings import Settings
+
+if TYPE_CHECKING:
+    from server.db import Database
 
 
 def _settings(args: argparse.Namespace, **flags: Any) -> Settings:
@@ -125,23 +130,105 @@ def _db(args: argparse.Namespace) -> int:
 
 
 def _token(args: argparse.Namespace) -> int:
-    from server.auth import create_token, repository
     from server.db import Database
 
     settings = _settings(args)
     _check_schema(settings)
     db = Database(settings)
     try:
-        if args.token_command == "create":
-            print(create_token(db, args.name))
-            print("(shown once: store it now)", file=sys.stderr)
-        else:
-            with db.read() as session:
-                for token in repository.all_tokens(session):
-                    print(f"{token.pk}\t{token.name}\t{token.created_at:%Y-%m-%d %H:%M:%S}")
+        return args.token_handler(args, db, settings)
     finally:
         db.dispose()
+
+
+def _moment(moment: datetime) -> str:
+    return f"{moment:%Y-%m-%d %H:%M:%S}"
+
+
+def _token_create(args: argparse.Namespace, db: Database, settings: Settings) -> int:
+    from server.auth import create_token
+
+    token, row = create_token(db, args.name, read_only=args.read_only, expires_in=args.expires_in)
+    print(token)
+    scope = "read-only" if row.read_only else "full"
+    expiry = "never expires" if row.expires_at is None else f"expires {_moment(row.expires_at)} UTC"
+    print(f"(shown once: store it now; id {row.pk}, {scope} scope, {expiry})", file=sys.stderr)
     return 0
+
+
+def _token_list(args: argparse.Namespace, db: Database, settings: Settings) -> int:
+    from server.auth import repository
+    from server.models import utcnow
+
+    now = utcnow()
+    with db.read() as session:
+        tokens, required = repository.all_tokens(session), repository.auth_required(session)
+    print("id\tname\tcreated\tscope\texpires\tstate")
+    for token in tokens:
+        if token.revoked_at is not None:
+            state = f"revoked {_moment(token.revoked_at)}"
+        elif token.expires_at is not None and token.expires_at <= now:
+            state = "expired"
+        else:
+            state = "valid"
+        expires = "never" if token.expires_at is None else _moment(token.expires_at)
+        scope = "read-only" if token.read_only else "full"
+        print(f"{token.pk}\t{token.name}\t{_moment(token.created_at)}\t{scope}\t{expires}\t{state}")
+    print(f"(times in UTC; {_auth_state(required, settings)})", file=sys.stderr)
+    return 0
+
+
+def _token_revoke(args: argparse.Namespace, db: Database, settings: Settings) -> int:
+    from server.auth import TokenNotFound, revoke_token
+
+    try:
+        token, revoked_before = revoke_token(db, args.token)
+    except TokenNotFound as error:
+        raise UsageError(str(error)) from None
+    if revoked_before is not None:
+        print(f"token {token.pk} ({token.name}) was revoked already, at {_moment(revoked_before)}")
+    else:
+        print(
+            f"revoked token {token.pk} ({token.name}): the API refuses it within "
+            f"MOFQL_TOKEN_CACHE_SECONDS ({settings.token_cache_seconds:g} s)"
+        )
+    return 0
+
+
+def _token_auth(args: argparse.Namespace, db: Database, settings: Settings) -> int:
+    from server.auth import auth_required, set_auth
+
+    if args.state is not None:
+        set_auth(db, args.state == "on")
+    print(_auth_state(auth_required(db), settings))
+    return 0
+
+
+def _auth_state(required: bool, settings: Settings) -> str:
+    if required:
+        return "auth is on: every /v1 request needs a valid token"
+    if settings.token_required:
+        return "auth is off in the database, but MOFQL_TOKEN_REQUIRED keeps it on where it is set"
+    return "auth is off: /v1 answers anyone who reaches the API"
+
+
+_UNITS = {
+    "d": timedelta(days=1),
+    "h": timedelta(hours=1),
+    "m": timedelta(minutes=1),
+    "s": timedelta(seconds=1),
+}
+
+
+def _duration(text: str) -> timedelta:
+    """`--expires-in`: a whole number and a unit, d (days), h, m (minutes) or s: 30d, 12h."""
+    match = re.fullmatch(r"([1-9][0-9]{0,5})([dhms])", text)
+    if match is None:
+        raise argparse.ArgumentTypeError(
+            f"takes a duration such as 30d, 12h or 15m (a whole number, then d, h, m or s), "
+            f"got {text!r}"
+        )
+    return int(match[1]) * _UNITS[match[2]]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -184,7 +271,34 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     token = sub.add_parser("token", help="API bearer tokens")
     token_sub = token.add_subparsers(dest="token_command", required=True)
-    create = token_sub.add_parser("create", parents=[database], help="make a token, print it")
+    create = token_sub.add_parser(
+        "create", parents=[database], help="make a token, print it; turns auth on"
+    )
     create.add_argument("--name", default="default", help="a label for the token")
-    token_sub.add_parser("list", parents=[database], help="list tokens (not their secrets)")
+    create.add_argument(
+        "--read-only",
+        action="store_true",
+        help="only GET requests and policy queries (act, rollout); writes answer 403",
+    )
+    create.add_argument(
+        "--expires-in",
+        type=_duration,
+        metavar="DURATION",
+        help="the token expires after this long: 30d, 12h, 15m, 30s (default: never)",
+    )
+    create.set_defaults(token_handler=_token_create)
+    listing = token_sub.add_parser(
+        "list", parents=[database], help="list tokens (not their secrets)"
+    )
+    listing.set_defaults(token_handler=_token_list)
+    revoke = token_sub.add_parser(
+        "revoke", parents=[database], help="refuse a token from now on (its row stays)"
+    )
+    revoke.add_argument("token", metavar="NAME_OR_ID", help="its id (see token list) or name")
+    revoke.set_defaults(token_handler=_token_revoke)
+    auth = token_sub.add_parser(
+        "auth", parents=[database], help="show, or turn on or off, the token requirement"
+    )
+    auth.add_argument("state", nargs="?", choices=("on", "off"), help="default: show it")
+    auth.set_defaults(token_handler=_token_auth)
     token.set_defaults(handler=_token)

@@ -17,6 +17,7 @@ from sqlalchemy import (
     LargeBinary,
     String,
     Text,
+    false,
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
@@ -186,12 +187,30 @@ class IdempotencyKey(Base):
 
 
 class ApiToken(Base):
+    """A bearer token, by its SHA-256. A revoked token keeps its row, marked `revoked_at`."""
+
     __tablename__ = "api_tokens"
 
     pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     name: Mapped[str] = mapped_column(String(200))
     token_hash: Mapped[str] = mapped_column(String(64), unique=True)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    # the read-only scope: reads and policy queries only (`server.auth.service.is_write`)
+    read_only: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    expires_at: Mapped[datetime | None] = mapped_column(DateTime)
+    revoked_at: Mapped[datetime | None] = mapped_column(DateTime)
+
+
+class AuthSetting(Base):
+    """Whether /v1 needs a bearer token: one row, set on by every `mofql token create` and
+    off only by `mofql token auth off`, so revoking or deleting every token does not open
+    the API."""
+
+    __tablename__ = "auth_settings"
+    __table_args__ = (CheckConstraint("pk = 1", name="one_row"),)
+
+    pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    required: Mapped[bool] = mapped_column(Boolean)
 
 
 class Worker(Base):

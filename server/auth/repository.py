@@ -1,23 +1,41 @@
-"""Queries on API tokens. Only the SHA-256 of a token is stored."""
+"""Queries on API tokens and the auth switch. Only the SHA-256 of a token is stored."""
 
 from __future__ import annotations
+
+from datetime import datetime
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.models import ApiToken
+from server.models import ApiToken, AuthSetting
 
 
-def add(session: Session, name: str, token_hash: str) -> ApiToken:
-    token = ApiToken(name=name, token_hash=token_hash)
+def add(
+    session: Session, name: str, token_hash: str, read_only: bool, expires_at: datetime | None
+) -> ApiToken:
+    token = ApiToken(name=name, token_hash=token_hash, read_only=read_only, expires_at=expires_at)
     session.add(token)
     session.flush()
     return token
 
 
-def hashes(session: Session) -> frozenset[str]:
-    return frozenset(session.scalars(select(ApiToken.token_hash)))
-
-
 def all_tokens(session: Session) -> list[ApiToken]:
     return list(session.scalars(select(ApiToken).order_by(ApiToken.pk)))
+
+
+def get(session: Session, pk: int) -> ApiToken | None:
+    return session.get(ApiToken, pk)
+
+
+def named(session: Session, name: str) -> list[ApiToken]:
+    return list(
+        session.scalars(select(ApiToken).where(ApiToken.name == name).order_by(ApiToken.pk))
+    )
+
+
+def auth_required(session: Session) -> bool:
+    return bool(session.scalar(select(AuthSetting.required).where(AuthSetting.pk == 1)))
+
+
+def set_auth_required(session: Session, required: bool) -> None:
+    session.merge(AuthSetting(pk=1, required=required))

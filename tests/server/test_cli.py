@@ -20,6 +20,11 @@ from tests.service import Service
         ),
         (["worker", "--workers", "x"], {}, "argument --workers: invalid int value"),
         (["db"], {}, "the following arguments are required"),
+        (
+            ["token", "create", "--expires-in", "30"],
+            {},
+            "argument --expires-in: takes a duration such as 30d, 12h or 15m",
+        ),
     ],
 )
 def test_bad_settings_are_one_line_and_exit_2(tmp_path, verb, env, expected):

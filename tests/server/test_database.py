@@ -1,4 +1,4 @@
-"""Migrations, the schema check, and the database under contention, on SQLite and on
+"""Migrations, the schema check, the database under contention, on SQLite and on
 PostgreSQL (the `database_url` tests run once on each)."""
 
 from __future__ import annotations
@@ -6,11 +6,13 @@ from __future__ import annotations
 import sqlite3
 import threading
 import time
+from datetime import timedelta
 
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect, select, text
 
+from server.auth import auth_required, create_token, hash_token, revoke_token
 from server.db import Base, Database, downgrade, head_revision, upgrade
 from server.jobs import repository
 from server.models import Job
@@ -121,3 +123,35 @@ def test_a_locked_database_file_makes_requests_wait_not_fail(service, client):
     assert answers and answers[0]["status"] == "queued"
     assert time.monotonic() - began >= 1.4
     assert wait_for(client, answers[0]["id"])["status"] == "succeeded"
+
+
+def test_auth_stays_on_through_the_upgrade_and_the_downgrade_gives_no_token_more(database_url):
+    """0003 on a database with tokens keeps auth on; its downgrade disables the tokens 0002
+    cannot mark (revoked, expiring, read-only) rather than hand them every right."""
+    upgrade(database_url, "0002")
+    db = Database(Settings(database_url=database_url))
+    try:
+        with db.engine.begin() as connection:  # a token of the 0002 schema
+            connection.execute(
+                text(
+                    "INSERT INTO api_tokens (name, token_hash, created_at) "
+                    "VALUES ('old', :hash, CURRENT_TIMESTAMP)"
+                ),
+                {"hash": hash_token("mofql_old")},
+            )
+        upgrade(database_url)
+        assert auth_required(db)
+        full, _ = create_token(db, "full")
+        expiring, _ = create_token(db, "expiring", expires_in=timedelta(days=1))
+        reader, _ = create_token(db, "reader", read_only=True)
+        revoked, _ = create_token(db, "revoked")
+        revoke_token(db, "revoked")
+
+        downgrade(database_url, "0002")
+        with db.engine.connect() as connection:
+            hashes = set(connection.execute(text("SELECT token_hash FROM api_tokens")).scalars())
+        assert len(hashes) == 5  # every row stays, so the 0002 code keeps auth on
+        assert {hash_token(t) for t in ("mofql_old", full)} <= hashes
+        assert not {hash_token(t) for t in (expiring, reader, revoked)} & hashes
+    finally:
+        db.dispose()
