@@ -13,6 +13,7 @@ import signal
 import sys
 import threading
 from datetime import datetime, timedelta
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
@@ -47,9 +48,20 @@ def _check_threads(settings: Settings) -> None:
         raise UsageError(f"invalid setting MOFQL_WORKER_THREADS: {error}") from None
 
 
+def _check_usable(settings: Settings) -> None:
+    """Refuse a damaged database or another application's, before anything migrates it."""
+    from server.db import DatabaseUnusable, check_usable
+
+    try:
+        check_usable(settings.database_url)
+    except DatabaseUnusable as error:
+        raise UsageError(str(error)) from None
+
+
 def _check_schema(settings: Settings) -> None:
     from server.db import Database, SchemaNotAtHead
 
+    _check_usable(settings)
     db = Database(settings)
     try:
         db.check_schema()
@@ -70,6 +82,7 @@ def _serve(args: argparse.Namespace) -> int:
     _check_threads(settings)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     if not args.no_upgrade:
+        _check_usable(settings)
         upgrade(settings.database_url)
     _check_schema(settings)
     logging.getLogger("alembic").setLevel(logging.WARNING)
@@ -116,6 +129,7 @@ def _db(args: argparse.Namespace) -> int:
     from server.db import Database, current_revision, downgrade, head_revision, upgrade
 
     settings = _settings(args)
+    _check_usable(settings)
     if args.db_command == "upgrade":
         upgrade(settings.database_url, args.revision)
     elif args.db_command == "downgrade":
@@ -126,6 +140,42 @@ def _db(args: argparse.Namespace) -> int:
     finally:
         db.dispose()
     print(f"database at revision {current or 'none'} (head {head_revision()})")
+    return 0
+
+
+def _db_backup(args: argparse.Namespace) -> int:
+    import shlex
+
+    from sqlalchemy import URL, make_url
+
+    from server.db import backup, sqlite_file
+
+    settings = _settings(args)
+    source = sqlite_file(settings.database_url)
+    if source is None:
+        url = make_url(settings.database_url)
+        if url.get_backend_name() != "postgresql":
+            raise UsageError(f"db backup copies SQLite files, not {url.get_backend_name()}")
+        # pg_dump's own form of the URL, without the password (PGPASSWORD or ~/.pgpass)
+        libpq = URL.create(
+            "postgresql", url.username, None, url.host, url.port, url.database, url.query
+        ).render_as_string()
+        command = f"pg_dump --format=custom --file={shlex.quote(args.path)} {shlex.quote(libpq)}"
+        raise UsageError(f"db backup copies SQLite files; back up PostgreSQL with {command}")
+    target = Path(args.path).resolve()
+    if not source.is_file():
+        raise UsageError(f"no database file {source} to back up")
+    _check_usable(settings)
+    if target in (source, *(source.with_name(source.name + end) for end in ("-wal", "-shm"))):
+        raise UsageError(f"{target} is the database itself: back it up to another file")
+    if target.is_dir():
+        raise UsageError(f"{target} is a directory: give the backup's file name")
+    if not target.parent.is_dir():
+        raise UsageError(f"no directory {target.parent} to write the backup into")
+    if target.exists() and not args.force:
+        raise UsageError(f"{target} exists: give another path, or --force to replace it")
+    backup(source, target)
+    print(f"backed up {source} to {target} ({target.stat().st_size} bytes)")
     return 0
 
 
@@ -268,6 +318,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     downgrade.add_argument("revision", help="e.g. -1 or base")
     db_sub.add_parser("current", parents=[database], help="show the schema revision")
     db.set_defaults(handler=_db)
+    backup = db_sub.add_parser(
+        "backup", parents=[database], help="copy the SQLite database, also while it is served"
+    )
+    backup.add_argument("path", help="the new file")
+    backup.add_argument("--force", action="store_true", help="replace PATH if it exists")
+    backup.set_defaults(handler=_db_backup)
 
     token = sub.add_parser("token", help="API bearer tokens")
     token_sub = token.add_subparsers(dest="token_command", required=True)

@@ -9,6 +9,9 @@ connection before using it; the same migrations and queries run on both.
 from __future__ import annotations
 
 import functools
+import os
+import sqlite3
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -18,10 +21,11 @@ from typing import TypeVar
 from alembic.config import Config as AlembicConfig
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import MetaData, create_engine, event
+from sqlalchemy import MetaData, create_engine, event, inspect, make_url
 from sqlalchemy.engine import Engine
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import DatabaseError, OperationalError
 from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
+from sqlalchemy.pool import NullPool
 
 from server.settings import Settings
 
@@ -43,6 +47,10 @@ class Base(DeclarativeBase):
 
 class SchemaNotAtHead(RuntimeError):
     """The database's schema is not the one this code was written for."""
+
+
+class DatabaseUnusable(RuntimeError):
+    """The database cannot be read, or is not mofql's; the message says which and what to do."""
 
 
 T = TypeVar("T")
@@ -95,6 +103,101 @@ def head_revision() -> str | None:
 def current_revision(engine: Engine) -> str | None:
     with engine.connect() as connection:
         return MigrationContext.configure(connection).get_current_revision()
+
+
+@functools.cache
+def known_revisions() -> frozenset[str]:
+    script = ScriptDirectory.from_config(alembic_config("sqlite://"))
+    return frozenset(revision.revision for revision in script.walk_revisions())
+
+
+def sqlite_file(database_url: str) -> Path | None:
+    """The file of a SQLite URL (absolute), None for another database or an in-memory one."""
+    url = make_url(database_url)
+    if url.get_backend_name() != "sqlite" or url.database in (None, "", ":memory:"):
+        return None
+    return Path(url.database).resolve()
+
+
+def describe(database_url: str) -> str:
+    """A database for a message: a SQLite file by its path, another by its URL (no password)."""
+    path = sqlite_file(database_url)
+    if path is None:
+        return f"the database {make_url(database_url).render_as_string(hide_password=True)}"
+    return f"the database file {path}"
+
+
+def check_usable(database_url: str) -> None:
+    """Raise `DatabaseUnusable` unless the database can be read and is new or mofql's.
+
+    mofql's: no tables (a new database, or one downgraded to base), or an `alembic_version`
+    at one of mofql's revisions beside a `jobs` table. Anything else (tables but no
+    `alembic_version`, an unknown revision: another application's database, or a newer
+    mofql's) is refused, so that no migration runs into it. This reads only: a plain
+    connection without the service's pragmas, which would turn a foreign file to WAL mode.
+    """
+    engine = create_engine(database_url, poolclass=NullPool)
+    where = describe(database_url)
+    try:
+        with engine.connect() as connection:
+            tables = set(inspect(connection).get_table_names())
+            # read straight, not through Alembic, whose context logs as it is made
+            revisions = set(
+                connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars()
+                if "alembic_version" in tables
+                else ()
+            )
+    except DatabaseError as error:
+        reason = str(error.orig).strip().splitlines()[0] if error.orig else str(error)
+        if isinstance(error, OperationalError):
+            raise DatabaseUnusable(f"cannot open {where} ({reason})") from None
+        if sqlite_file(database_url):
+            raise DatabaseUnusable(
+                f"{where} is damaged or not a SQLite database ({reason}): restore it from "
+                "a backup (`mofql db backup` makes one) or set MOFQL_DATABASE_URL to a new file"
+            ) from None
+        raise DatabaseUnusable(f"cannot read {where} ({reason})") from None
+    finally:
+        engine.dispose()
+    others = sorted(tables - {"alembic_version"})
+    unknown = sorted(revisions - known_revisions())
+    if unknown:
+        raise DatabaseUnusable(
+            f"{where} is at revision {', '.join(unknown)}, which is none of this mofql's "
+            "migrations (a newer mofql's database, or another application's): run the mofql "
+            "that migrated it, or set MOFQL_DATABASE_URL to a new database"
+        )
+    if others and (not revisions or "jobs" not in tables):
+        shown = ", ".join(others[:5]) + (", ..." if len(others) > 5 else "")
+        raise DatabaseUnusable(
+            f"{where} holds tables that are not mofql's ({shown}) and no mofql schema: mofql "
+            "migrates only a new, empty database or its own; set MOFQL_DATABASE_URL to a new "
+            "file or an empty database"
+        )
+
+
+def backup(source: Path, target: Path) -> None:
+    """Copy the SQLite database `source` to `target` (replacing it) with SQLite's online
+    backup API, in one step: the copy is the database as of one commit, the committed pages
+    still in `source`'s WAL included, taken under a read transaction, which in WAL mode
+    does not hold up the service's writers. The copy is made beside `target` and renamed
+    onto it, so `target` is never half written."""
+    handle, partial = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.")
+    os.close(handle)
+    try:
+        os.chmod(partial, source.stat().st_mode & 0o777)  # readable by whom the database is
+        reader = sqlite3.connect(source)
+        try:
+            writer = sqlite3.connect(partial)
+            try:
+                reader.backup(writer)
+            finally:
+                writer.close()
+        finally:
+            reader.close()
+        os.replace(partial, target)
+    finally:
+        Path(partial).unlink(missing_ok=True)
 
 
 def upgrade(database_url: str, revision: str = "head") -> None:

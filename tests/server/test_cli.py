@@ -21,6 +21,11 @@ from tests.service import Service
         (["worker", "--workers", "x"], {}, "argument --workers: invalid int value"),
         (["db"], {}, "the following arguments are required"),
         (
+            ["db", "backup"],
+            {},
+            "mofql db backup: error: the following arguments are required: path",
+        ),
+        (
             ["token", "create", "--expires-in", "30"],
             {},
             "argument --expires-in: takes a duration such as 30d, 12h or 15m",

@@ -1,13 +1,16 @@
 """Migrations, the schema check, the database under contention, on SQLite and on
-PostgreSQL (the `database_url` tests run once on each)."""
+PostgreSQL (the `database_url` tests run once on each); damaged and foreign files, backups."""
 
 from __future__ import annotations
 
+import random
 import sqlite3
 import threading
 import time
 from datetime import timedelta
+from pathlib import Path
 
+import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect, select, text
@@ -123,6 +126,101 @@ def test_a_locked_database_file_makes_requests_wait_not_fail(service, client):
     assert answers and answers[0]["status"] == "queued"
     assert time.monotonic() - began >= 1.4
     assert wait_for(client, answers[0]["id"])["status"] == "succeeded"
+
+
+def damaged_or_foreign(kind: str, path: Path) -> None:
+    """Write at `path` a SQLite file mofql must not touch."""
+    if kind == "random bytes":
+        path.write_bytes(random.Random(7).randbytes(64 * 1024))
+    elif kind == "a truncated mofql database":
+        upgrade(f"sqlite:///{path}")
+        whole = path.read_bytes()
+        path.write_bytes(whole[: len(whole) // 2])
+    else:
+        other = sqlite3.connect(path)
+        if kind == "another application's migrated database":
+            other.execute("CREATE TABLE alembic_version (version_num VARCHAR(32) PRIMARY KEY)")
+            other.execute("INSERT INTO alembic_version VALUES ('3f2a9c1b7d4e')")
+        other.execute("CREATE TABLE customers (id INTEGER PRIMARY KEY, name TEXT)")
+        other.execute("INSERT INTO customers (name) VALUES ('Ada')")
+        other.commit()
+        other.close()
+
+
+@pytest.mark.parametrize(
+    "kind, expected",
+    [
+        ("random bytes", "is damaged or not a SQLite database (file is not a database)"),
+        ("a truncated mofql database", "is damaged or not a SQLite database (database disk"),
+        ("another application's database", "holds tables that are not mofql's (customers)"),
+        ("another application's migrated database", "is at revision 3f2a9c1b7d4e, which is"),
+    ],
+)
+def test_a_damaged_or_foreign_database_file_is_refused_in_one_line_and_left_as_it_was(
+    tmp_path, kind, expected
+):
+    path = tmp_path / "mofql.db"
+    damaged_or_foreign(kind, path)
+    before = path.read_bytes()
+    service = Service(tmp_path)
+    for verb in (["serve", "--port", "0"], ["db", "upgrade"], ["db", "current"]):
+        refused = service.command(*verb, check=False)
+        assert refused.returncode == 2, verb
+        [line] = refused.stderr.strip().splitlines()
+        assert line.startswith(f"mofql: error: the database file {path} {expected}"), verb
+        assert "MOFQL_DATABASE_URL" in line  # what to do about it
+    assert path.read_bytes() == before  # not migrated into, not even turned to WAL mode
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("mofql.db")) == [
+        "mofql.db"
+    ]
+
+
+def test_a_backup_of_a_running_service_holds_its_jobs(tmp_path):
+    live = Service(tmp_path / "live", workers=1)
+    live.directory.mkdir()
+    live.start()
+    try:
+        with live.client() as client:
+            done = wait_for(client, submit(client, name="done")["id"])
+            assert done["status"] == "succeeded"
+            policy = client.get(f"/v1/policies/{done['id']}/download").content
+            queued = [submit(client, name=f"later {i}")["id"] for i in range(3)]
+        assert live.database.with_name("mofql.db-wal").exists()  # in WAL mode, and running
+
+        backup = tmp_path / "backup.db"
+        copied = live.command("db", "backup", str(backup))  # while the worker trains
+        assert copied.stdout.startswith(f"backed up {live.database} to {backup}")
+        again = live.command("db", "backup", str(backup), check=False)
+        assert again.returncode == 2
+        assert again.stderr.strip().splitlines() == [
+            f"mofql: error: {backup} exists: give another path, or --force to replace it"
+        ]
+        live.command("db", "backup", str(backup), "--force")
+    finally:
+        live.stop()
+
+    restored = Service(tmp_path, workers=1, database_url=f"sqlite:///{backup}")
+    restored.start()
+    try:
+        with restored.client() as client:
+            ids = {job["id"] for job in client.get("/v1/jobs").json()["items"]}
+            assert ids == {done["id"], *queued}
+            assert client.get(f"/v1/jobs/{done['id']}").json()["status"] == "succeeded"
+            assert client.get(f"/v1/policies/{done['id']}/download").content == policy
+            for job_id in queued:  # handed on as they were, and they run here
+                assert wait_for(client, job_id)["status"] == "succeeded"
+    finally:
+        restored.stop()
+
+
+def test_db_backup_on_postgresql_names_the_pg_dump_command(tmp_path):
+    url = "postgresql+psycopg://mofql:secret@db-host:5432/mofql"
+    refused = Service(tmp_path, database_url=url).command("db", "backup", "mofql.dump", check=False)
+    assert refused.returncode == 2
+    assert refused.stderr.strip().splitlines() == [
+        "mofql: error: db backup copies SQLite files; back up PostgreSQL with "
+        "pg_dump --format=custom --file=mofql.dump postgresql://mofql@db-host:5432/mofql"
+    ]
 
 
 def test_auth_stays_on_through_the_upgrade_and_the_downgrade_gives_no_token_more(database_url):
