@@ -53,6 +53,7 @@ class Job(Base):
             "status IN (" + ", ".join(f"'{s.value}'" for s in JobStatus) + ")", name="status"
         ),
         Index("ix_jobs_status_pk", "status", "pk"),
+        Index("ix_jobs_token_pk_status", "token_pk", "status"),
     )
 
     pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -72,6 +73,8 @@ class Job(Base):
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
     sweep_pk: Mapped[int | None] = mapped_column(ForeignKey("sweeps.pk"), index=True)
     sweep_cell: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    # the token it was submitted with (None: auth was off), for the quota of queued jobs
+    token_pk: Mapped[int | None] = mapped_column(ForeignKey("api_tokens.pk", ondelete="SET NULL"))
     # the headline figures of the stored evaluation (`Evaluation.data["headline"]`), set
     # with it when the job succeeds: a job reads without loading its whole evaluation
     quality: Mapped[dict[str, float] | None] = mapped_column(JSON(none_as_null=True))

@@ -37,6 +37,9 @@ class Settings(BaseSettings):
         gt=0,
         description="most time on one core one job may need at most, as estimated (mofql.cost)",
     )
+    max_queued_jobs_per_token: int = Field(
+        2000, ge=1, description="most queued jobs of one token (all tokenless jobs: one quota)"
+    )
     max_sweep_seconds: float = Field(
         30 * 86400.0,
         gt=0,

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query
 from fastapi.responses import JSONResponse, Response
 
-from server.deps import DatabaseDep, JobID, SettingsDep
+from server.deps import DatabaseDep, JobID, SettingsDep, TokenDep
 from server.figures import PNG, figure_response
 from server.jobs import service
 from server.jobs.schemas import EvaluationRead, JobCreate, JobList, JobRead, MetricList
@@ -38,9 +38,13 @@ def _limit(limit: int, settings) -> int:
 
 @router.post("", status_code=201, response_model=JobRead, summary="Submit a training job")
 def submit_job(
-    body: JobCreate, db: DatabaseDep, settings: SettingsDep, idempotency_key: IdempotencyKey = None
+    body: JobCreate,
+    db: DatabaseDep,
+    settings: SettingsDep,
+    token: TokenDep,
+    idempotency_key: IdempotencyKey = None,
 ) -> JSONResponse:
-    submitted = service.submit(db, settings, body, idempotency_key)
+    submitted = service.submit(db, settings, body, idempotency_key, token.pk)
     headers = {"Idempotent-Replayed": "true"} if submitted.replayed else None
     return JSONResponse(submitted.job, status_code=submitted.status, headers=headers)
 

@@ -53,6 +53,7 @@ def add_job(
     name: str | None,
     sweep_pk: int | None = None,
     sweep_cell: dict[str, Any] | None = None,
+    token_pk: int | None = None,
 ) -> Job:
     job = Job(
         id=new_id("job"),
@@ -67,10 +68,18 @@ def add_job(
         cancel_requested=False,
         sweep_pk=sweep_pk,
         sweep_cell=sweep_cell,
+        token_pk=token_pk,
     )
     session.add(job)
     session.flush()
     return job
+
+
+def queued_count(session: Session, token_pk: int | None) -> int:
+    """The queued jobs submitted with the token `token_pk` (None: without a token)."""
+    token = Job.token_pk.is_(None) if token_pk is None else Job.token_pk == token_pk
+    query = select(func.count()).where(Job.status == JobStatus.queued.value, token)
+    return int(session.scalar(query) or 0)
 
 
 def get_job(session: Session, job_id: str) -> Job | None:

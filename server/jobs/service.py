@@ -93,6 +93,26 @@ def cost_errors(cost: Cost, settings: Settings, where: str) -> None:
         raise invalid(errors)
 
 
+QUOTA_RETRY_SECONDS = 60
+
+
+def check_quota(session: Session, settings: Settings, token_pk: int | None, adding: int) -> None:
+    """429 when `adding` more queued jobs would put the token's over
+    `MOFQL_MAX_QUEUED_JOBS_PER_TOKEN` (counted in the transaction that adds them)."""
+    queued = repository.queued_count(session, token_pk)
+    most = settings.max_queued_jobs_per_token
+    if queued + adding > most:
+        whose = "this token has" if token_pk is not None else "there are"
+        raise Problem(
+            429,
+            "Too Many Requests",
+            f"{whose} {queued} queued jobs and this request adds {adding}; at most {most} "
+            "may wait at once: retry when some have started, or cancel some",
+            "urn:mofql:quota",
+            headers={"Retry-After": str(QUOTA_RETRY_SECONDS)},
+        )
+
+
 def encode_cursor(value: int) -> str:
     return base64.urlsafe_b64encode(str(value).encode()).decode().rstrip("=")
 
@@ -152,7 +172,11 @@ class Submitted:
 
 
 def submit(
-    db: Database, settings: Settings, body: JobCreate, idempotency_key: str | None
+    db: Database,
+    settings: Settings,
+    body: JobCreate,
+    idempotency_key: str | None,
+    token_pk: int | None = None,
 ) -> Submitted:
     """Create a job; with a key, a resubmission of the same body gets the first answer's
     status and the same job, as it is now, and creates nothing."""
@@ -183,7 +207,8 @@ def submit(
             earlier = replay(session)
             if earlier is not None:
                 return earlier
-        job = repository.add_job(session, values, body.name)
+        check_quota(session, settings, token_pk, 1)
+        job = repository.add_job(session, values, body.name, token_pk=token_pk)
         answer = to_read(job).model_dump(mode="json")
         if idempotency_key is not None:
             repository.remember_answer(session, idempotency_key, request_hash, 201, answer)

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 from fastapi.responses import Response
 
-from server.deps import DatabaseDep, SettingsDep, SweepID
+from server.deps import DatabaseDep, SettingsDep, SweepID, TokenDep
 from server.figures import PNG, figure_response
 from server.jobs.endpoints import Cursor, _limit
 from server.sweeps import service
@@ -17,8 +17,10 @@ router = APIRouter(prefix="/sweeps", tags=["sweeps"])
 
 
 @router.post("", status_code=201, response_model=SweepRead, summary="One job per grid cell")
-def create_sweep(body: SweepCreate, db: DatabaseDep, settings: SettingsDep) -> SweepRead:
-    return service.create(db, settings, body)
+def create_sweep(
+    body: SweepCreate, db: DatabaseDep, settings: SettingsDep, token: TokenDep
+) -> SweepRead:
+    return service.create(db, settings, body, token.pk)
 
 
 @router.get("", response_model=SweepList, summary="List sweeps, newest first")

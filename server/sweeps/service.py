@@ -15,7 +15,7 @@ from mofql.cost import estimate
 from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.schemas import TrainConfigBody
-from server.jobs.service import decode_cursor, encode_cursor, make_config
+from server.jobs.service import check_quota, decode_cursor, encode_cursor, make_config
 from server.jobs.states import TERMINAL, JobStatus
 from server.models import Sweep, aware
 from server.problems import conflict, field_error, invalid, not_found
@@ -75,15 +75,18 @@ def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
     return cells
 
 
-def create(db: Database, settings: Settings, body: SweepCreate) -> SweepRead:
+def create(
+    db: Database, settings: Settings, body: SweepCreate, token_pk: int | None = None
+) -> SweepRead:
     cells = _cells(body, settings)
 
     def work(session: Session) -> SweepRead:
+        check_quota(session, settings, token_pk, len(cells))
         sweep = repository.add(
             session, body.name, body.base.model_dump(exclude_unset=True), body.grid
         )
         for values, config in cells:
-            jobs.add_job(session, config, body.name, sweep.pk, values)
+            jobs.add_job(session, config, body.name, sweep.pk, values, token_pk)
         return _read(session, sweep)
 
     return db.transaction(work)

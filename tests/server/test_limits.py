@@ -123,3 +123,43 @@ def test_the_policy_cache_holds_at_most_its_budget_in_bytes(service: Service):
         assert small.held_bytes == 0 and small.warm(ids[1]) is None
     finally:
         db.dispose()
+
+
+def test_each_token_has_its_own_quota_of_queued_jobs(tmp_path):
+    service = Service(tmp_path, workers=1, MOFQL_MAX_QUEUED_JOBS_PER_TOKEN="3")
+    service.start()
+    try:
+        tokens = [service.command("token", "create", "--name", n).stdout.strip() for n in "ab"]
+        a, b = (service.client(headers={"Authorization": f"Bearer {t}"}) for t in tokens)
+        with a, b:
+            running = submit(a, {**TINY, "episodes": 100_000})  # holds the one worker
+            wait_for(a, running["id"], until=("running",))
+            queued = [submit(a, {**TINY, "seed": s}) for s in range(3)]
+            stored = service.sql("SELECT COUNT(*) FROM jobs")[0][0]
+
+            refused = a.post("/v1/jobs", json={"config": TINY})
+            assert refused.status_code == 429, refused.text
+            assert refused.headers["content-type"] == "application/problem+json"
+            assert int(refused.headers["retry-after"]) > 0
+            problem = refused.json()
+            assert problem["type"] == "urn:mofql:quota"
+            assert "3 queued jobs" in problem["detail"] and "at most 3" in problem["detail"]
+            sweep = a.post("/v1/sweeps", json={"base": TINY, "grid": {"seed": [7, 8]}})
+            assert sweep.status_code == 429
+            assert service.sql("SELECT COUNT(*) FROM jobs")[0][0] == stored  # nothing added
+
+            # another token's quota is its own; a sweep counts all its cells
+            assert (
+                b.post("/v1/sweeps", json={"base": TINY, "grid": {"seed": [1, 2]}}).status_code
+                == 201
+            )
+            assert (
+                b.post("/v1/sweeps", json={"base": TINY, "grid": {"seed": [3, 4]}}).status_code
+                == 429
+            )
+            # a cancelled job frees its place
+            a.post(f"/v1/jobs/{queued[0]['id']}/cancel")
+            assert a.post("/v1/jobs", json={"config": TINY}).status_code == 201
+            a.post(f"/v1/jobs/{running['id']}/cancel")
+    finally:
+        service.stop()
