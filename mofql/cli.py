@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
+import signal
 import sys
 import tomllib
 from importlib.metadata import entry_points
@@ -478,7 +480,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         args.argv = sys.argv[1:] if argv is None else list(argv)  # what the user typed
-        return args.handler(args)
+        code = args.handler(args)
+        sys.stdout.flush()  # here, so that a closed pipe is a BrokenPipeError caught below
+        return code
     except _ArgumentError as error:
         print(error, file=sys.stderr)
         return 2
@@ -488,6 +492,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mofql: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of the output stopped (`mofql list --json | head`): end quietly, as a
+        # command killed by SIGPIPE does, with no traceback at exit's flush either
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ exploration, gamma 0.97 per decision, 5000 episodes); that page says why.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
 import math
 from collections.abc import Mapping
@@ -391,7 +392,8 @@ class TrainConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise ValueError(f"invalid training config: unknown field(s) {', '.join(unknown)}")
+            named = ", ".join(_with_suggestion(name, known) for name in unknown)
+            raise ValueError(f"invalid training config: unknown field(s) {named}")
         return cls(**values)
 
     @classmethod
@@ -426,6 +428,12 @@ class TrainConfig:
 
     def replace(self, **changes: Any) -> TrainConfig:
         return self.from_dict({**self.to_dict(), **changes})
+
+
+def _with_suggestion(name: Any, known: set[str]) -> str:
+    """`name`, and the closest field name when one is close: `n_ray (did you mean n_rays?)`."""
+    close = difflib.get_close_matches(str(name), sorted(known), n=1, cutoff=0.6)
+    return f"{name} (did you mean {close[0]}?)" if close else str(name)
 
 
 def fields_documentation() -> list[tuple[str, Any, str]]:

@@ -201,3 +201,19 @@ def test_console_script_runs_without_a_traceback(tmp_path):
     )
     assert done.returncode == 2
     assert done.stderr.strip().startswith("mofql: error: cannot read policy file")
+
+
+def test_output_cut_short_by_a_pipe_ends_quietly(policy_file):
+    # `mofql rollout ... --json | head`: here the reader is gone before the first write
+    mofql = [sys.executable, "-m", "mofql.cli"]
+    state = ["--state", "1", "5", "0", "8", "5"]
+    command = [*mofql, "rollout", str(policy_file), *state, "--theta", "0.5", "--phi", "0.5"]
+    with subprocess.Popen(
+        [*command, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    ) as process:
+        assert process.stdout is not None and process.stderr is not None
+        process.stdout.close()
+        errors = process.stderr.read().decode()
+        code = process.wait(60)
+    assert "Traceback" not in errors and "BrokenPipeError" not in errors, errors
+    assert code == 141  # as a command killed by SIGPIPE
