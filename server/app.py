@@ -14,6 +14,7 @@ from server.auth import TokenAuth, TokenCache
 from server.db import Database
 from server.health import health, version
 from server.jobs.endpoints import router as jobs_router
+from server.jobs.retention import Retention
 from server.policies.endpoints import router as policies_router
 from server.policies.service import PolicyCache
 from server.settings import Settings
@@ -106,7 +107,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.db = db
         app.state.policies = PolicyCache(db, settings.policy_cache_bytes)
         app.state.tokens = TokenCache(db, settings.token_cache_seconds, settings.token_required)
+        retention = Retention(db, settings, app.state.policies.forget)
+        retention.start()
         yield
+        retention.stop()
         db.dispose()
 
     app = FastAPI(

@@ -68,6 +68,9 @@ class Job(Base):
     wall_time: Mapped[float] = mapped_column(Float, default=0.0)
     error: Mapped[str | None] = mapped_column(Text)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
+    # `attempts` when a user last resumed the job (0: never): the tries since then count
+    # against MOFQL_MAX_ATTEMPTS, while `attempts` and `job_attempts` keep the whole history
+    resumed_after_attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     lease_owner: Mapped[str | None] = mapped_column(String(80))
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
@@ -115,7 +118,8 @@ class EpisodeMetric(Base):
 
 
 class Checkpoint(Base):
-    """The latest checkpoint of a job (`mofql.train.Checkpoint.to_bytes`)."""
+    """The latest checkpoint of a job (`mofql.train.Checkpoint.to_bytes`), kept until the
+    job succeeds: a cancelled or failed job keeps its last, to be resumed or downloaded."""
 
     __tablename__ = "checkpoints"
 

@@ -52,6 +52,11 @@ class Settings(BaseSettings):
     poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for work")
     checkpoint_every: int = Field(25, ge=1, description="episodes between checkpoints")
     max_attempts: int = Field(3, ge=1, description="tries before a job ends failed")
+    retention_days: float | None = Field(
+        None,
+        gt=0,
+        description="finished jobs older than this are deleted by the API (unset: kept forever)",
+    )
     worker_threads: int = Field(
         1, ge=1, le=256, description="threads a worker trains one job on (at most the cores)"
     )

@@ -162,3 +162,24 @@ def submit(client: httpx.Client, config: dict | None = None, **body) -> dict:
     answer = client.post("/v1/jobs", json={"config": config or TINY, **body})
     assert answer.status_code == 201, answer.text
     return answer.json()
+
+
+def wait_episode(client: httpx.Client, job_id: str, episode: int, timeout: float = 120.0) -> dict:
+    """The job once it has done at least `episode` episodes."""
+    deadline = time.monotonic() + timeout
+    while True:
+        job = client.get(f"/v1/jobs/{job_id}").json()
+        if job["progress"]["episode"] >= episode:
+            return job
+        assert time.monotonic() < deadline, f"job {job_id} at {job['progress']} after {timeout} s"
+        time.sleep(0.05)
+
+
+def kill_worker_of(service: Service, job_id: str) -> int:
+    """SIGKILL the worker process that holds the job; its pid."""
+    (pid,) = service.sql(
+        "SELECT w.pid FROM jobs j JOIN workers w ON w.id = j.lease_owner WHERE j.id = :id",
+        id=job_id,
+    )[0]
+    os.kill(pid, signal.SIGKILL)
+    return pid

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Query
+from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import JSONResponse, Response
 
 from server.deps import DatabaseDep, JobID, SettingsDep, TokenDep
@@ -69,6 +69,50 @@ def get_job(job_id: JobID, db: DatabaseDep) -> JobRead:
 @router.post("/{job_id}/cancel", response_model=JobRead, summary="Cancel a job")
 def cancel_job(job_id: JobID, db: DatabaseDep) -> JobRead:
     return service.cancel(db, job_id)
+
+
+@router.delete(
+    "/{job_id}",
+    status_code=204,
+    response_class=Response,
+    summary="Delete a finished job and all it owns",
+)
+def delete_job(job_id: JobID, db: DatabaseDep, request: Request) -> Response:
+    """Its policy, metrics, Q-sets, front, checkpoint, evaluation and attempts go with it; a
+    queued or running job is a 409 (cancel it first)."""
+    service.delete(db, job_id)
+    request.app.state.policies.forget(job_id)
+    return Response(status_code=204)
+
+
+@router.post("/{job_id}/resume", response_model=JobRead, summary="Resume a cancelled or failed job")
+def resume_job(job_id: JobID, db: DatabaseDep, settings: SettingsDep) -> JobRead:
+    """Queued again; a worker continues it from its last checkpoint, to the result an
+    uninterrupted run gives."""
+    return service.resume(db, settings, job_id)
+
+
+@router.get(
+    "/{job_id}/checkpoint/policy",
+    summary="The policy of the job's last checkpoint",
+    response_class=Response,
+    responses={200: {"content": {"application/octet-stream": {}}}},
+)
+def checkpoint_policy(job_id: JobID, db: DatabaseDep) -> Response:
+    """A policy file (`mofql.Policy.from_bytes` reads it) of a running, cancelled or failed
+    job as of its last checkpoint; `Checkpoint-Episodes` says how many episodes it had done."""
+    checkpoint = service.checkpoint_policy(db, job_id)
+    episodes = checkpoint.episodes_done
+    return Response(
+        checkpoint.data,
+        media_type="application/octet-stream",
+        headers={
+            "Content-Disposition": (
+                f'attachment; filename="policy-{job_id}-episode-{episodes}.npz"'
+            ),
+            "Checkpoint-Episodes": str(episodes),
+        },
+    )
 
 
 @router.get("/{job_id}/metrics", response_model=MetricList, summary="Per-episode metrics")

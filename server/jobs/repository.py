@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Sequence
-from datetime import timedelta
+from datetime import datetime, timedelta
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, func, insert, or_, select, update
+from sqlalchemy import delete, exists, func, insert, or_, select, update
 from sqlalchemy.orm import Session
 
-from server.jobs.states import SOURCES, JobStatus
+from server.jobs.states import RESUMABLE, SOURCES, TERMINAL, JobStatus
 from server.models import (
     Checkpoint,
     EpisodeMetric,
@@ -129,6 +129,67 @@ def request_cancel(session: Session, job_pk: int) -> bool:
         .values(cancel_requested=True, updated_at=utcnow())
     )
     return done.rowcount == 1
+
+
+def resume(session: Session, job_pk: int) -> bool:
+    """Queue a cancelled or failed job again, to continue from its checkpoint; its tries
+    count afresh from here (`resumed_after_attempts`). False when it was in another state."""
+    moved = session.execute(
+        _move(
+            job_pk,
+            JobStatus.queued,
+            Job.status.in_([s.value for s in RESUMABLE]),
+            cancel_requested=False,
+            error=None,
+            finished_at=None,
+            lease_owner=None,
+            lease_expires_at=None,
+            resumed_after_attempts=Job.attempts,
+        )
+    )
+    return moved.rowcount == 1
+
+
+def delete_finished(session: Session, *conditions: Any) -> list[str]:
+    """Delete the finished jobs that meet `conditions` and everything they own, and return
+    their ids. Their policy, metrics, Q-set points, front, checkpoint, evaluation and
+    attempts go with them by the foreign keys' ON DELETE CASCADE (SQLite enforces them on
+    the service's connections, `server.db`); the idempotency keys that answered them go
+    too (a resubmission with such a key creates a new job), and so does a sweep left
+    without jobs. A queued or running job is never deleted: the status is a condition of
+    the delete itself."""
+    deleted = session.execute(
+        delete(Job)
+        .where(Job.status.in_([s.value for s in TERMINAL]), *conditions)
+        .returning(Job.id, Job.sweep_pk)
+        .execution_options(synchronize_session=False)
+    ).all()
+    ids = [job_id for job_id, _ in deleted]
+    if ids:
+        session.execute(
+            delete(IdempotencyKey)
+            .where(IdempotencyKey.response["id"].as_string().in_(ids))
+            .execution_options(synchronize_session=False)
+        )
+    sweeps = {sweep_pk for _, sweep_pk in deleted if sweep_pk is not None}
+    if sweeps:
+        session.execute(
+            delete(Sweep)
+            .where(Sweep.pk.in_(sweeps), ~exists().where(Job.sweep_pk == Sweep.pk))
+            .execution_options(synchronize_session=False)
+        )
+    return ids
+
+
+def finished_before(session: Session, moment: datetime, limit: int) -> list[int]:
+    """The oldest finished jobs that finished before `moment`, at most `limit`."""
+    query = (
+        select(Job.pk)
+        .where(Job.status.in_([s.value for s in TERMINAL]), Job.finished_at < moment)
+        .order_by(Job.pk)
+        .limit(limit)
+    )
+    return list(session.scalars(query))
 
 
 # --- idempotency ---
@@ -311,19 +372,28 @@ def finish(
     target: JobStatus,
     error: str | None = None,
 ) -> None:
-    """End the job in `target` (a terminal state, or queued to release it)."""
+    """End the running job in `target` (a terminal state, or queued to release it). Its
+    checkpoint goes once it has succeeded; a cancelled or failed job keeps its last."""
     now = utcnow()
     values: dict[str, Any] = {"lease_owner": None, "lease_expires_at": None}
     if target != JobStatus.queued:
         values["finished_at"] = now
     if error is not None:
         values["error"] = error
-    moved = session.execute(_move(job_pk, target, Job.lease_owner == worker_id, **values))
+    moved = session.execute(
+        _move(
+            job_pk,
+            target,
+            Job.status == JobStatus.running.value,
+            Job.lease_owner == worker_id,
+            **values,
+        )
+    )
     if moved.rowcount != 1:
         raise LeaseLost(job_pk)
     result = "released" if target == JobStatus.queued else target.value
     _end_attempt(session, job_pk, result, error)
-    if target in (JobStatus.succeeded, JobStatus.cancelled, JobStatus.failed):
+    if target == JobStatus.succeeded:  # a cancelled or failed job keeps it, to be resumed
         session.execute(delete(Checkpoint).where(Checkpoint.job_pk == job_pk))
 
 

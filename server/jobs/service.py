@@ -7,6 +7,7 @@ import binascii
 import hashlib
 import json
 from dataclasses import dataclass
+from datetime import timedelta
 from typing import Any
 
 from sqlalchemy.exc import IntegrityError
@@ -14,6 +15,8 @@ from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig
 from mofql.cost import Cost, estimate, format_bytes
+from mofql.policy import Policy
+from mofql.train import Checkpoint
 from server.db import Database
 from server.jobs import repository
 from server.jobs.schemas import (
@@ -24,8 +27,8 @@ from server.jobs.schemas import (
     Progress,
     Quality,
 )
-from server.jobs.states import TERMINAL, JobStatus
-from server.models import Job, aware
+from server.jobs.states import RESUMABLE, TERMINAL, JobStatus
+from server.models import Job, aware, utcnow
 from server.problems import Problem, conflict, field_error, invalid, not_found
 from server.settings import Settings
 
@@ -248,6 +251,14 @@ def list_jobs(
     return items, encode_cursor(page[-1].pk) if more else None
 
 
+def cancel_unfinished(session: Session, job: Job) -> None:
+    """Cancel a queued or running job in `session`'s transaction: a queued one ends
+    cancelled at once, a running one gets `cancel_requested` and its worker stops after
+    the current episode, keeping its checkpoint (what a sweep's cancel does to each cell)."""
+    if not repository.cancel_queued(session, job.pk):
+        repository.request_cancel(session, job.pk)
+
+
 def cancel(db: Database, job_id: str) -> JobRead:
     """Queued: cancelled at once. Running: its worker stops after the current episode.
     Finished: 409."""
@@ -256,12 +267,102 @@ def cancel(db: Database, job_id: str) -> JobRead:
         job = job_or_404(session, job_id)
         if job.status in TERMINAL:
             raise conflict(f"job {job_id} is already {job.status}; it cannot be cancelled")
-        if not repository.cancel_queued(session, job.pk):
-            repository.request_cancel(session, job.pk)
+        cancel_unfinished(session, job)
         session.refresh(job)
         return _read(session, job)
 
     return db.transaction(work)
+
+
+def delete(db: Database, job_id: str) -> None:
+    """Delete a finished job and everything it owns; a queued or running one is a 409."""
+
+    def work(session: Session) -> None:
+        job = job_or_404(session, job_id)
+        # the status is a condition of the delete, so a job resumed meanwhile stays
+        if not repository.delete_finished(session, Job.pk == job.pk):
+            session.refresh(job)
+            raise conflict(
+                f"job {job_id} is {job.status}: only a finished job can be deleted; cancel it "
+                f"first (POST /v1/jobs/{job_id}/cancel) and delete it once it has stopped"
+            )
+
+    db.transaction(work)
+
+
+def resume(db: Database, settings: Settings, job_id: str) -> JobRead:
+    """Queue a cancelled or failed job again; a worker continues it from its last
+    checkpoint (from the start if it has none). Any other state is a 409."""
+
+    def work(session: Session) -> JobRead:
+        job = job_or_404(session, job_id)
+        if job.status not in RESUMABLE:
+            raise conflict(
+                f"job {job_id} is {job.status}: only a cancelled or failed job can be resumed"
+            )
+        check_quota(session, settings, job.token_pk, 1)  # it joins its submitter's queue
+        if not repository.resume(session, job.pk):
+            session.refresh(job)
+            raise conflict(f"job {job_id} is {job.status}: it was changed meanwhile")
+        session.refresh(job)
+        return _read(session, job)
+
+    return db.transaction(work)
+
+
+@dataclass(frozen=True)
+class CheckpointPolicy:
+    """The policy file of a job's last checkpoint, and the episodes it had done then."""
+
+    data: bytes
+    episodes_done: int
+
+
+def checkpoint_policy(db: Database, job_id: str) -> CheckpointPolicy:
+    """The policy of a job's latest checkpoint as a policy file (`Policy.to_bytes`), for a
+    running, cancelled or failed job; 409 when it has none."""
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        stored = repository.latest_checkpoint(session, job.pk)
+        if stored is None:
+            if job.status == JobStatus.succeeded:
+                raise conflict(
+                    f"job {job_id} succeeded and its checkpoints are gone: download its "
+                    f"policy (GET /v1/policies/{job_id}/download)"
+                )
+            raise conflict(
+                f"job {job_id} is {job.status} with {job.episodes_done} episodes done and has "
+                "no checkpoint yet (a worker saves one every MOFQL_CHECKPOINT_EVERY episodes)"
+            )
+        data = stored.data
+    try:
+        checkpoint = Checkpoint.from_bytes(data)
+    except ValueError as error:
+        raise conflict(f"job {job_id}'s checkpoint cannot be read: {error}") from None
+    policy = Policy(checkpoint.config, checkpoint.tables)
+    return CheckpointPolicy(policy.to_bytes(), checkpoint.episodes_done)
+
+
+RETENTION_BATCH = 20  # jobs deleted per transaction: a short hold of SQLite's write lock
+
+
+def delete_expired(db: Database, older_than: timedelta) -> list[str]:
+    """Delete every finished job that finished more than `older_than` ago (a batch per
+    transaction), and a sweep left without jobs; the ids deleted."""
+    moment = utcnow() - older_than
+    deleted: list[str] = []
+    while True:
+
+        def batch(session: Session) -> list[str]:
+            pks = repository.finished_before(session, moment, RETENTION_BATCH)
+            if not pks:
+                return []
+            return repository.delete_finished(session, Job.pk.in_(pks), Job.finished_at < moment)
+
+        ids = db.transaction(batch)
+        if not ids:
+            return deleted
+        deleted += ids
 
 
 def metrics(

@@ -67,6 +67,13 @@ class PolicyCache:
                     self._held -= policy_bytes(dropped)
         return policy
 
+    def forget(self, job_id: str) -> None:
+        """Drop the policy of a deleted job, so no query answers it from memory."""
+        with self._lock:
+            policy = self._policies.pop(job_id, None)
+            if policy is not None:
+                self._held -= policy_bytes(policy)
+
     @property
     def held_bytes(self) -> int:
         return self._held

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 
 from server.deps import DatabaseDep, SettingsDep, SweepID, TokenDep
@@ -36,6 +36,24 @@ def list_sweeps(
 @router.get("/{sweep_id}", response_model=SweepRead, summary="Every cell's status and result")
 def get_sweep(sweep_id: SweepID, db: DatabaseDep) -> SweepRead:
     return service.get(db, sweep_id)
+
+
+@router.post("/{sweep_id}/cancel", response_model=SweepRead, summary="Cancel every unfinished cell")
+def cancel_sweep(sweep_id: SweepID, db: DatabaseDep) -> SweepRead:
+    """In one transaction: each queued cell ends cancelled at once, each running one stops
+    after its current episode (`cancel_requested`), as a job's cancel does."""
+    return service.cancel(db, sweep_id)
+
+
+@router.delete(
+    "/{sweep_id}", status_code=204, response_class=Response, summary="Delete a sweep and its jobs"
+)
+def delete_sweep(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Response:
+    """Each job with all it owns, as `DELETE /v1/jobs/{id}`; a sweep with a queued or running
+    cell is a 409 (cancel it first)."""
+    for job_id in service.delete(db, sweep_id):
+        request.app.state.policies.forget(job_id)
+    return Response(status_code=204)
 
 
 @router.get(

@@ -15,9 +15,15 @@ from mofql.cost import estimate
 from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.schemas import TrainConfigBody
-from server.jobs.service import check_quota, decode_cursor, encode_cursor, make_config
+from server.jobs.service import (
+    cancel_unfinished,
+    check_quota,
+    decode_cursor,
+    encode_cursor,
+    make_config,
+)
 from server.jobs.states import TERMINAL, JobStatus
-from server.models import Sweep, aware
+from server.models import Job, Sweep, aware
 from server.problems import conflict, field_error, invalid, not_found
 from server.settings import Settings
 from server.sweeps import repository
@@ -118,12 +124,60 @@ def _read(session: Session, sweep: Sweep) -> SweepRead:
     )
 
 
+def _sweep_or_404(session: Session, sweep_id: str) -> Sweep:
+    sweep = repository.get(session, sweep_id)
+    if sweep is None:
+        raise not_found("sweep", sweep_id)
+    return sweep
+
+
 def get(db: Database, sweep_id: str) -> SweepRead:
     with db.read() as session:
-        sweep = repository.get(session, sweep_id)
-        if sweep is None:
-            raise not_found("sweep", sweep_id)
+        return _read(session, _sweep_or_404(session, sweep_id))
+
+
+def _unfinished(session: Session, sweep: Sweep) -> list[Job]:
+    return [job for job in repository.cells(session, sweep.pk) if job.status not in TERMINAL]
+
+
+def cancel(db: Database, sweep_id: str) -> SweepRead:
+    """Cancel every unfinished cell in one transaction, as `POST /v1/jobs/{id}/cancel`
+    cancels one (queued: at once; running: after its current episode); 409 when every
+    cell has finished."""
+
+    def work(session: Session) -> SweepRead:
+        sweep = _sweep_or_404(session, sweep_id)
+        unfinished = _unfinished(session, sweep)
+        if not unfinished:
+            raise conflict(f"every cell of sweep {sweep_id} has finished: nothing to cancel")
+        for job in unfinished:
+            cancel_unfinished(session, job)
+        session.expire_all()  # read the cells as the updates left them
         return _read(session, sweep)
+
+    return db.transaction(work)
+
+
+def delete(db: Database, sweep_id: str) -> list[str]:
+    """Delete a sweep and its jobs with all they own; the deleted jobs' ids. A sweep with a
+    queued or running cell is a 409: cancel it first."""
+
+    def work(session: Session) -> list[str]:
+        sweep = _sweep_or_404(session, sweep_id)
+        if not _unfinished(session, sweep):
+            ids = jobs.delete_finished(session, Job.sweep_pk == sweep.pk)
+            # gone with its last job; else a cell was resumed meanwhile, and the delete
+            # (conditional on each job's status) left it
+            if repository.get(session, sweep_id) is None:
+                return ids
+            session.expire_all()
+        raise conflict(
+            f"sweep {sweep_id} has {len(_unfinished(session, sweep))} cell(s) queued or "
+            f"running: cancel it first (POST /v1/sweeps/{sweep_id}/cancel) and delete it "
+            "once they have stopped"
+        )
+
+    return db.transaction(work)
 
 
 def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:

@@ -227,11 +227,10 @@ class JobRunner:
         if job.cancel_requested:  # cancelled while its last worker was dead
             self._finish(job, JobStatus.cancelled)
             return
-        if job.attempts > self.settings.max_attempts:
+        tries = job.attempts - job.resumed_after_attempts  # this one included
+        if tries > self.settings.max_attempts:
             last = job.error or "its worker stopped without a trace"
-            self._finish(
-                job, JobStatus.failed, f"gave up after {job.attempts - 1} attempts: {last}"
-            )
+            self._finish(job, JobStatus.failed, f"gave up after {tries - 1} attempts: {last}")
             return
         try:
             with LeaseKeeper(self.db, self.settings, job.pk, self.worker_id):
@@ -241,7 +240,7 @@ class JobRunner:
         except Exception as error:
             log.error("job %s failed: %s", job.id, traceback.format_exc())
             message = f"{type(error).__name__}: {error}"
-            final = job.attempts >= self.settings.max_attempts
+            final = tries >= self.settings.max_attempts
             self._finish(job, JobStatus.failed if final else JobStatus.queued, message)
 
     def _train(self, job: Job) -> None:
@@ -252,9 +251,11 @@ class JobRunner:
         self.db.transaction(lambda s: jobs.begin_attempt(s, job, self.worker_id, first))
         reporter = DatabaseReporter(self.db, self.settings, job, self.worker_id, self.stop)
         result = run(config, reporter, resume, threads=self.settings.worker_threads)
-        if result.stopped and reporter.cancel:
-            reporter.commit(lambda s: jobs.finish(s, job.pk, self.worker_id, JobStatus.cancelled))
-        elif result.stopped:  # this worker is shutting down: hand the job back, resumable
+        if result.stopped:
+            # cancelled (kept, to be resumed or downloaded), or this worker is shutting down
+            # (handed back): either way checkpointed where it stopped, in the transaction
+            # that writes its last metrics, so a resume redoes no episode
+            target = JobStatus.cancelled if reporter.cancel else JobStatus.queued
             done = Checkpoint(
                 config,
                 result.episodes_done,
@@ -263,11 +264,11 @@ class JobRunner:
             )
             data = done.to_bytes()
 
-            def release(session) -> None:
+            def stop(session) -> None:
                 jobs.save_checkpoint(session, job.pk, done.episodes_done, data)
-                jobs.finish(session, job.pk, self.worker_id, JobStatus.queued)
+                jobs.finish(session, job.pk, self.worker_id, target)
 
-            reporter.commit(release)
+            reporter.commit(stop)
         else:
             policy = result.policy
             data = policy.to_bytes()

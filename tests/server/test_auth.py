@@ -176,7 +176,7 @@ def test_a_read_only_token_reads_and_queries_policies_but_does_not_write(secured
         job = wait_for(full, submit(full)["id"])
         assert job["status"] == "succeeded"
         jobs_before = full.get("/v1/jobs").json()["items"]
-        assert full.delete(f"/v1/jobs/{job['id']}").status_code == 405  # no such route yet
+        assert full.delete("/v1/jobs/job_nope").status_code == 404  # a write it may make
     assert listed(secured)["reader"][3] == "read-only"
 
     policy = f"/v1/policies/{job['id']}"

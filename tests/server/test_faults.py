@@ -17,37 +17,30 @@ import pytest
 
 import mofql
 from mofql.policy import Policy
-from tests.service import MOFQL, TINY, Service, free_port, submit, wait_for
+from tests.service import (
+    MOFQL,
+    TINY,
+    Service,
+    free_port,
+    kill_worker_of,
+    submit,
+    wait_episode,
+    wait_for,
+)
 
 LONG = {**TINY, "episodes": 150, "n_rays": 5, "max_steps": 400}
-
-
-def _wait_episode(client, job_id: str, episode: int) -> None:
-    deadline = time.monotonic() + 120
-    while client.get(f"/v1/jobs/{job_id}").json()["progress"]["episode"] < episode:
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
 
 
 def _episodes(client, job_id: str) -> list[int]:
     return [m["episode"] for m in client.get(f"/v1/jobs/{job_id}/metrics").json()["items"]]
 
 
-def _kill_worker_of(service: Service, job_id: str) -> int:
-    (pid,) = service.sql(
-        "SELECT w.pid FROM jobs j JOIN workers w ON w.id = j.lease_owner WHERE j.id = :id",
-        id=job_id,
-    )[0]
-    os.kill(pid, signal.SIGKILL)
-    return pid
-
-
 def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_service):
     service = backend_service
     with service.client() as client:
         job = submit(client, LONG, name="killed")
-        _wait_episode(client, job["id"], 25)
-        _kill_worker_of(service, job["id"])
+        wait_episode(client, job["id"], 25)
+        kill_worker_of(service, job["id"])
         done = wait_for(client, job["id"], timeout=180)
         assert done["status"] == "succeeded", done["error"]
         assert done["attempts"] == 2
@@ -72,8 +65,8 @@ def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_se
 
 def test_a_job_that_keeps_failing_ends_failed_with_its_error(service, client):
     job = submit(client, LONG, name="damaged")
-    _wait_episode(client, job["id"], 12)
-    _kill_worker_of(service, job["id"])
+    wait_episode(client, job["id"], 12)
+    kill_worker_of(service, job["id"])
     service.sql(
         "UPDATE checkpoints SET data = X'00' WHERE job_pk = (SELECT pk FROM jobs WHERE id = :id)",
         id=job["id"],
@@ -94,7 +87,7 @@ def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_pat
             assert _episodes(client, finished["id"]) == list(range(TINY["episodes"]))
             running = submit(client, {**LONG, "episodes": 100_000})
             queued = submit(client)
-            _wait_episode(client, running["id"], 3)
+            wait_episode(client, running["id"], 3)
         service.stop()  # SIGTERM: the worker hands its job back, checkpointed
         ((status, done),) = service.sql(
             "SELECT status, episodes_done FROM jobs WHERE id = :id", id=running["id"]
@@ -116,7 +109,7 @@ def test_a_restarted_service_keeps_every_job_and_resumes_the_running_one(tmp_pat
             )
             resumed = wait_for(client, running["id"], until=("running",))
             assert resumed["attempts"] == 2
-            _wait_episode(client, running["id"], done + 2)
+            wait_episode(client, running["id"], done + 2)
             client.post(f"/v1/jobs/{running['id']}/cancel")
             cancelled = wait_for(client, running["id"])
             assert cancelled["status"] == "cancelled"

@@ -4,6 +4,8 @@ idempotent submission."""
 from __future__ import annotations
 
 import time
+import uuid
+from datetime import UTC, datetime
 
 import numba
 import numpy as np
@@ -11,7 +13,7 @@ import pytest
 
 import mofql
 from mofql.policy import Policy
-from tests.service import TINY, Service, submit, wait_for
+from tests.service import TINY, Service, kill_worker_of, submit, wait_episode, wait_for
 
 PROBE_KEYS = {
     f"{axis}.{outcome}"
@@ -286,3 +288,251 @@ def test_a_worker_on_two_threads_trains_the_serial_policy(tmp_path):
     assert local.tables.counts.max() > 1
     np.testing.assert_array_equal(served.tables.counts, local.tables.counts)
     np.testing.assert_array_equal(served.tables.points, local.tables.points)
+
+
+# --- managing work: delete, resume, the checkpoint as a policy, retention ---
+# the tables holding a job's rows, by its pk
+OWNED = (
+    "episode_metrics",
+    "q_set_points",
+    "front_points",
+    "policies",
+    "evaluations",
+    "checkpoints",
+    "job_attempts",
+)
+ACT = {"observation": [6, 3, 2.5, 0.2, -1.0], "theta": 0.5, "phi": 0.5}
+
+
+def _job_pk(service: Service, job_id: str) -> int:
+    return service.sql("SELECT pk FROM jobs WHERE id = :id", id=job_id)[0][0]
+
+
+def _owned_rows(service: Service, job_pk: int) -> dict[str, int]:
+    return {
+        table: service.sql(f"SELECT count(*) FROM {table} WHERE job_pk = :pk", pk=job_pk)[0][0]
+        for table in OWNED
+    }
+
+
+class _StopAfter(mofql.Reporter):
+    """Stops a local run after `episodes` episodes, as a cancel does."""
+
+    def __init__(self, episodes: int) -> None:
+        self.episodes, self.done = episodes, 0
+
+    def episode(self, metrics) -> None:
+        self.done += 1
+
+    def should_stop(self) -> bool:
+        return self.done >= self.episodes
+
+
+def _tables_after(config: dict, episodes: int):
+    """The Q-tables of a local run of `config` after its first `episodes` episodes."""
+    return mofql.run(mofql.TrainConfig.from_dict(config), _StopAfter(episodes)).policy.tables
+
+
+def _served_metrics(client, job_id: str) -> list[dict]:
+    return client.get(f"/v1/jobs/{job_id}/metrics").json()["items"]
+
+
+def _local_metrics(result) -> list[dict]:
+    return [{**m.to_dict(), "episode_return": list(m.episode_return)} for m in result.metrics]
+
+
+def test_a_deleted_job_leaves_no_row_behind_and_its_policy_answers_no_more(backend_service):
+    service = backend_service
+    body = {"config": {**TINY, "seed": 61, "probe_every": 5}, "name": "to delete"}
+    key = f"delete-{uuid.uuid4().hex}"
+    with service.client() as client:
+        first = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": key}).json()
+        done = wait_for(client, first["id"])
+        assert done["status"] == "succeeded", done["error"]
+        assert client.post(f"/v1/policies/{done['id']}/act", json=ACT).status_code == 200
+        pk = _job_pk(service, done["id"])
+        before = _owned_rows(service, pk)
+        assert all(before[t] > 0 for t in OWNED if t != "checkpoints"), before
+
+        answer = client.delete(f"/v1/jobs/{done['id']}")
+        assert answer.status_code == 204 and answer.content == b""
+        assert _owned_rows(service, pk) == dict.fromkeys(OWNED, 0)
+        assert service.sql("SELECT count(*) FROM jobs WHERE pk = :pk", pk=pk) == [(0,)]
+        assert service.sql("SELECT count(*) FROM idempotency_keys WHERE key = :k", k=key) == [(0,)]
+        for method, path, json in (
+            ("GET", f"/v1/jobs/{done['id']}", None),
+            ("GET", f"/v1/jobs/{done['id']}/metrics", None),
+            ("POST", f"/v1/policies/{done['id']}/act", ACT),  # it was in the API's memory
+            ("GET", f"/v1/policies/{done['id']}/download", None),
+            ("DELETE", f"/v1/jobs/{done['id']}", None),
+        ):
+            gone = client.request(method, path, json=json)
+            assert gone.status_code == 404, (method, path, gone.text)
+        again = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": key})
+        assert again.status_code == 201 and "idempotent-replayed" not in again.headers
+        assert again.json()["id"] != done["id"]  # the key answers no deleted job
+        wait_for(client, again.json()["id"])
+
+
+def test_a_running_job_is_deleted_only_once_cancelled_and_then_with_its_checkpoint(service, client):
+    job = submit(client, {**TINY, "episodes": 100_000, "seed": 64})
+    wait_episode(client, job["id"], 12)  # past its first checkpoint
+    refused = client.delete(f"/v1/jobs/{job['id']}")
+    assert refused.status_code == 409
+    assert refused.headers["content-type"] == "application/problem+json"
+    assert refused.json()["type"] == "urn:mofql:conflict"
+    assert (
+        "is running: only a finished job can be deleted; cancel it first"
+        in (refused.json()["detail"])
+    )
+    assert client.get(f"/v1/jobs/{job['id']}").json()["status"] == "running"
+    client.post(f"/v1/jobs/{job['id']}/cancel")
+    assert wait_for(client, job["id"], timeout=20)["status"] == "cancelled"
+    pk = _job_pk(service, job["id"])
+    kept = _owned_rows(service, pk)
+    assert kept["checkpoints"] == 1 and kept["job_attempts"] == 1 and kept["episode_metrics"] >= 12
+    assert client.delete(f"/v1/jobs/{job['id']}").status_code == 204
+    assert _owned_rows(service, pk) == dict.fromkeys(OWNED, 0)
+    assert client.get(f"/v1/jobs/{job['id']}").status_code == 404
+
+
+def test_a_cancelled_job_resumed_ends_as_an_uninterrupted_run(backend_service):
+    service = backend_service
+    config = {**TINY, "episodes": 600, "seed": 62}  # a probe every 50 episodes
+    with service.client() as client:
+        job = submit(client, config, name="resumed")
+        wait_episode(client, job["id"], 12)
+        # while it runs: its last checkpoint (every 10 episodes here) as a policy file
+        running = client.get(f"/v1/jobs/{job['id']}/checkpoint/policy")
+        assert running.status_code == 200, running.text
+        assert running.headers["content-type"] == "application/octet-stream"
+        at = int(running.headers["checkpoint-episodes"])
+        assert at >= 10 and at % 10 == 0
+        assert f"episode-{at}.npz" in running.headers["content-disposition"]
+        policy = Policy.from_bytes(running.content)
+        assert isinstance(policy.act(np.array(ACT["observation"]), 0.5, 0.5), float)
+        np.testing.assert_array_equal(policy.tables.points, _tables_after(config, at).points)
+
+        assert client.post(f"/v1/jobs/{job['id']}/resume").status_code == 409  # running
+        client.post(f"/v1/jobs/{job['id']}/cancel")
+        cancelled = wait_for(client, job["id"], timeout=20)
+        assert cancelled["status"] == "cancelled"
+        stopped = cancelled["progress"]["episode"]
+        assert 12 <= stopped < 600
+        # cancelled: its checkpoint is where it stopped, not the last periodic one
+        last = client.get(f"/v1/jobs/{job['id']}/checkpoint/policy")
+        assert last.status_code == 200 and int(last.headers["checkpoint-episodes"]) == stopped
+        np.testing.assert_array_equal(
+            Policy.from_bytes(last.content).tables.points, _tables_after(config, stopped).points
+        )
+
+        resumed = client.post(f"/v1/jobs/{job['id']}/resume")
+        assert resumed.status_code == 200, resumed.text
+        queued = resumed.json()
+        assert queued["status"] == "queued"
+        assert queued["finished_at"] is None and queued["cancel_requested"] is False
+        done = wait_for(client, job["id"])
+        assert done["status"] == "succeeded", done["error"]
+        assert done["attempts"] == 2
+
+        uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"]))
+        assert _served_metrics(client, job["id"]) == _local_metrics(uninterrupted)
+        assert done["steps"] == sum(m.steps for m in uninterrupted.metrics)  # none redone
+        served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
+        np.testing.assert_array_equal(served.tables.counts, uninterrupted.policy.tables.counts)
+        np.testing.assert_array_equal(served.tables.points, uninterrupted.policy.tables.points)
+        attempts = service.sql(
+            "SELECT result, resumed_from FROM job_attempts WHERE job_pk = :pk ORDER BY attempt",
+            pk=_job_pk(service, job["id"]),
+        )
+        assert attempts == [("cancelled", 0), ("succeeded", stopped)]
+
+        again = client.post(f"/v1/jobs/{job['id']}/resume")
+        assert again.status_code == 409 and again.json()["type"] == "urn:mofql:conflict"
+        assert (
+            "is succeeded: only a cancelled or failed job can be resumed"
+            in (again.json()["detail"])
+        )
+        gone = client.get(f"/v1/jobs/{job['id']}/checkpoint/policy")
+        assert gone.status_code == 409
+        assert f"GET /v1/policies/{job['id']}/download" in gone.json()["detail"]
+        for path in ("/v1/jobs/job_nope/resume", "/v1/jobs/job_nope/checkpoint/policy"):
+            method = "POST" if path.endswith("resume") else "GET"
+            assert client.request(method, path).status_code == 404
+
+
+def test_a_failed_job_resumes_with_fresh_tries_from_its_checkpoint(tmp_path):
+    config = {**TINY, "episodes": 400, "seed": 63}
+    service = Service(tmp_path, workers=1, MOFQL_MAX_ATTEMPTS="1")
+    service.start()
+    try:
+        with service.client() as client:
+            job = submit(client, config)
+            wait_episode(client, job["id"], 15)
+            kill_worker_of(service, job["id"])  # its one try lost: the next claim gives up
+            failed = wait_for(client, job["id"], timeout=60)
+            assert failed["status"] == "failed"
+            assert failed["error"].startswith("gave up after 1 attempts")
+            checkpoint = client.get(f"/v1/jobs/{job['id']}/checkpoint/policy")
+            assert checkpoint.status_code == 200
+            at = int(checkpoint.headers["checkpoint-episodes"])
+            assert at >= 10
+            np.testing.assert_array_equal(
+                Policy.from_bytes(checkpoint.content).tables.points,
+                _tables_after(config, at).points,
+            )
+
+            resumed = client.post(f"/v1/jobs/{job['id']}/resume")
+            assert resumed.status_code == 200 and resumed.json()["error"] is None
+            done = wait_for(client, job["id"], timeout=120)
+            assert done["status"] == "succeeded", done["error"]  # a try of its own again
+            assert done["attempts"] == 3  # killed, gave up, resumed
+            uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"]))
+            assert _served_metrics(client, job["id"]) == _local_metrics(uninterrupted)
+            served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
+            np.testing.assert_array_equal(served.tables.points, uninterrupted.policy.tables.points)
+    finally:
+        service.stop()
+
+
+RETENTION_SECONDS = 4.0
+
+
+def test_finished_jobs_and_emptied_sweeps_are_deleted_once_older_than_the_retention(tmp_path):
+    service = Service(tmp_path, MOFQL_RETENTION_DAYS=str(RETENTION_SECONDS / 86400))
+    service.start()
+    try:
+        with service.client() as client:
+            long = submit(client, {**TINY, "episodes": 100_000})
+            sweep = client.post("/v1/sweeps", json={"base": TINY, "grid": {"seed": [1]}}).json()
+            job = wait_for(client, submit(client, {**TINY, "seed": 65})["id"])
+            assert job["status"] == "succeeded", job["error"]
+            assert client.post(f"/v1/policies/{job['id']}/act", json=ACT).status_code == 200
+            pk = _job_pk(service, job["id"])
+            while client.get(f"/v1/jobs/{job['id']}").status_code == 200:
+                time.sleep(0.1)
+            gone_at = datetime.now(UTC)
+            finished_at = datetime.fromisoformat(job["finished_at"])
+            # not before its time, and within a check (every half retention) of it
+            seconds = (gone_at - finished_at).total_seconds()
+            assert RETENTION_SECONDS <= seconds < RETENTION_SECONDS + 5, seconds
+            assert _owned_rows(service, pk) == dict.fromkeys(OWNED, 0)
+            assert client.post(f"/v1/policies/{job['id']}/act", json=ACT).status_code == 404
+
+            cell = sweep["cells"][0]["job_id"]
+            assert client.get(f"/v1/jobs/{cell}").status_code == 404  # finished long enough
+            assert client.get(f"/v1/sweeps/{sweep['id']}").status_code == 404
+            assert service.sql("SELECT count(*) FROM sweeps") == [(0,)]
+
+            # the running job, older than the retention, stays; once cancelled it goes too
+            assert client.get(f"/v1/jobs/{long['id']}").json()["status"] == "running"
+            client.post(f"/v1/jobs/{long['id']}/cancel")
+            cancelled = wait_for(client, long["id"], timeout=20)
+            assert cancelled["status"] == "cancelled"
+            deadline = time.monotonic() + RETENTION_SECONDS + 10
+            while client.get(f"/v1/jobs/{long['id']}").status_code == 200:
+                assert time.monotonic() < deadline
+                time.sleep(0.1)
+            assert service.sql("SELECT count(*) FROM jobs") == [(0,)]
+    finally:
+        service.stop()

@@ -135,7 +135,7 @@ def _call(case, policy_job: dict, http: httpx.Client):
     valid_id = job_id is not None and len(job_id) <= JOB_ID_MAX_LENGTH
     if case.path.startswith("/v1/policies/") and valid_id:
         case.path_parameters["job_id"] = policy_job["id"]  # a valid id: the real policy
-    elif case.path.startswith("/v1/jobs/") and valid_id:
+    elif case.path.startswith("/v1/jobs/") and valid_id and case.method.upper() != "DELETE":
         case.path_parameters["job_id"] = policy_job["id"]  # and its metrics, not a 404
     response = case.call_and_validate(checks=CHECKS)
     _assert_problem(response)

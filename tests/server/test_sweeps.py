@@ -57,3 +57,87 @@ def test_a_bad_cell_is_refused_naming_the_cell_and_creates_nothing(client):
     assert len(client.get("/v1/jobs", params={"limit": 200}).json()["items"]) == before
     empty = client.post("/v1/sweeps", json={"grid": {"tau": []}})
     assert empty.status_code == 422
+
+
+def _episodes(client, job_id: str) -> int:
+    return client.get(f"/v1/jobs/{job_id}").json()["progress"]["episode"]
+
+
+def _until(check, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not check():
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+
+
+def test_a_sweep_is_cancelled_in_one_request_and_then_deleted_with_its_jobs(backend_service):
+    service = backend_service
+    long = {**TINY, "episodes": 100_000}
+    with service.client() as client:
+        sweep = client.post("/v1/sweeps", json={"base": long, "grid": {"seed": [1, 2, 3, 4]}})
+        assert sweep.status_code == 201, sweep.text
+        sweep_id = sweep.json()["id"]
+        jobs = [c["job_id"] for c in sweep.json()["cells"]]
+        # two workers: the first two cells run, the last two wait
+        _until(lambda: all(_episodes(client, j) > 0 for j in jobs[:2]))
+        waiting = jobs[3]
+        assert client.get(f"/v1/jobs/{waiting}").json()["status"] == "queued"
+        for method, path, detail in (
+            ("DELETE", f"/v1/sweeps/{sweep_id}", "queued or running: cancel it first"),
+            ("DELETE", f"/v1/jobs/{waiting}", "is queued: only a finished job can be deleted"),
+            ("POST", f"/v1/jobs/{waiting}/resume", "is queued: only a cancelled or failed job"),
+            ("GET", f"/v1/jobs/{waiting}/checkpoint/policy", "has no checkpoint yet"),
+        ):
+            refused = client.request(method, path)
+            assert refused.status_code == 409, (method, path, refused.text)
+            assert refused.json()["type"] == "urn:mofql:conflict"
+            assert detail in refused.json()["detail"], refused.json()["detail"]
+
+        answer = client.post(f"/v1/sweeps/{sweep_id}/cancel")
+        assert answer.status_code == 200, answer.text
+        cancelled = answer.json()
+        assert cancelled["id"] == sweep_id
+        # in the one transaction: the queued cells ended, the running ones were asked to stop
+        assert [c["status"] for c in cancelled["cells"]] == [
+            "running",
+            "running",
+            "cancelled",
+            "cancelled",
+        ]
+        flags = service.sql(
+            "SELECT cancel_requested FROM jobs WHERE sweep_pk = "
+            "(SELECT pk FROM sweeps WHERE id = :id) ORDER BY pk",
+            id=sweep_id,
+        )
+        assert [bool(f) for (f,) in flags] == [True] * 4
+        _until(lambda: client.get(f"/v1/sweeps/{sweep_id}").json()["done"], timeout=20)
+        done = client.get(f"/v1/sweeps/{sweep_id}").json()
+        assert done["counts"]["cancelled"] == 4
+        again = client.post(f"/v1/sweeps/{sweep_id}/cancel")
+        assert again.status_code == 409 and "nothing to cancel" in again.json()["detail"]
+
+        pks = [
+            pk
+            for (pk,) in service.sql(
+                "SELECT pk FROM jobs WHERE sweep_pk = (SELECT pk FROM sweeps WHERE id = :id)",
+                id=sweep_id,
+            )
+        ]
+        owned = ("episode_metrics", "checkpoints", "job_attempts")
+
+        def rows(table: str, column: str = "job_pk") -> int:
+            where = f"{column} IN ({', '.join(map(str, pks))})"
+            return service.sql(f"SELECT count(*) FROM {table} WHERE {where}")[0][0]
+
+        assert len(pks) == 4 and all(rows(t) > 0 for t in owned)  # the two that ran
+        deleted = client.delete(f"/v1/sweeps/{sweep_id}")
+        assert deleted.status_code == 204 and deleted.content == b""
+        assert service.sql("SELECT count(*) FROM sweeps WHERE id = :id", id=sweep_id) == [(0,)]
+        assert rows("jobs", "pk") == 0 and all(rows(t) == 0 for t in owned)
+        assert client.get(f"/v1/sweeps/{sweep_id}").status_code == 404
+        assert all(client.get(f"/v1/jobs/{j}").status_code == 404 for j in jobs)
+        listed = client.get("/v1/sweeps", params={"limit": 200}).json()["items"]
+        assert sweep_id not in [s["id"] for s in listed]
+        for method in ("DELETE", "POST"):
+            path = f"/v1/sweeps/{sweep_id}" + ("/cancel" if method == "POST" else "")
+            assert client.request(method, path).status_code == 404
