@@ -16,7 +16,9 @@ Sections (each saves its results under benchmarks/results/ so the report can be 
 5. the paper's 125-cell protocol: `benchmarks/protocol.py` runs it; the report puts each
    measured cell beside the paper's table, and estimates cells not yet run;
 6. service: a real `mofql serve` under load (`benchmarks/service.py`): act latency and
-   throughput beside /healthz at several concurrencies, and 100 concurrent job submissions.
+   throughput beside /healthz at several concurrencies, and 100 concurrent job submissions;
+7. figures: /healthz and GET /v1/jobs/{id} while 45 clients ask for figures
+   (`benchmarks/figures.py`).
 """
 
 from __future__ import annotations
@@ -282,6 +284,12 @@ def bench_service() -> dict:
     return run()
 
 
+def bench_figures() -> dict:
+    from benchmarks.figures import bench_figures as run
+
+    return run()
+
+
 def bench_evaluation() -> dict:
     from benchmarks.evaluation import bench_evaluation as run
 
@@ -508,6 +516,7 @@ def write_report() -> None:
     profile = _load("profile")
     protocol_meta = _load("protocol_meta")
     service = _load("service")
+    figures = _load("figures")
     executors = _load("executors")
     evaluation = _load("evaluation")
     cells = _protocol_cells()
@@ -630,6 +639,10 @@ def write_report() -> None:
         out += evaluation_section(evaluation)
     if service:
         out += service_section(service)
+    if figures:
+        from benchmarks.figures import figures_section
+
+        out += figures_section(figures)
     if executors:
         out += executors_section(executors)
     table, totals = protocol_tables(cells, training)
@@ -692,6 +705,7 @@ SECTIONS = (
     "profile",
     "evaluation",
     "service",
+    "figures",
     "executors",
     "report",
 )
@@ -715,6 +729,7 @@ def main() -> None:
         "profile": bench_profile,
         "evaluation": bench_evaluation,
         "service": bench_service,
+        "figures": bench_figures,
         "executors": bench_executors,
     }
     for name in args.only:

@@ -12,6 +12,7 @@ import mofql
 from server import problems
 from server.auth import TokenAuth, TokenCache
 from server.db import Database
+from server.figures import Figures
 from server.health import health, version
 from server.jobs.endpoints import router as jobs_router
 from server.jobs.retention import Retention
@@ -109,8 +110,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.tokens = TokenCache(db, settings.token_cache_seconds, settings.token_required)
         retention = Retention(db, settings, app.state.policies.forget)
         retention.start()
+        app.state.figures = Figures(settings)
         yield
         retention.stop()
+        app.state.figures.close()
         db.dispose()
 
     app = FastAPI(

@@ -80,3 +80,16 @@ class Settings(BaseSettings):
     busy_timeout_seconds: float = Field(
         30.0, gt=0, description="how long a query waits for a locked SQLite file"
     )
+    # --- figures ---
+    figure_processes: int = Field(
+        1, ge=1, le=64, description="processes that draw the PNG figures, apart from the API's"
+    )
+    figure_queue: int = Field(
+        8, ge=0, description="figures that may wait for a figure process; one more is a 503"
+    )
+    figure_cache_bytes: int = Field(
+        256 * 1024**2, ge=0, description="most memory the policies each figure process keeps"
+    )
+    figure_niceness: int = Field(
+        10, ge=0, le=19, description="added to the figure processes' nice value (Unix)"
+    )

@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 
 from server.deps import DatabaseDep, JobID, SettingsDep, TokenDep
-from server.figures import PNG, figure_response
+from server.figures import PNG, render
 from server.jobs import service
 from server.jobs.schemas import EvaluationRead, JobCreate, JobList, JobRead, MetricList
 from server.jobs.states import JobStatus
@@ -140,16 +141,10 @@ def job_evaluation(job_id: JobID, db: DatabaseDep) -> EvaluationRead:
 
 
 @router.get("/{job_id}/curve.png", summary="Learning curve", response_class=Response, responses=PNG)
-def job_curve(job_id: JobID, db: DatabaseDep) -> Response:
+async def job_curve(job_id: JobID, db: DatabaseDep, request: Request) -> Response:
     """Global hypervolume per episode so far (a running job too), and beside it the probes
     of the policy: outcome rates at the axis preferences and their return hypervolume."""
-    curve = service.curve(db, job_id)
-    return figure_response(
-        lambda plots: plots.curve_figure(
-            curve.hypervolumes,
-            f"Learning curve of {curve.name}",
-            curve.probes,
-            curve.probe_every,
-            curve.probe_starts,
-        )
-    )
+    curve = await run_in_threadpool(service.curve, db, job_id)
+    title = f"Learning curve of {curve.name}"
+    args = (curve.hypervolumes, title, curve.probes, curve.probe_every, curve.probe_starts)
+    return await render(request, "curve_figure", *args)

@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
 from server.deps import DatabaseDep, JobID, SettingsDep
-from server.figures import PNG, figure_response
+from server.figures import PNG, render
 from server.policies import service
 from server.policies.schemas import (
     ActRequest,
@@ -106,13 +106,12 @@ async def front(
     response_class=Response,
     responses=PNG,
 )
-def trajectories_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
+async def trajectories_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
     """Greedy rollouts from the state (default: the policy's default start) for phi in
     {pi/2, 3pi/8, pi/4, pi/8, 0} (rows) and theta in {pi/4, 3pi/16, pi/8, pi/16, 0}
     (columns); target green, obstacle grey."""
-    policy = request.app.state.policies.get(job_id)
-    start = service.start_of(policy, state)
-    return figure_response(lambda plots: plots.trajectories_figure(policy, start))
+    start = service.start_of(await _policy(request, job_id), state)
+    return await render(request, "trajectories_figure", start, policy_of=job_id)
 
 
 @router.get(
@@ -121,12 +120,12 @@ def trajectories_png(job_id: JobID, request: Request, state: StateQuery) -> Resp
     response_class=Response,
     responses=PNG,
 )
-def front_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
+async def front_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
     """The fired rules' front points at the state (default: the default start), coloured
     by action, and each ray's global Q."""
-    policy = request.app.state.policies.get(job_id)
+    policy = await _policy(request, job_id)
     observation = service.observe_state(policy, service.start_of(policy, state))
-    return figure_response(lambda plots: plots.front_figure(policy, observation))
+    return await render(request, "front_figure", observation, policy_of=job_id)
 
 
 @router.get("/{job_id}/q-sets", response_model=QSetsResponse, summary="A rule's Q-sets")

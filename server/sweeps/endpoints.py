@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
 from server.deps import DatabaseDep, SettingsDep, SweepID, TokenDep
-from server.figures import PNG, figure_response
+from server.figures import PNG, render
 from server.jobs.endpoints import Cursor, _limit
 from server.sweeps import service
 from server.sweeps.schemas import SweepCreate, SweepList, SweepRead
@@ -59,8 +60,8 @@ def delete_sweep(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Respon
 @router.get(
     "/{sweep_id}/figure.png", summary="The sweep's figures", response_class=Response, responses=PNG
 )
-def sweep_figure(sweep_id: SweepID, db: DatabaseDep) -> Response:
+async def sweep_figure(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Response:
     """Final global hypervolume against H for each tau and for each gamma (mean and spread
     over the other fields, e.g. seeds), and the mean wall time per (H, tau)."""
-    cells = service.figure_cells(db, sweep_id)
-    return figure_response(lambda plots: plots.sweep_figure(cells))
+    cells = await run_in_threadpool(service.figure_cells, db, sweep_id)
+    return await render(request, "sweep_figure", cells)

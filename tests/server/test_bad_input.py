@@ -226,7 +226,7 @@ def test_unknown_routes_and_methods_are_problems(client):
     assert wrong.status_code == 405 and wrong.headers["content-type"] == PROBLEM
     assert wrong.json()["type"] == "urn:mofql:method-not-allowed"
     assert wrong.headers["allow"] == "GET, POST"  # GET and POST /v1/jobs are two routes
-    assert client.put("/v1/jobs/job_x").headers["allow"] == "GET"
+    assert client.put("/v1/policies/job_x/act").headers["allow"] == "POST"
 
 
 class Connection:

@@ -1,15 +1,19 @@
-"""Figures over HTTP: PNGs equal to the core's own rendering of the same policy."""
+"""Figures over HTTP: PNGs equal to the core's own rendering of the same policy, drawn by
+figure processes of their own behind a bounded queue."""
 
 from __future__ import annotations
 
+import os
+import signal
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
 from mofql import plots
 from mofql.policy import Policy, game_state
 from mofql.starts import evaluation_starts
-from tests.service import TINY, submit, wait_for
+from tests.service import TINY, Service, submit, wait_for
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -106,3 +110,74 @@ def test_a_job_without_a_policy_has_no_figures(client):
         assert answer.headers["content-type"] == "application/problem+json"
     finally:
         client.post(f"/v1/jobs/{job['id']}/cancel")
+
+
+@pytest.fixture(scope="module")
+def small_queue(tmp_path_factory):
+    """A service of its own with one figure process and room for one figure waiting, and
+    a succeeded job on it."""
+    service = Service(
+        tmp_path_factory.mktemp("figures"),
+        workers=1,
+        MOFQL_FIGURE_PROCESSES="1",
+        MOFQL_FIGURE_QUEUE="1",
+    )
+    service.start()
+    try:
+        with service.client() as c:
+            job = wait_for(c, submit(c)["id"])
+            policy = Policy.from_bytes(c.get(f"/v1/policies/{job['id']}/download").content)
+        yield (
+            service,
+            job,
+            plots.png(plots.trajectories_figure(policy, evaluation_starts(policy.config)[0])),
+        )
+    finally:
+        service.stop()
+
+
+def test_a_full_figure_queue_is_503_with_retry_after_and_figures_go_on(small_queue):
+    service, job, expected = small_queue
+    url = f"{service.url}/v1/policies/{job['id']}/trajectories.png"
+    with service.client() as c, ThreadPoolExecutor(8) as pool:
+        answers = list(pool.map(lambda _: c.get(url), range(8)))  # one drawn, one waits
+        statuses = sorted(a.status_code for a in answers)
+        assert statuses.count(503) >= 5 and set(statuses) == {200, 503}, statuses
+        for answer in answers:
+            if answer.status_code == 200:
+                assert answer.content == expected
+                continue
+            assert answer.headers["content-type"] == "application/problem+json"
+            assert answer.json()["type"] == "urn:mofql:busy"
+            assert int(answer.headers["retry-after"]) >= 1
+        assert c.get(f"/v1/jobs/{job['id']}").status_code == 200
+        assert _png(c.get(url)) == expected  # the queue drained: drawn, and right
+
+
+def _figure_processes(service: Service) -> list[int]:
+    """The live children of `mofql serve` that run at the figure processes' nice value
+    (the workers, its other children, run at its own)."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        state, parent, nice = fields[0], int(fields[1]), int(fields[16])
+        if parent == service.process.pid and nice >= 10 and state != "Z":
+            pids.append(int(entry))
+    return pids
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_a_figure_process_that_dies_is_replaced(small_queue):
+    service, job, expected = small_queue
+    url = f"/v1/policies/{job['id']}/trajectories.png"
+    with service.client() as c:
+        assert _png(c.get(url)) == expected
+        (killed,) = _figure_processes(service)
+        os.kill(killed, signal.SIGKILL)
+        assert _png(c.get(url)) == expected  # drawn by its replacement
+        (replacement,) = _figure_processes(service)
+        assert replacement != killed
