@@ -39,6 +39,7 @@ from client._exceptions import (
 )
 from client._models import (
     Action,
+    CheckpointPolicy,
     EpisodeMetric,
     Evaluation,
     FieldError,
@@ -69,6 +70,7 @@ __all__ = [
     "AsyncPolicies",
     "AsyncSweeps",
     "BadRequest",
+    "CheckpointPolicy",
     "Client",
     "Conflict",
     "ConnectionFailed",

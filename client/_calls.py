@@ -53,6 +53,24 @@ def cancel(job_id: str) -> Call[m.Job]:
     return Call("POST", f"/v1/jobs/{job_id}/cancel", model(m.Job), retryable=False)
 
 
+def delete_job(job_id: str) -> Call[None]:
+    # not retried: a repeat after an answer lost on the way back would be a 404
+    return Call("DELETE", f"/v1/jobs/{job_id}", _nothing, retryable=False)
+
+
+def resume(job_id: str) -> Call[m.Job]:
+    return Call("POST", f"/v1/jobs/{job_id}/resume", model(m.Job), retryable=False)
+
+
+def checkpoint_policy(job_id: str) -> Call[tuple[bytes, int]]:
+    """The policy file of the job's last checkpoint, and the episodes it had done."""
+    return Call("GET", f"/v1/jobs/{job_id}/checkpoint/policy", _checkpoint)
+
+
+def _checkpoint(response: httpx.Response) -> tuple[bytes, int]:
+    return response.content, int(response.headers["checkpoint-episodes"])
+
+
 def metrics(job_id: str, cursor: str | None) -> Call[m.MetricList]:
     params = {} if cursor is None else {"cursor": cursor}
     return Call("GET", f"/v1/jobs/{job_id}/metrics", model(m.MetricList), params=params)
@@ -98,6 +116,10 @@ def q_sets(job_id: str, rule: int, action: int | None) -> Call[m.QSets]:
 
 def _content(response: httpx.Response) -> bytes:
     return response.content
+
+
+def _nothing(response: httpx.Response) -> None:
+    return None
 
 
 def _state_params(state: Any) -> dict[str, Any]:
@@ -149,6 +171,21 @@ def create_sweep(
 
 def get_sweep(sweep_id: str) -> Call[m.Sweep]:
     return Call("GET", f"/v1/sweeps/{sweep_id}", model(m.Sweep))
+
+
+def list_sweeps(cursor: str | None, limit: int) -> Call[m.SweepList]:
+    params: dict[str, Any] = {"limit": limit}
+    if cursor is not None:
+        params["cursor"] = cursor
+    return Call("GET", "/v1/sweeps", model(m.SweepList), params=params)
+
+
+def cancel_sweep(sweep_id: str) -> Call[m.Sweep]:
+    return Call("POST", f"/v1/sweeps/{sweep_id}/cancel", model(m.Sweep), retryable=False)
+
+
+def delete_sweep(sweep_id: str) -> Call[None]:
+    return Call("DELETE", f"/v1/sweeps/{sweep_id}", _nothing, retryable=False)
 
 
 def version() -> Call[m.Version]:

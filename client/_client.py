@@ -150,6 +150,23 @@ class Jobs:
     def cancel(self, job_id: str) -> m.Job:
         return self._client._call(calls.cancel(job_id))
 
+    def delete(self, job_id: str) -> None:
+        """Delete a finished job and all it owns (`Conflict` while it is queued or running:
+        cancel it first)."""
+        self._client._call(calls.delete_job(job_id))
+
+    def resume(self, job_id: str) -> m.Job:
+        """Queue a cancelled or failed job again, to continue from its last checkpoint."""
+        return self._client._call(calls.resume(job_id))
+
+    def download_checkpoint(self, job_id: str, path: str | Path) -> m.CheckpointPolicy:
+        """Write the policy of the job's last checkpoint (a running, cancelled or failed
+        job; `Conflict` when it has none) to `path`, readable by `mofql.Policy.load`."""
+        data, episodes = self._client._call(calls.checkpoint_policy(job_id))
+        path = Path(path)
+        path.write_bytes(data)
+        return m.CheckpointPolicy(path=path, episodes_done=episodes)
+
     def metrics(self, job_id: str) -> builtins.list[m.EpisodeMetric]:
         """Every episode's metrics, in order."""
         return self._client._drive(flows.metrics(self._client._retries, job_id))
@@ -221,7 +238,7 @@ class Sweeps:
     def create(
         self,
         base: Any,
-        grid: Mapping[str, list[Any]],
+        grid: Mapping[str, builtins.list[Any]],
         *,
         name: str | None = None,
         preset: str = "default",
@@ -231,6 +248,24 @@ class Sweeps:
 
     def get(self, sweep_id: str) -> m.Sweep:
         return self._client._call(calls.get_sweep(sweep_id))
+
+    def list(self, page_size: int = 20) -> Iterator[m.Sweep]:
+        """Every sweep (newest first), fetching page after page as the iteration goes."""
+        cursor = None
+        while True:
+            page = self._client._call(calls.list_sweeps(cursor, page_size))
+            yield from page.items
+            if page.next_cursor is None:
+                return
+            cursor = page.next_cursor
+
+    def cancel(self, sweep_id: str) -> m.Sweep:
+        """Cancel every unfinished cell at once (`Conflict` when all have finished)."""
+        return self._client._call(calls.cancel_sweep(sweep_id))
+
+    def delete(self, sweep_id: str) -> None:
+        """Delete the sweep and its jobs (`Conflict` while a cell is queued or running)."""
+        self._client._call(calls.delete_sweep(sweep_id))
 
     def wait(
         self,
@@ -339,6 +374,18 @@ class AsyncJobs:
     async def cancel(self, job_id: str) -> m.Job:
         return await self._client._call(calls.cancel(job_id))
 
+    async def delete(self, job_id: str) -> None:
+        await self._client._call(calls.delete_job(job_id))
+
+    async def resume(self, job_id: str) -> m.Job:
+        return await self._client._call(calls.resume(job_id))
+
+    async def download_checkpoint(self, job_id: str, path: str | Path) -> m.CheckpointPolicy:
+        data, episodes = await self._client._call(calls.checkpoint_policy(job_id))
+        path = Path(path)
+        path.write_bytes(data)
+        return m.CheckpointPolicy(path=path, episodes_done=episodes)
+
     async def metrics(self, job_id: str) -> builtins.list[m.EpisodeMetric]:
         return await self._client._drive(flows.metrics(self._client._retries, job_id))
 
@@ -399,7 +446,7 @@ class AsyncSweeps:
     async def create(
         self,
         base: Any,
-        grid: Mapping[str, list[Any]],
+        grid: Mapping[str, builtins.list[Any]],
         *,
         name: str | None = None,
         preset: str = "default",
@@ -408,6 +455,22 @@ class AsyncSweeps:
 
     async def get(self, sweep_id: str) -> m.Sweep:
         return await self._client._call(calls.get_sweep(sweep_id))
+
+    async def list(self, page_size: int = 20) -> AsyncIterator[m.Sweep]:
+        cursor = None
+        while True:
+            page = await self._client._call(calls.list_sweeps(cursor, page_size))
+            for sweep in page.items:
+                yield sweep
+            if page.next_cursor is None:
+                return
+            cursor = page.next_cursor
+
+    async def cancel(self, sweep_id: str) -> m.Sweep:
+        return await self._client._call(calls.cancel_sweep(sweep_id))
+
+    async def delete(self, sweep_id: str) -> None:
+        await self._client._call(calls.delete_sweep(sweep_id))
 
     async def wait(
         self,

@@ -7,6 +7,7 @@ server adds are ignored, so an old client keeps working."""
 from __future__ import annotations
 
 from datetime import datetime
+from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -231,6 +232,13 @@ class QSet(_Model):
 class QSets(_Model):
     rule: int
     sets: list[QSet]
+
+
+class CheckpointPolicy(_Model):
+    """A policy file written from a job's last checkpoint, and the episodes done then."""
+
+    path: Path
+    episodes_done: int
 
 
 class SweepCell(_Model):

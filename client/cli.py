@@ -1,6 +1,8 @@
-"""The remote verbs of the `mofql` command, over the client library: submit, list, status,
-wait, cancel, front, download, figure, sweep create/status/wait; and `act` / `rollout` given a job
-id instead of a policy file ask the service.
+"""The remote verbs of the `mofql` command, over the client library: submit (`--from JOB`:
+that job's config with changes), list, status, wait, cancel, resume, delete, front,
+download (`--checkpoint`: a running, cancelled or failed job's last checkpoint), figure,
+sweep create/list/status/wait/cancel/delete; and `act` / `rollout` given a job id instead of
+a policy file ask the service.
 
 Output is a readable table by default, JSON with `--json`. An error of the service is one
 line naming the field that was wrong; the exit status is then 2."""
@@ -24,6 +26,7 @@ from mofql.cli import (
     print_action,
     print_rollout,
 )
+from mofql.config import TrainConfig
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -84,9 +87,22 @@ def _show_job(job: m.Job, as_json: bool) -> None:
         print(f"error: {job.error}")
 
 
+def _from_job(client: Client, job_id: str) -> dict[str, Any]:
+    """The whole config job `job_id` was trained with (a setting newer than the job read as
+    the job was trained, `TrainConfig.from_stored`)."""
+    config = client.jobs.get(job_id).config
+    try:
+        return TrainConfig.from_stored(config).to_dict()
+    except ValueError as error:
+        raise UsageError(f"the config of job {job_id} cannot be read here: {error}") from None
+
+
 def _submit(args: argparse.Namespace) -> int:
     with _client(args) as client:
-        job = client.jobs.submit(config_values(args), name=args.name, preset=args.preset)
+        # --from: the job's whole config, and the flags' settings over it
+        base = {} if args.from_job is None else _from_job(client, args.from_job)
+        config = {**base, **config_values(args)}
+        job = client.jobs.submit(config, name=args.name, preset=args.preset)
         if args.wait:
             job = client.jobs.wait(
                 job.id, timeout=args.timeout, progress=not args.json, file=sys.stderr
@@ -130,6 +146,27 @@ def _cancel(args: argparse.Namespace) -> int:
     return 0
 
 
+def _resume(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        job = client.jobs.resume(args.job)
+        if args.wait:
+            job = client.jobs.wait(
+                job.id, timeout=args.timeout, progress=not args.json, file=sys.stderr
+            )
+    _show_job(job, args.json)
+    return 0
+
+
+def _delete(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        client.jobs.delete(args.job)
+    if args.json:
+        _print_json({"id": args.job, "deleted": True})
+    else:
+        print(f"job {args.job} deleted")
+    return 0
+
+
 def _state_arg(values: list[float] | None) -> dict[str, Any] | None:
     if values is None:
         return None
@@ -167,6 +204,13 @@ def _front(args: argparse.Namespace) -> int:
 
 def _download(args: argparse.Namespace) -> int:
     with _client(args) as client:
+        if args.checkpoint:
+            written = client.jobs.download_checkpoint(args.job, args.out)
+            print(
+                f"policy of {args.job} at its checkpoint after {written.episodes_done} "
+                f"episodes written to {written.path}"
+            )
+            return 0
         path = client.policies.download(args.job, args.out)
     print(f"policy of {args.job} written to {path}")
     return 0
@@ -203,7 +247,6 @@ def _remote_rollout(args: argparse.Namespace) -> int:
     if args.plot:
         import numpy as np
 
-        from mofql.config import TrainConfig
         from mofql.plots import save_trajectory
 
         trajectory = np.array(
@@ -270,8 +313,41 @@ def _show_sweep(sweep: m.Sweep, as_json: bool) -> None:
     print(table(rows, header))
 
 
+def _sweep_list(sweeps: list[m.Sweep], as_json: bool) -> None:
+    if as_json:
+        _print_json(sweeps)
+        return
+    rows = [
+        [
+            s.id,
+            s.name or "",
+            len(s.cells),
+            ", ".join(f"{n} {status}" for status, n in s.counts.items() if n),
+            "yes" if s.done else "",
+            f"{s.created_at:%Y-%m-%d %H:%M:%S}",
+        ]
+        for s in sweeps
+    ]
+    print(table(rows, ["id", "name", "cells", "status", "done", "created (UTC)"]))
+
+
 def _sweep(args: argparse.Namespace) -> int:
     with _client(args) as client:
+        if args.sweep_command == "list":
+            sweeps = []
+            for listed in client.sweeps.list():
+                sweeps.append(listed)
+                if len(sweeps) >= args.limit:
+                    break
+            _sweep_list(sweeps, args.json)
+            return 0
+        if args.sweep_command == "delete":
+            client.sweeps.delete(args.sweep)
+            if args.json:
+                _print_json({"id": args.sweep, "deleted": True})
+            else:
+                print(f"sweep {args.sweep} and its jobs deleted")
+            return 0
         if args.sweep_command == "create":
             sweep = client.sweeps.create(
                 config_values(args), _grid(args.grid), name=args.name, preset=args.preset
@@ -282,6 +358,8 @@ def _sweep(args: argparse.Namespace) -> int:
                 )
         elif args.sweep_command == "status":
             sweep = client.sweeps.get(args.sweep)
+        elif args.sweep_command == "cancel":
+            sweep = client.sweeps.cancel(args.sweep)
         else:
             sweep = client.sweeps.wait(
                 args.sweep, timeout=args.timeout, progress=not args.json, file=sys.stderr
@@ -328,6 +406,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     submit = verb("submit", _submit, "submit a training job to the service")
     add_config_arguments(submit)
     submit.add_argument("--name")
+    submit.add_argument(
+        "--from",
+        dest="from_job",
+        metavar="JOB",
+        help="start from that job's whole config (the other flags change it; --preset is moot)",
+    )
     submit.add_argument("--wait", action="store_true", help="wait for it, with a progress bar")
     submit.add_argument("--timeout", type=float, help="seconds to wait at most")
 
@@ -338,8 +422,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     for name, handler, text in (
         ("status", _status, "a job's status and progress"),
         ("cancel", _cancel, "cancel a job"),
+        ("delete", _delete, "delete a finished job and all it owns"),
     ):
         verb(name, handler, text).add_argument("job")
+    resume = verb("resume", _resume, "resume a cancelled or failed job from its checkpoint")
+    resume.add_argument("job")
+    resume.add_argument("--wait", action="store_true", help="wait for it, with a progress bar")
+    resume.add_argument("--timeout", type=float, help="seconds to wait at most")
     waiting = verb("wait", _wait, "wait for a job, with a progress bar")
     waiting.add_argument("job")
     waiting.add_argument("--timeout", type=float)
@@ -351,6 +440,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     download = verb("download", _download, "download a job's policy file")
     download.add_argument("job")
     download.add_argument("--out", default="policy.npz")
+    download.add_argument(
+        "--checkpoint",
+        action="store_true",
+        help="the policy of its last checkpoint (a running, cancelled or failed job)",
+    )
 
     figure = verb("figure", _figure, "a figure as PNG (trajectories, front, curve, sweep)")
     figure.add_argument("kind", choices=["trajectories", "front", "curve", "sweep"])
@@ -377,11 +471,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     create.add_argument("--name")
     create.add_argument("--wait", action="store_true")
     create.add_argument("--timeout", type=float)
-    for name in ("status", "wait"):
-        parser = sweep_sub.add_parser(name, parents=[remote], help=f"a sweep's table ({name})")
+    for name, text in (
+        ("status", "a sweep's table"),
+        ("wait", "wait for a sweep, then its table"),
+        ("cancel", "cancel every unfinished cell of a sweep"),
+        ("delete", "delete a finished sweep and its jobs"),
+    ):
+        parser = sweep_sub.add_parser(name, parents=[remote], help=text)
         parser.add_argument("sweep")
         if name == "wait":
             parser.add_argument("--timeout", type=float)
+    sweeps = sweep_sub.add_parser("list", parents=[remote], help="the sweeps, newest first")
+    sweeps.add_argument("--limit", type=int, default=20, help="at most this many (default 20)")
     sweep.set_defaults(handler=_one_line_errors(_sweep))
 
     for name, handler in (("act", _remote_act), ("rollout", _remote_rollout)):

@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -177,6 +178,12 @@ def test_cancel_and_sweeps(cli):
         (["submit", "--set", "tau=-1"], "422 Unprocessable Content"),
         (["submit", "--set", "tau=-1"], "config.tau: Input should be greater than or equal to 0"),
         (["status", "job_nope"], "404 Not Found: no job with id 'job_nope'"),
+        (["delete", "job_nope"], "404 Not Found: no job with id 'job_nope'"),
+        (["resume", "job_nope"], "404 Not Found: no job with id 'job_nope'"),
+        (["download", "job_nope", "--checkpoint"], "no job with id 'job_nope'"),
+        (["submit", "--from", "job_nope"], "no job with id 'job_nope'"),
+        (["sweep", "cancel", "sweep_nope"], "404 Not Found: no sweep with id 'sweep_nope'"),
+        (["sweep", "delete", "sweep_nope"], "no sweep with id 'sweep_nope'"),
         (["sweep", "create", "--grid", "nope=1"], "grid.nope: not a training config field"),
         (["sweep", "create"], "give at least one --grid"),
         (
@@ -222,3 +229,69 @@ def test_figures_are_written_as_png(cli, tmp_path, trained):
     assert at.returncode == 0 and (tmp_path / "at.png").stat().st_size > 0
     missing = cli("figure", "sweep", "sweep_nope", "--out", "s.png", ok=False)
     assert missing.returncode == 2 and "no sweep with id 'sweep_nope'" in missing.stderr
+
+
+LONG = ["--set", "episodes=100000", "--set", "n_rays=3", "--set", "eval_starts=2"]
+
+
+def _one_line_error(done: subprocess.CompletedProcess, expected: str) -> None:
+    assert done.returncode == 2 and expected in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_the_verbs_that_manage_jobs(cli, mofql, tmp_path):
+    source = json.loads(cli("submit", *LONG, "--seed", "72", "--name", "source", "--json").stdout)
+    job = source["id"]
+    while mofql.jobs.get(job).progress.episode < 12:
+        time.sleep(0.05)
+    _one_line_error(cli("delete", job, ok=False), "is running: only a finished job can be deleted")
+    written = cli("download", job, "--checkpoint", "--out", "checkpoint.npz").stdout
+    assert f"policy of {job} at its checkpoint after " in written
+    assert written.strip().endswith("episodes written to checkpoint.npz")
+    acted = cli(
+        "act", "checkpoint.npz", "--observation", "6", "3", "2.5", "0.2", "-1.0",
+        "--theta", "0", "--phi", "0",
+    )  # fmt: skip
+    assert acted.stdout.startswith("steering ")
+
+    derived = json.loads(
+        cli("submit", "--from", job, "--set", "episodes=5", "--tau", "3.5", "--json").stdout
+    )
+    assert derived["id"] != job
+    assert derived["config"] == {**source["config"], "episodes": 5, "tau": 3.5}
+    assert "succeeded" in cli("wait", derived["id"], "--timeout", "60").stdout
+
+    cli("cancel", job)
+    assert "was cancelled after" in cli("wait", job, "--timeout", "30", ok=False).stderr
+    resumed = json.loads(cli("resume", job, "--json").stdout)
+    assert resumed["status"] == "queued" and resumed["cancel_requested"] is False
+    cli("cancel", job)
+    cli("wait", job, "--timeout", "30", ok=False)
+    _one_line_error(
+        cli("resume", derived["id"], ok=False), "only a cancelled or failed job can be resumed"
+    )
+    assert cli("delete", job).stdout.strip() == f"job {job} deleted"
+    assert json.loads(cli("delete", derived["id"], "--json").stdout) == {
+        "id": derived["id"],
+        "deleted": True,
+    }
+    _one_line_error(cli("status", job, ok=False), f"no job with id '{job}'")
+
+
+def test_the_verbs_that_manage_sweeps(cli):
+    made = json.loads(cli("sweep", "create", *LONG, "--grid", "seed=1,2,3", "--json").stdout)
+    sweep = made["id"]
+    listed = cli("sweep", "list", "--limit", "200").stdout.splitlines()
+    assert listed[0].split() == ["id", "name", "cells", "status", "done", "created", "(UTC)"]
+    (row,) = [line for line in listed if line.startswith(sweep)]
+    assert row.split()[1] == "3"  # no name: the cells come next
+    assert json.loads(cli("sweep", "list", "--limit", "1", "--json").stdout)[0]["id"] == sweep
+    _one_line_error(cli("sweep", "delete", sweep, ok=False), "queued or running: cancel it first")
+    cancelled = cli("sweep", "cancel", sweep).stdout.splitlines()
+    assert cancelled[0].startswith(f"sweep {sweep}: ") and "cancelled" in cancelled[0]
+    assert "queued" not in cancelled[0]
+    cli("sweep", "wait", sweep, "--timeout", "30")
+    _one_line_error(cli("sweep", "cancel", sweep, ok=False), "nothing to cancel")
+    assert cli("sweep", "delete", sweep).stdout.strip() == f"sweep {sweep} and its jobs deleted"
+    _one_line_error(cli("sweep", "status", sweep, ok=False), f"no sweep with id '{sweep}'")
+    assert sweep not in cli("sweep", "list", "--limit", "200").stdout

@@ -7,6 +7,7 @@ import io
 import json
 import math
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -188,9 +189,25 @@ def test_the_async_client_has_every_verb(service, tmp_path):
             sweep = await mofql.sweeps.wait(sweep.id, timeout=60, progress=False, poll=0.1)
             assert sweep.done and (await mofql.sweeps.get(sweep.id)).id == sweep.id
             long = await mofql.jobs.submit({**TINY, "episodes": 100_000})
+            while (await mofql.jobs.get(long.id)).progress.episode < 12:
+                await asyncio.sleep(0.05)
+            written = await mofql.jobs.download_checkpoint(long.id, tmp_path / "c.npz")
+            assert written.episodes_done >= 10
+            assert Policy.load(written.path).config.episodes == 100_000
             await mofql.jobs.cancel(long.id)
             with pytest.raises(JobCancelled):
                 await mofql.jobs.wait(long.id, timeout=30, progress=False, poll=0.05)
+            assert (await mofql.jobs.resume(long.id)).status == "queued"
+            await mofql.jobs.cancel(long.id)
+            with pytest.raises(JobCancelled):
+                await mofql.jobs.wait(long.id, timeout=30, progress=False, poll=0.05)
+            await mofql.jobs.delete(long.id)
+            with pytest.raises(NotFound):
+                await mofql.jobs.get(long.id)
+            assert sweep.id in [s.id async for s in mofql.sweeps.list(page_size=1)]
+            with pytest.raises(Conflict, match="nothing to cancel"):
+                await mofql.sweeps.cancel(sweep.id)
+            await mofql.sweeps.delete(sweep.id)
             with pytest.raises(NotFound):
                 await mofql.sweeps.get("sweep_nope")
             assert (await mofql.version()).api == "v1"
@@ -229,3 +246,55 @@ def test_wait_raises_job_failed_with_the_jobs_error(mofql, service):
     with pytest.raises(JobFailed, match="not a mofql checkpoint") as failed:
         mofql.jobs.wait(job.id, timeout=90, progress=False, poll=0.1)
     assert failed.value.job.status == "failed" and failed.value.job.attempts == 3
+
+
+def test_a_job_is_downloaded_at_its_checkpoint_resumed_and_deleted(mofql, service, tmp_path):
+    job = mofql.jobs.submit({**TINY, "episodes": 600, "seed": 71})
+    while mofql.jobs.get(job.id).progress.episode < 12:
+        time.sleep(0.05)
+    written = mofql.jobs.download_checkpoint(job.id, tmp_path / "checkpoint.npz")
+    assert written.path == tmp_path / "checkpoint.npz" and written.episodes_done >= 10
+    policy = Policy.load(written.path)
+    assert isinstance(policy.act(policy.observe(game_state(*STATE)), 0.5, 0.5), float)
+    with pytest.raises(Conflict, match="cancel it first"):
+        mofql.jobs.delete(job.id)
+    mofql.jobs.cancel(job.id)
+    with pytest.raises(JobCancelled):
+        mofql.jobs.wait(job.id, timeout=30, progress=False, poll=0.05)
+    resumed = mofql.jobs.resume(job.id)
+    assert resumed.status == "queued" and resumed.finished_at is None
+    done = mofql.jobs.wait(job.id, timeout=120, progress=False, poll=0.1)
+    assert done.attempts == 2
+    assert [e.episode for e in mofql.jobs.metrics(job.id)] == list(range(600))
+    with pytest.raises(Conflict, match="only a cancelled or failed job can be resumed"):
+        mofql.jobs.resume(job.id)
+    with pytest.raises(Conflict, match="checkpoints are gone"):
+        mofql.jobs.download_checkpoint(job.id, tmp_path / "none.npz")
+    assert mofql.jobs.delete(job.id) is None
+    with pytest.raises(NotFound):
+        mofql.jobs.get(job.id)
+    assert service.sql("SELECT count(*) FROM jobs WHERE id = :id", id=job.id) == [(0,)]
+    with pytest.raises(NotFound):
+        mofql.jobs.delete(job.id)
+
+
+def test_sweeps_are_listed_cancelled_at_once_and_deleted(mofql, service):
+    sweep = mofql.sweeps.create({**TINY, "episodes": 100_000}, {"seed": [1, 2, 3]})
+    listed = list(mofql.sweeps.list(page_size=1))
+    assert sweep.id in [s.id for s in listed]
+    assert len({s.id for s in listed}) == len(listed) >= 1
+    with pytest.raises(Conflict, match="cancel it first"):
+        mofql.sweeps.delete(sweep.id)
+    cancelled = mofql.sweeps.cancel(sweep.id)
+    assert cancelled.id == sweep.id and cancelled.counts["queued"] == 0
+    assert cancelled.counts["cancelled"] + cancelled.counts["running"] == 3
+    done = mofql.sweeps.wait(sweep.id, timeout=30, progress=False, poll=0.1)
+    assert done.counts["cancelled"] == 3
+    mofql.sweeps.delete(sweep.id)
+    with pytest.raises(NotFound):
+        mofql.sweeps.get(sweep.id)
+    assert sweep.id not in [s.id for s in mofql.sweeps.list()]
+    cells = [c.job_id for c in sweep.cells]
+    assert service.sql(
+        "SELECT count(*) FROM jobs WHERE id IN (:a, :b, :c)", a=cells[0], b=cells[1], c=cells[2]
+    ) == [(0,)]
