@@ -25,7 +25,6 @@ import math
 import multiprocessing
 import os
 import signal
-import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -47,55 +46,50 @@ class Figures:
         self.settings = settings
         self.processes = settings.figure_processes
         self.capacity = settings.figure_processes + settings.figure_queue
-        self._lock = threading.Lock()  # a future's callback runs on the pool's own thread
-        self._given = 0  # figures drawing or waiting
+        self._given = 0  # figures drawing or waiting (counted on the event loop alone)
         self._seconds = 1.0  # a recent figure's drawing time, until one is measured
         self._pool: ProcessPoolExecutor | None = None
 
     async def png(self, figure: str, *args: Any, policy_of: str | None = None) -> Response:
         """The PNG of `mofql.plots.<figure>(*args)`, with the policy of job `policy_of`
         first among the arguments when given."""
-        with self._lock:
-            if self._given >= self.capacity:
-                raise busy(math.ceil(self._seconds * self._given / self.processes))
-            self._given += 1
+        if self._given >= self.capacity:
+            raise busy(math.ceil(self._seconds * self._given / self.processes))
+        self._given += 1
         try:
             data, seconds = await self._draw(figure, policy_of, args)
         finally:
-            with self._lock:
-                self._given -= 1
+            self._given -= 1
         self._seconds = seconds
         return Response(data, media_type="image/png")
 
     async def _draw(self, figure: str, job_id: str | None, args: tuple) -> tuple[bytes, float]:
         pool = self._current_pool()
         try:
-            return await asyncio.wrap_future(pool.submit(_draw, figure, job_id, args))
+            return await asyncio.wrap_future(pool.submit(_figure_png, figure, job_id, args))
         except BrokenProcessPool:  # a figure process died (killed, or out of memory)
             self._replace(pool)
         # once more, on new processes; should that fail too it is a 500
-        return await asyncio.wrap_future(self._current_pool().submit(_draw, figure, job_id, args))
+        pool = self._current_pool()
+        return await asyncio.wrap_future(pool.submit(_figure_png, figure, job_id, args))
 
     def _current_pool(self) -> ProcessPoolExecutor:
-        with self._lock:
-            if self._pool is None:
-                self._pool = ProcessPoolExecutor(
-                    self.processes,
-                    mp_context=multiprocessing.get_context("spawn"),
-                    initializer=_start,
-                    initargs=(self.settings.model_dump(), os.getpid()),
-                )
-            return self._pool
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                self.processes,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_start,
+                initargs=(self.settings.model_dump(), os.getpid()),
+            )
+        return self._pool
 
     def _replace(self, broken: ProcessPoolExecutor) -> None:
-        with self._lock:
-            if self._pool is broken:
-                self._pool = None
+        if self._pool is broken:  # not yet replaced by another figure that found it broken
+            self._pool = None
         broken.shutdown(wait=False, cancel_futures=True)
 
     def close(self) -> None:
-        with self._lock:
-            pool, self._pool = self._pool, None
+        pool, self._pool = self._pool, None
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -139,7 +133,7 @@ def _start(settings_values: dict[str, Any], parent: int) -> None:
     _policies = PolicyCache(Database(settings), settings.figure_cache_bytes)
 
 
-def _draw(figure: str, job_id: str | None, args: tuple) -> tuple[bytes, float]:
+def _figure_png(figure: str, job_id: str | None, args: tuple) -> tuple[bytes, float]:
     """The PNG of one figure, and the seconds it took to draw."""
     from mofql import plots
 
