@@ -141,11 +141,11 @@ def test_every_bad_field_is_named_at_once():
 
 
 def test_unknown_fields_and_bad_json_are_refused():
-    with pytest.raises(ValueError, match="unknown field\\(s\\) colour$"):
+    with pytest.raises(ValueError, match=r"unknown field\(s\) colour$"):
         TrainConfig.from_dict({"colour": "red"})
     # a typo is answered with the field it is close to
     with pytest.raises(
-        ValueError, match="n_ray \\(did you mean n_rays\\?\\), tua \\(did you mean tau\\?\\)"
+        ValueError, match=r"n_ray \(did you mean n_rays\?\), tua \(did you mean tau\?\)"
     ):
         TrainConfig.from_dict({"n_ray": 3, "tua": 1.0})
     with pytest.raises(ValueError, match="not valid JSON"):
