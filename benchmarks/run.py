@@ -18,7 +18,9 @@ Sections (each saves its results under benchmarks/results/ so the report can be 
 6. service: a real `mofql serve` under load (`benchmarks/service.py`): act latency and
    throughput beside /healthz at several concurrencies, and 100 concurrent job submissions;
 7. figures: /healthz and GET /v1/jobs/{id} while 45 clients ask for figures
-   (`benchmarks/figures.py`).
+   (`benchmarks/figures.py`);
+8. cost: `mofql.cost.estimate` beside measured runs of the same configs
+   (`benchmarks/cost.py`).
 """
 
 from __future__ import annotations
@@ -284,6 +286,12 @@ def bench_service() -> dict:
     return run()
 
 
+def bench_cost() -> dict:
+    from benchmarks.cost import bench_cost as run
+
+    return run()
+
+
 def bench_figures() -> dict:
     from benchmarks.figures import bench_figures as run
 
@@ -517,6 +525,7 @@ def write_report() -> None:
     protocol_meta = _load("protocol_meta")
     service = _load("service")
     figures = _load("figures")
+    cost = _load("cost")
     executors = _load("executors")
     evaluation = _load("evaluation")
     cells = _protocol_cells()
@@ -643,6 +652,10 @@ def write_report() -> None:
         from benchmarks.figures import figures_section
 
         out += figures_section(figures)
+    if cost:
+        from benchmarks.cost import cost_section
+
+        out += cost_section(cost)
     if executors:
         out += executors_section(executors)
     table, totals = protocol_tables(cells, training)
@@ -706,6 +719,7 @@ SECTIONS = (
     "evaluation",
     "service",
     "figures",
+    "cost",
     "executors",
     "report",
 )
@@ -730,6 +744,7 @@ def main() -> None:
         "evaluation": bench_evaluation,
         "service": bench_service,
         "figures": bench_figures,
+        "cost": bench_cost,
         "executors": bench_executors,
     }
     for name in args.only:
