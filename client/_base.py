@@ -32,6 +32,14 @@ class Call(Generic[T]):
     params: dict[str, Any] | None = None
     headers: dict[str, str] = field(default_factory=dict)
     retryable: bool = True  # a repeat changes nothing (a read, or a keyed submission)
+    unhurried: bool = False  # its answer may take minutes (deleting a large sweep): no read timeout
+
+
+def timeout_of(call: Call[Any], default: httpx.Timeout) -> httpx.Timeout:
+    """The client's timeouts for `call`, without the read timeout if it is unhurried."""
+    if not call.unhurried:
+        return default
+    return httpx.Timeout(connect=default.connect, read=None, write=default.write, pool=default.pool)
 
 
 def model(cls: type[BaseModel]) -> Callable[[httpx.Response], Any]:

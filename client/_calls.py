@@ -185,7 +185,8 @@ def cancel_sweep(sweep_id: str) -> Call[m.Sweep]:
 
 
 def delete_sweep(sweep_id: str) -> Call[None]:
-    return Call("DELETE", f"/v1/sweeps/{sweep_id}", _nothing, retryable=False)
+    # the service deletes job after job: a sweep of large jobs takes minutes
+    return Call("DELETE", f"/v1/sweeps/{sweep_id}", _nothing, retryable=False, unhurried=True)
 
 
 def version() -> Call[m.Version]:

@@ -17,7 +17,7 @@ import httpx
 from client import _calls as calls
 from client import _flows as flows
 from client import _models as m
-from client._base import Call, headers, settings
+from client._base import Call, headers, settings, timeout_of
 from client._progress import Progress
 
 T = TypeVar("T")
@@ -32,7 +32,12 @@ def _retries(max_retries: int, backoff_base: float, backoff_max: float) -> flows
 def _send(http: httpx.Client, call: Call[Any]) -> tuple[httpx.Response | None, Exception | None]:
     try:
         return http.request(
-            call.method, call.path, json=call.json, params=call.params, headers=call.headers
+            call.method,
+            call.path,
+            json=call.json,
+            params=call.params,
+            headers=call.headers,
+            timeout=timeout_of(call, http.timeout),
         ), None
     except httpx.TransportError as error:
         return None, error
@@ -43,7 +48,12 @@ async def _send_async(
 ) -> tuple[httpx.Response | None, Exception | None]:
     try:
         return await http.request(
-            call.method, call.path, json=call.json, params=call.params, headers=call.headers
+            call.method,
+            call.path,
+            json=call.json,
+            params=call.params,
+            headers=call.headers,
+            timeout=timeout_of(call, http.timeout),
         ), None
     except httpx.TransportError as error:
         return None, error

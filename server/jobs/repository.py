@@ -171,25 +171,29 @@ def delete_finished(session: Session, *conditions: Any) -> list[str]:
             .where(IdempotencyKey.response["id"].as_string().in_(ids))
             .execution_options(synchronize_session=False)
         )
-    sweeps = {sweep_pk for _, sweep_pk in deleted if sweep_pk is not None}
-    if sweeps:
-        session.execute(
-            delete(Sweep)
-            .where(Sweep.pk.in_(sweeps), ~exists().where(Job.sweep_pk == Sweep.pk))
-            .execution_options(synchronize_session=False)
-        )
+    delete_empty_sweeps(session, {sweep_pk for _, sweep_pk in deleted if sweep_pk is not None})
     return ids
 
 
-def finished_before(session: Session, moment: datetime, limit: int) -> list[int]:
-    """The oldest finished jobs that finished before `moment`, at most `limit`."""
+def delete_empty_sweeps(session: Session, sweep_pks: set[int]) -> None:
+    """Delete those of the sweeps `sweep_pks` that have no job left."""
+    if sweep_pks:
+        session.execute(
+            delete(Sweep)
+            .where(Sweep.pk.in_(sweep_pks), ~exists().where(Job.sweep_pk == Sweep.pk))
+            .execution_options(synchronize_session=False)
+        )
+
+
+def finished_before(session: Session, moment: datetime) -> int | None:
+    """The first submitted of the jobs that finished before `moment`, or None."""
     query = (
         select(Job.pk)
         .where(Job.status.in_([s.value for s in TERMINAL]), Job.finished_at < moment)
         .order_by(Job.pk)
-        .limit(limit)
+        .limit(1)
     )
-    return list(session.scalars(query))
+    return session.scalar(query)
 
 
 # --- idempotency ---

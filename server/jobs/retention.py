@@ -23,8 +23,9 @@ PERIOD_SECONDS = 60.0  # how often it looks, at most (half the retention, if sho
 
 
 class Retention:
-    """A thread that deletes the expired jobs at start-up and then every
-    min(60 s, retention / 2); nothing when `settings.retention_days` is unset."""
+    """A thread that deletes the expired jobs, one a transaction, at start-up and then
+    every min(60 s, retention / 2); nothing when `settings.retention_days` is unset. It
+    stops between two jobs."""
 
     def __init__(self, db: Database, settings: Settings, forget: Callable[[str], None]) -> None:
         self.db, self.forget = db, forget
@@ -36,18 +37,21 @@ class Retention:
     def _keep(self) -> None:
         assert self.older_than is not None
         period = min(PERIOD_SECONDS, self.older_than.total_seconds() / 2)
-        while True:
+        deleted = 0
+        while not self._done.is_set():
             try:
-                deleted = service.delete_expired(self.db, self.older_than)
+                job_id = service.delete_expired(self.db, self.older_than)
             except Exception:  # a database hiccup: the next round tries again
                 log.warning("could not delete the expired jobs", exc_info=True)
-                deleted = []
-            for job_id in deleted:
+                job_id = None
+            if job_id is not None:
                 self.forget(job_id)
+                deleted += 1
+                continue
             if deleted:
-                log.info("deleted %d jobs finished more than %s ago", len(deleted), self.older_than)
-            if self._done.wait(period):
-                return
+                log.info("deleted %d jobs finished more than %s ago", deleted, self.older_than)
+                deleted = 0
+            self._done.wait(period)
 
     def start(self) -> None:
         if self.older_than is not None:

@@ -343,26 +343,21 @@ def checkpoint_policy(db: Database, job_id: str) -> CheckpointPolicy:
     return CheckpointPolicy(policy.to_bytes(), checkpoint.episodes_done)
 
 
-RETENTION_BATCH = 20  # jobs deleted per transaction: a short hold of SQLite's write lock
-
-
-def delete_expired(db: Database, older_than: timedelta) -> list[str]:
-    """Delete every finished job that finished more than `older_than` ago (a batch per
-    transaction), and a sweep left without jobs; the ids deleted."""
+def delete_expired(db: Database, older_than: timedelta) -> str | None:
+    """Delete one job that finished more than `older_than` ago (and its sweep, if that
+    leaves it without jobs); its id, or None when there is none. One job a transaction:
+    deleting a large job's rows takes up to a second on SQLite (H = 10 with full Q-sets),
+    whose write lock the workers need meanwhile."""
     moment = utcnow() - older_than
-    deleted: list[str] = []
-    while True:
 
-        def batch(session: Session) -> list[str]:
-            pks = repository.finished_before(session, moment, RETENTION_BATCH)
-            if not pks:
-                return []
-            return repository.delete_finished(session, Job.pk.in_(pks), Job.finished_at < moment)
+    def oldest(session: Session) -> str | None:
+        job_pk = repository.finished_before(session, moment)
+        if job_pk is None:
+            return None
+        ids = repository.delete_finished(session, Job.pk == job_pk, Job.finished_at < moment)
+        return ids[0] if ids else None
 
-        ids = db.transaction(batch)
-        if not ids:
-            return deleted
-        deleted += ids
+    return db.transaction(oldest)
 
 
 def metrics(

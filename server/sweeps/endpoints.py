@@ -50,10 +50,9 @@ def cancel_sweep(sweep_id: SweepID, db: DatabaseDep) -> SweepRead:
     "/{sweep_id}", status_code=204, response_class=Response, summary="Delete a sweep and its jobs"
 )
 def delete_sweep(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Response:
-    """Each job with all it owns, as `DELETE /v1/jobs/{id}`; a sweep with a queued or running
-    cell is a 409 (cancel it first)."""
-    for job_id in service.delete(db, sweep_id):
-        request.app.state.policies.forget(job_id)
+    """Each job with all it owns, as `DELETE /v1/jobs/{id}`, one a transaction (a large
+    sweep takes a while); a sweep with a queued or running cell is a 409 (cancel it first)."""
+    service.delete(db, sweep_id, request.app.state.policies.forget)
     return Response(status_code=204)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 from pydantic import ValidationError
@@ -158,26 +159,36 @@ def cancel(db: Database, sweep_id: str) -> SweepRead:
     return db.transaction(work)
 
 
-def delete(db: Database, sweep_id: str) -> list[str]:
-    """Delete a sweep and its jobs with all they own; the deleted jobs' ids. A sweep with a
-    queued or running cell is a 409: cancel it first."""
+def delete(db: Database, sweep_id: str, forget: Callable[[str], None]) -> None:
+    """Delete a sweep and its jobs with all they own, calling `forget` with each deleted
+    job's id; a sweep with a queued or running cell is a 409 (cancel it first). Each job
+    goes in a transaction of its own: deleting a large job's rows takes up to a second on
+    SQLite, whose write lock the workers need meanwhile. The sweep goes with its last job."""
 
-    def work(session: Session) -> list[str]:
+    def finished_cells(session: Session) -> list[int]:
         sweep = _sweep_or_404(session, sweep_id)
-        if not _unfinished(session, sweep):
-            ids = jobs.delete_finished(session, Job.sweep_pk == sweep.pk)
-            # gone with its last job; else a cell was resumed meanwhile, and the delete
-            # (conditional on each job's status) left it
-            if repository.get(session, sweep_id) is None:
-                return ids
-            session.expire_all()
-        raise conflict(
-            f"sweep {sweep_id} has {len(_unfinished(session, sweep))} cell(s) queued or "
-            f"running: cancel it first (POST /v1/sweeps/{sweep_id}/cancel) and delete it "
-            "once they have stopped"
-        )
+        unfinished = _unfinished(session, sweep)
+        if unfinished:
+            raise conflict(
+                f"sweep {sweep_id} has {len(unfinished)} cell(s) queued or running: cancel it "
+                f"first (POST /v1/sweeps/{sweep_id}/cancel) and delete it once they have stopped"
+            )
+        cells = [job.pk for job in repository.cells(session, sweep.pk)]
+        if not cells:
+            jobs.delete_empty_sweeps(session, {sweep.pk})
+        return cells
 
-    return db.transaction(work)
+    for job_pk in db.transaction(finished_cells):
+        for job_id in db.transaction(lambda s, pk=job_pk: jobs.delete_finished(s, Job.pk == pk)):
+            forget(job_id)
+    with db.read() as session:
+        if repository.get(session, sweep_id) is not None:
+            # a cell was resumed meanwhile: the delete (conditional on each job's status)
+            # left it, and the sweep with it
+            raise conflict(
+                f"a cell of sweep {sweep_id} was resumed while the sweep was being deleted: "
+                "it and the sweep are kept (the other cells are deleted)"
+            )
 
 
 def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:

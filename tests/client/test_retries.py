@@ -4,20 +4,24 @@ client retries with backoff, and a retried submission still creates one job."""
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import httpx
 import pytest
 
-from client import Client, ServerError
+from client import Client, NotFound, ServerError, Timeout
 from tests.service import TINY
+
+SLOW_SECONDS = 1.5
 
 
 class FlakyProxy:
     """Forwards to the service; the first `failures` requests matching `method path`
     fail in the way `mode` says: `refuse` (503 without forwarding), `lose` (forwarded,
-    the answer replaced by a 503) or `drop` (forwarded, the connection closed unanswered)."""
+    the answer replaced by a 503), `drop` (forwarded, the connection closed unanswered) or
+    `slow` (forwarded, answered `SLOW_SECONDS` later)."""
 
     def __init__(self, target: str, method: str, path: str, failures: int, mode: str) -> None:
         self.target, self.method, self.path = target, method, path
@@ -50,6 +54,9 @@ class FlakyProxy:
                 answer = httpx.request(
                     self.command, proxy.target + self.path, content=body, headers=headers
                 )
+                if failing and proxy.mode == "slow":
+                    time.sleep(SLOW_SECONDS)
+                    failing = False
                 if failing and proxy.mode == "drop":
                     self.close_connection = True
                     self.connection.close()
@@ -71,7 +78,7 @@ class FlakyProxy:
                 self.end_headers()
                 self.wfile.write(body)
 
-            do_GET = do_POST = _handle  # noqa: N815 (http.server's names)
+            do_GET = do_POST = do_DELETE = _handle  # noqa: N815 (http.server's names)
 
         self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.url = f"http://127.0.0.1:{self.server.server_address[1]}"
@@ -134,3 +141,25 @@ def test_a_call_that_is_not_idempotent_is_not_retried(service, proxy):
     ):
         mofql.sweeps.create({**TINY, "episodes": 1}, {"seed": [1]})
     assert flaky.seen == 1
+
+
+def test_a_sweep_delete_waits_past_the_client_timeout_and_no_delete_is_retried(service, proxy):
+    with Client(service.url) as direct:
+        sweep = direct.sweeps.create({**TINY, "episodes": 1}, {"seed": [1]})
+        direct.sweeps.wait(sweep.id, timeout=60, progress=False, poll=0.1)
+        job = direct.jobs.wait(direct.jobs.submit({**TINY, "episodes": 1}).id, progress=False)
+    slow_sweep = proxy("DELETE", "/v1/sweeps/", failures=1, mode="slow")
+    with Client(slow_sweep.url, timeout=0.5, max_retries=3, backoff_base=0.01) as mofql:
+        mofql.sweeps.delete(sweep.id)  # answered after 1.5 s: a sweep takes what it takes
+        with pytest.raises(NotFound):
+            mofql.sweeps.get(sweep.id)
+    assert slow_sweep.seen == 1
+    slow_job = proxy("DELETE", "/v1/jobs/", failures=1, mode="slow")
+    with (
+        Client(slow_job.url, timeout=0.5, max_retries=3, backoff_base=0.01) as mofql,
+        pytest.raises(Timeout),
+    ):
+        mofql.jobs.delete(job.id)
+    assert slow_job.seen == 1  # not sent again: the service did delete it
+    with Client(service.url) as direct, pytest.raises(NotFound):
+        direct.jobs.get(job.id)
