@@ -256,7 +256,9 @@ def _rollout(args: argparse.Namespace) -> int:
     if args.plot:
         from mofql.plots import save_trajectory
 
-        save_trajectory(args.plot, policy.config, rollout.trajectory, rollout.outcome)
+        save_trajectory(
+            args.plot, policy.config, rollout.trajectory, rollout.outcome, args.theta, args.phi
+        )
     if args.json:
         print(
             json.dumps(

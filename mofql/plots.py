@@ -1,14 +1,21 @@
-"""Figures (matplotlib, the optional `plot` extra), as in the paper:
+"""Figures (matplotlib, the optional `plot` extra), as in the paper, each meant to be read
+on its own: axes in their units, the start and the preference in the title, a legend that
+covers nothing.
 
-- `trajectories_figure`: rollouts from one start for a grid of preferences (the paper's
-  "PEG trajectories under different sampling angles"), target green, obstacle grey;
-- `front_figure`: the learned front at a state in 3-D, the fired rules' front points
-  coloured by action and each ray's global Q;
+- `trajectory_figure` (`save_trajectory`): one rollout, titled with its preference, its
+  outcome and its start;
+- `trajectories_figure`: rollouts from one start for the paper's grid of preferences, rows
+  theta and columns phi as in docs/algorithm.md's table, with a row theta = pi/2 above the
+  paper's that holds evade only (phi = 0) and target only (phi = pi/2); theta = 0 is
+  obstacle only;
+- `front_figure`: the learned trade-offs at a state as three 2-D projections (evade against
+  target, evade against obstacle, target against obstacle): the fired rules' front points
+  coloured by steering, each training ray's global Q, and what one preference picks;
 - `curve_figure`: global hypervolume per episode (a learning curve), and beside it the
   training-time probes of the policy (outcome rates at the axis preferences, return
   hypervolume);
-- `sweep_figure`: final global hypervolume against H for each tau and for each gamma
-  (the paper's two sweep figures, mean and spread over seeds) and the time table;
+- `sweep_figure`: the final global hypervolume and the wall time against each field a
+  sweep varied (the other varied fields as series, the seeds as spread);
 - `synthetic_figure`: the convex / plane / concave fronts with their hypervolumes.
 
 Each returns a matplotlib Figure; `png(figure)` renders it."""
@@ -26,9 +33,21 @@ import numpy as np
 
 from mofql.config import TrainConfig
 
-# the paper's grid of preferences
+# the paper's grid of preferences (rows theta, columns phi, as its figure)
 PAPER_PHIS = (math.pi / 2, 3 * math.pi / 8, math.pi / 4, math.pi / 8, 0.0)
 PAPER_THETAS = (math.pi / 4, 3 * math.pi / 16, math.pi / 8, math.pi / 16, 0.0)
+# the trajectory grid's rows: above the paper's, theta = pi/2, the row that holds evade
+# only (phi = 0) and target only (phi = pi/2); its last row, theta = 0, is obstacle only
+GRID_THETAS = (math.pi / 2, *PAPER_THETAS)
+
+# what each objective's Q-value sums: the rewards are distance changes (docs/algorithm.md)
+OBJECTIVE_LABELS = (
+    "evade: Q_EP (m)\npursuer distance gained",
+    "target: Q_ET (m)\ntarget distance closed",
+    "obstacle: Q_EO (m)\nobstacle clearance gained",
+)
+EVADER_COLOUR, PURSUER_COLOUR = "tab:blue", "tab:red"
+TARGET_COLOUR, OBSTACLE_COLOUR = "tab:green", "grey"
 
 
 class FiguresUnavailable(ValueError):
@@ -67,36 +86,111 @@ def _angle(value: float) -> str:
     return f"{value:.3f}"
 
 
-def draw_trajectory(ax: Any, config: TrainConfig, trajectory: np.ndarray, label: str = "") -> None:
-    """Evader (blue) and pursuer (red) paths of a `(steps + 1, 6)` trajectory on `ax`."""
+def _axis_preference(theta: float, phi: float) -> str | None:
+    """ "evade only", "target only" or "obstacle only" when `(theta, phi)` asks for one
+    objective alone (theta = 0 whatever phi), else None."""
+    from mofql.evaluation import AXES
+    from mofql.pareto import ray_direction
+
+    direction = ray_direction(theta, phi)
+    for name, (t, p) in AXES.items():
+        if np.allclose(direction, ray_direction(t, p), rtol=0, atol=1e-9):
+            return name
+    return None
+
+
+def _preference(theta: float, phi: float) -> str:
+    text = f"θ = {_angle(theta)}, φ = {_angle(phi)}"
+    name = _axis_preference(theta, phi)
+    return f"{text} ({name})" if name else text
+
+
+def _state(state: np.ndarray) -> str:
+    """A game state in words: both players' positions (m) and headings (rad and degrees)."""
+    ex, ey, eh, px, py, ph = (float(v) for v in state)
+    return (
+        f"evader at ({ex:.2f}, {ey:.2f}) m heading {eh:.2f} rad ({math.degrees(eh):.0f}°), "
+        f"pursuer at ({px:.2f}, {py:.2f}) m heading {ph:.2f} rad ({math.degrees(ph):.0f}°)"
+    )
+
+
+def _plain(ax: Any) -> None:
+    """Tick labels as plain numbers: no offset (`1e-5+1.918`) and no scientific notation."""
+    from matplotlib.ticker import ScalarFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        formatter = axis.get_major_formatter()
+        if isinstance(formatter, ScalarFormatter):
+            formatter.set_useOffset(False)
+            formatter.set_scientific(False)
+
+
+def draw_trajectory(ax: Any, config: TrainConfig, trajectory: np.ndarray) -> None:
+    """The arena of `config` on `ax` in metres, with the target, the obstacle, the evader's
+    and the pursuer's paths of a `(steps + 1, 6)` trajectory and their start (`game_legend`
+    says which is which)."""
     from matplotlib.patches import Circle
 
-    for (x, y, radius), colour, alpha, name in (
-        ((config.target_x, config.target_y, config.target_radius), "tab:green", 0.35, "target"),
-        ((config.obstacle_x, config.obstacle_y, config.obstacle_radius), "grey", 0.8, "obstacle"),
-    ):
-        ax.add_patch(Circle((x, y), radius, color=colour, alpha=alpha, label=name))
-    ax.plot(trajectory[:, 0], trajectory[:, 1], color="tab:blue", label="evader")
-    ax.plot(trajectory[:, 3], trajectory[:, 4], color="tab:red", linestyle="--", label="pursuer")
-    ax.plot(trajectory[0, [0, 3]], trajectory[0, [1, 4]], "k.", markersize=5)
+    target = (config.target_x, config.target_y)
+    obstacle = (config.obstacle_x, config.obstacle_y)
+    ax.add_patch(Circle(target, config.target_radius, color=TARGET_COLOUR, alpha=0.35, lw=0))
+    ax.add_patch(Circle(obstacle, config.obstacle_radius, color=OBSTACLE_COLOUR, alpha=0.8, lw=0))
+    ax.plot(trajectory[:, 0], trajectory[:, 1], color=EVADER_COLOUR)
+    ax.plot(trajectory[:, 3], trajectory[:, 4], color=PURSUER_COLOUR, linestyle="--")
+    ax.plot(trajectory[0, [0, 3]], trajectory[0, [1, 4]], "ko", markersize=4)
     ax.set_xlim(0, config.arena_width)
     ax.set_ylim(0, config.arena_height)
     ax.set_aspect("equal")
-    if label:
-        ax.set_title(label, fontsize=8)
 
 
-def trajectory_figure(config: TrainConfig, trajectory: Any, outcome: str, title: str = "") -> Any:
-    """One rollout in the arena."""
+def game_legend(config: TrainConfig) -> tuple[list[Any], list[str]]:
+    """The handles and labels that explain `draw_trajectory`'s drawing."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [
+        Line2D([], [], color=EVADER_COLOUR),
+        Line2D([], [], color=PURSUER_COLOUR, linestyle="--"),
+        Patch(color=TARGET_COLOUR, alpha=0.35, lw=0),
+        Patch(color=OBSTACLE_COLOUR, alpha=0.8, lw=0),
+        Line2D([], [], color="k", marker="o", markersize=4, linestyle="none"),
+    ]
+    labels = [
+        "evader path",
+        "pursuer path",
+        f"target (radius {config.target_radius:g} m)",
+        f"obstacle (radius {config.obstacle_radius:g} m)",
+        "start",
+    ]
+    return handles, labels
+
+
+def _ending(config: TrainConfig, outcome: str, steps: int) -> str:
+    return f"{outcome.replace('_', ' ')} after {steps} steps ({steps * config.dt:.1f} s)"
+
+
+def trajectory_figure(
+    config: TrainConfig, trajectory: Any, outcome: str, theta: float, phi: float
+) -> Any:
+    """One rollout of the preference `(theta, phi)` in the arena, titled with the
+    preference, the outcome and the start."""
     plt = _pyplot()
     trajectory = np.asarray(trajectory, dtype=np.float64)
     if trajectory.ndim != 2 or trajectory.shape[1] != 6:
         raise ValueError(f"a trajectory is (steps + 1, 6) game states, got {trajectory.shape}")
-    figure, ax = plt.subplots(figsize=(5, 5))
-    draw_trajectory(ax, config, trajectory, title or f"{outcome} after {len(trajectory) - 1} steps")
-    ax.legend(loc="upper left", fontsize=8)
+    figure, ax = plt.subplots(figsize=(6.4, 7.2))
+    draw_trajectory(ax, config, trajectory)
+    ax.set_title(
+        f"Greedy rollout, {_preference(theta, phi)}: "
+        f"{_ending(config, outcome, len(trajectory) - 1)}\n"
+        f"from {_state(trajectory[0])}",
+        fontsize=8,
+    )
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    handles, labels = game_legend(config)
+    # below the arena: a legend inside it would cover a path
+    ax.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3)
     figure.tight_layout()
     return figure
 
@@ -106,59 +200,173 @@ def save_trajectory(
     config: TrainConfig,
     trajectory: Any,
     outcome: str,
-    title: str = "",
+    theta: float,
+    phi: float,
 ) -> None:
-    """Write a PNG of one rollout."""
+    """Write a PNG of one rollout of the preference `(theta, phi)`."""
     with open(path, "wb") as f:
-        f.write(png(trajectory_figure(config, trajectory, outcome, title)))
+        f.write(png(trajectory_figure(config, trajectory, outcome, theta, phi)))
 
 
 def trajectories_figure(
     policy: Any,
     start: np.ndarray,
-    thetas: Sequence[float] = PAPER_THETAS,
+    thetas: Sequence[float] = GRID_THETAS,
     phis: Sequence[float] = PAPER_PHIS,
 ) -> Any:
-    """Greedy rollouts of `policy` from `start`: a row per phi, a column per theta."""
+    """Greedy rollouts of `policy` from `start`: a row per theta, a column per phi (the
+    paper's figure, and docs/algorithm.md's table), each panel titled with its outcome;
+    the axis preferences are named."""
     plt = _pyplot()
-    figure, axes = plt.subplots(
-        len(phis), len(thetas), figsize=(2.3 * len(thetas), 2.3 * len(phis)), squeeze=False
+    start = np.asarray(start, dtype=np.float64)
+    config = policy.config
+    # a fixed geometry in inches: a layout engine costs a second more per figure
+    panel, gap, row_gap = 2.1, 0.2, 0.42
+    left, right, bottom, top = 0.75, 0.15, 0.9, 1.0
+    width = left + right + len(phis) * panel + (len(phis) - 1) * gap
+    height = bottom + top + len(thetas) * panel + (len(thetas) - 1) * row_gap
+    figure, axes = plt.subplots(len(thetas), len(phis), figsize=(width, height), squeeze=False)
+    figure.subplots_adjust(
+        left=left / width,
+        right=1 - right / width,
+        bottom=bottom / height,
+        top=1 - top / height,
+        wspace=gap / panel,
+        hspace=row_gap / panel,
     )
-    for r, phi in enumerate(phis):
-        for c, theta in enumerate(thetas):
+    for r, theta in enumerate(thetas):
+        for c, phi in enumerate(phis):
+            ax = axes[r][c]
             rollout = policy.rollout(start, theta, phi)
-            label = f"θ={_angle(theta)} φ={_angle(phi)}\n{rollout.outcome} ({rollout.steps})"
-            draw_trajectory(axes[r][c], policy.config, rollout.trajectory, label)
-            axes[r][c].set_xticks([])
-            axes[r][c].set_yticks([])
-    figure.suptitle("Trajectories: rows phi, columns theta (evader blue, pursuer red)")
-    figure.tight_layout()
+            draw_trajectory(ax, config, rollout.trajectory)
+            name = _axis_preference(theta, phi)
+            ending = f"{rollout.outcome.replace('_', ' ')} ({rollout.steps} steps)"
+            title = f"{name}: {ending}" if name else ending
+            if r == 0:
+                title = f"φ = {_angle(phi)}\n{title}"
+            ax.set_title(title, fontsize=8, fontweight="bold" if name else "normal")
+            ax.set_xticks([0, config.arena_width / 2, config.arena_width])
+            ax.set_yticks([0, config.arena_height / 2, config.arena_height])
+            # tick labels on the outer panels alone (sharing the axes would cost a second:
+            # matplotlib updates every sibling's limits at each change)
+            ax.tick_params(labelsize=7, labelleft=c == 0, labelbottom=r == len(thetas) - 1)
+            if c == 0:
+                ax.set_ylabel(f"θ = {_angle(theta)}\ny (m)", fontsize=8)
+            if r == len(thetas) - 1:
+                ax.set_xlabel("x (m)", fontsize=8)
+    figure.suptitle(
+        "Greedy rollouts from one start for a grid of preferences: rows θ, columns φ\n"
+        f"start: {_state(start)}",
+        fontsize=9,
+        y=1 - 0.12 / height,
+        va="top",
+    )
+    handles, labels = game_legend(config)
+    figure.legend(handles, labels, loc="lower center", ncol=5, fontsize=8, frameon=False)
     return figure
 
 
-def front_figure(policy: Any, observation: np.ndarray) -> Any:
-    """The fired rules' fronts `Q*_l` at `observation`, coloured by action, with each
-    training ray's global `Q*_i(x)` as a black star."""
-    from mofql.fuzzy import fire
+def _steering_label(value: float) -> str:
+    """A steering angle in rad, with its side (positive turns left, counter-clockwise)."""
+    side = (
+        "straight"
+        if abs(value) < 1e-9
+        else f"{math.degrees(abs(value)):.0f}° " + ("left" if value > 0 else "right")
+    )
+    return f"steer {value:+.2f} rad ({side})"
+
+
+def front_figure(
+    policy: Any, state: np.ndarray, theta: float = math.pi / 4, phi: float = math.pi / 4
+) -> Any:
+    """What the policy has learned at the game state `state`, as three 2-D projections of
+    the objective space: each fired rule's front `Q*_l` coloured by steering, each training
+    ray's global `Q*_i(x)`, and for the preference `(theta, phi)` the point each fired rule
+    picks (its action) and those points weighted by firing strength."""
+    from matplotlib.lines import Line2D
+
+    from mofql.pareto import preferred_point
 
     plt = _pyplot()
-    figure = plt.figure(figsize=(6.5, 5.5))
-    ax = figure.add_subplot(projection="3d")
-    rules, _ = fire(policy.grid, observation)
+    state = np.asarray(state, dtype=np.float64)
+    observation = policy.observe(state)
+    explanation = policy.explain(observation, theta, phi)
+    fronts = [policy.front(rule) for rule in explanation.rules.tolist()]
+    measure = policy.config.preference_measure
+    picked = np.array(
+        [
+            points[preferred_point(points, policy.reference, theta, phi, measure)]
+            for points, _ in fronts
+        ]
+    )
+    weighted = explanation.strengths @ picked
+    global_q = policy.global_q(observation)
     steering = policy.config.actions
     cmap = plt.get_cmap("viridis", len(steering))
-    for rule in rules.tolist():
-        points, actions = policy.front(rule)
-        ax.scatter(*points.T, c=[cmap(a) for a in actions], s=14, alpha=0.7)
-    q = policy.global_q(observation)
-    ax.scatter(*q.T, marker="*", s=90, color="black", label="global Q per ray")
-    for a, value in enumerate(steering):
-        ax.scatter([], [], [], color=cmap(a), label=f"action {a} ({value:+.2f} rad)")
-    ax.set_xlabel("Q_EP (evade)")
-    ax.set_ylabel("Q_ET (target)")
-    ax.set_zlabel("Q_EO (obstacle)")
-    ax.legend(fontsize=7, loc="upper left")
-    ax.set_title("Learned front at the state: fired rules' Q*_l by action", fontsize=9)
+
+    figure, axes = plt.subplots(1, 3, figsize=(15, 6.2), layout="constrained")
+    for ax, (i, j) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
+        for points, actions in fronts:
+            ax.scatter(
+                points[:, i], points[:, j], c=[cmap(a) for a in actions], s=14, alpha=0.7, lw=0
+            )
+        ax.scatter(global_q[:, i], global_q[:, j], marker="x", color="black", s=30, lw=1)
+        ax.scatter(
+            picked[:, i],
+            picked[:, j],
+            facecolors="none",
+            edgecolors="red",
+            s=80,
+            lw=1.2,
+            gid="picked",
+        )
+        ax.scatter(
+            [weighted[i]],
+            [weighted[j]],
+            marker="*",
+            s=260,
+            color="gold",
+            edgecolors="black",
+            zorder=5,
+            gid="preference",
+        )
+        ax.set_xlabel(OBJECTIVE_LABELS[i], fontsize=9)
+        ax.set_ylabel(OBJECTIVE_LABELS[j], fontsize=9)
+        names = [label.split(":")[0] for label in OBJECTIVE_LABELS]
+        ax.set_title(f"{names[i]} against {names[j]}", fontsize=9)
+        _plain(ax)
+    handles = [
+        Line2D([], [], marker="o", color=cmap(a), linestyle="none", markersize=5)
+        for a in range(len(steering))
+    ]
+    labels = [_steering_label(float(value)) for value in steering]
+    handles += [
+        Line2D([], [], marker="x", color="black", linestyle="none"),
+        Line2D([], [], marker="o", markerfacecolor="none", markeredgecolor="red", linestyle="none"),
+        Line2D(
+            [],
+            [],
+            marker="*",
+            color="gold",
+            markeredgecolor="black",
+            markersize=12,
+            linestyle="none",
+        ),
+    ]
+    labels += [
+        "global Q of each training ray",
+        f"point each fired rule picks for {_preference(theta, phi)}",
+        "those points weighted by firing strength",
+    ]
+    figure.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8, frameon=False)
+    figure.suptitle(
+        "What the policy has learned at one state: each fired rule's best trade-offs "
+        "(Q-vectors: discounted sums of distance changes, m), coloured by steering\n"
+        f"state: {_state(state)}\n"
+        f"{_preference(theta, phi)} steers {explanation.steering:+.3f} rad "
+        f"({len(fronts)} rules fired)",
+        fontsize=9,
+    )
     return figure
 
 
@@ -185,8 +393,14 @@ def curve_figure(
         )
     ax.set_xlabel("episode")
     ax.set_ylabel("global hypervolume (m³)")
-    ax.set_title("Global hypervolume of the learned Q-sets", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.set_title(
+        "Global hypervolume of the learned Q-sets\n"
+        + _range_text(float(values.min()), float(values.max()), "m³", "episode"),
+        fontsize=9,
+    )
+    _plain(ax)
+    # below the axes, as the probes' legend: the curve may run through any corner
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
 
     if not probes:
         if probe_every == 0:
@@ -239,6 +453,7 @@ def curve_figure(
             label="return hypervolume (right axis)",
         )
         hv_ax.set_ylabel("return hypervolume (m³)", color="tab:purple")
+        _plain(hv_ax)
         hv_ax.tick_params(axis="y", colors="tab:purple")
         every = f" every {probe_every} episodes" if probe_every else ""
         probe_ax.set_title(f"Probe of the current policy{every}, greedy", fontsize=9)
@@ -257,68 +472,167 @@ def curve_figure(
     return figure
 
 
-def sweep_figure(cells: Sequence[dict[str, Any]]) -> Any:
-    """From sweep cells (`values` with n_rays, tau, gamma; a final hypervolume; a wall
-    time): final global hypervolume against H for each tau (at the default gamma, 0.9, as
-    in the paper's figure, or the most common gamma when the sweep has no such cell) and
-    for each gamma (at the default tau, 2, likewise; on a log scale when the values span
-    more than a decade), mean over the other fields (seeds) with their min-max spread, and
-    the mean wall time per (H, tau) as a table."""
+def _value_label(value: Any) -> str:
+    """A swept field's value as a label: numbers in their shortest form."""
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list | tuple):
+        return "(" + ", ".join(_value_label(v) for v in value) + ")"
+    return str(value)
+
+
+def _key(value: Any) -> Any:
+    """A swept field's value as a dict key (a list of a vector setting is not hashable)."""
+    return tuple(_key(v) for v in value) if isinstance(value, list | tuple) else value
+
+
+def _range_text(low: float, high: float, unit: str, of: str = "cell") -> str:
+    """The values of every `of` from `low` to `high`, with as many decimals as it takes to
+    tell them apart, and, when they are within 5% of each other, how far apart they are."""
+    if low == high:
+        return f"every {of} {low:.4g} {unit}"
+    magnitude = max(abs(low), abs(high))
+    decimals = max(0, 2 - math.floor(math.log10(magnitude)))
+    while f"{low:.{decimals}f}" == f"{high:.{decimals}f}" and decimals < 12:
+        decimals += 1
+    close = high - low < 0.05 * abs(high)
+    apart = f", {100 * (high - low) / abs(high):.2g}% apart" if close else ""
+    return f"{of}s from {low:.{decimals}f} to {high:.{decimals}f} {unit}{apart}"
+
+
+def _time_unit(seconds: float) -> tuple[str, float]:
+    """The unit to draw wall times up to `seconds` in, and its length in seconds."""
+    if seconds >= 2 * 3600:
+        return "h", 3600.0
+    if seconds >= 120:
+        return "min", 60.0
+    return "s", 1.0
+
+
+# a column draws each combination of the other swept fields as a series up to this many;
+# past it, the values of the first other field, over the rest (its title says which)
+MAX_SERIES = 8
+
+
+def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], title: str = "") -> Any:
+    """The sweep over `fields` (its grid's, in order) from its `cells`: each `values` (the
+    cell's value of every field), `hv` (its final global hypervolume, None unless it
+    succeeded) and `wall` (seconds of training).
+
+    A column per swept field other than `seed`, its values on the x axis; above, the final
+    global hypervolume, below, the wall time of a job. In a column each combination of the
+    other swept fields is a series (past `MAX_SERIES` of them, each value of the first other
+    field, and the title names the fields a point is over). A point is the mean of its
+    cells: over the seeds, when `seed` was swept; its bar the min to max, its dots the
+    cells. A field the sweep did not vary is not drawn: every cell has the same. Each y
+    axis starts at 0, so that small differences look small, and its panel states the range
+    of the values."""
     plt = _pyplot()
-    rows = [
-        (c["config"]["n_rays"], c["config"]["tau"], c["config"]["gamma"], c["hv"], c["wall"])
-        for c in cells
-        if c.get("hv") is not None
-    ]
-    if not rows:
+    done = [c for c in cells if c.get("hv") is not None]
+    if not done:
         raise ValueError("no finished cell to draw")
-    figure, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-
-    defaults = TrainConfig.preset("paper")  # the paper's slices: its gamma and tau
-
-    def fixed_value(index: int, default: float) -> float:
-        counts: dict[float, int] = defaultdict(int)
-        for row in rows:
-            counts[row[index]] += 1
-        return default if default in counts else max(counts, key=lambda k: counts[k])
-
-    panels = ((1, 2, "tau", defaults.gamma), (2, 1, "gamma", defaults.tau))
-    for ax, (vary, fixed, label, default) in zip(axes[:2], panels, strict=True):
-        keep = fixed_value(fixed, default)
-        groups: dict[tuple[float, int], list[float]] = defaultdict(list)
-        for row in rows:
-            if row[fixed] == keep:
-                groups[(row[vary], row[0])].append(row[3])
-        for value in sorted({k[0] for k in groups}):
-            hs = sorted(h for v, h in groups if v == value)
-            means = [np.mean(groups[(value, h)]) for h in hs]
-            low = [np.min(groups[(value, h)]) for h in hs]
-            high = [np.max(groups[(value, h)]) for h in hs]
-            ax.plot(hs, means, marker="o", label=f"{label} = {value:g}")
-            ax.fill_between(hs, low, high, alpha=0.15)
-        drawn = [v for vs in groups.values() for v in vs]
-        if min(drawn) > 0 and max(drawn) > 10 * min(drawn):
-            ax.set_yscale("log")
-        other = "gamma" if label == "tau" else "tau"
-        ax.set_title(f"Final global HV against H, per {label} ({other} = {keep:g})", fontsize=9)
-        ax.set_xlabel("H (rays)")
-        ax.set_ylabel("global hypervolume")
-        # below the axes: the lines span the panel's width, a legend inside would cover one
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=5)
-    times: dict[tuple[int, float], list[float]] = defaultdict(list)
-    for h, tau, _, _, wall in rows:
-        times[(h, tau)].append(wall)
-    hs = sorted({k[0] for k in times})
-    taus = sorted({k[1] for k in times})
-    table = [[f"{np.mean(times[(h, t)]):.0f}" if (h, t) in times else "" for t in taus] for h in hs]
-    axes[2].axis("off")
-    axes[2].table(
-        cellText=table,
-        rowLabels=[f"H={h}" for h in hs],
-        colLabels=[f"τ={t:g}" for t in taus],
-        loc="center",
+    columns = [f for f in fields if f != "seed"] or ["seed"]
+    # the seeds a point is the mean over (when seed alone was swept it is the x axis)
+    seeds = sorted({_key(c["values"]["seed"]) for c in done}) if columns != list(fields) else []
+    wall_unit, wall_seconds = _time_unit(max(float(c["wall"]) for c in done))
+    metrics = (
+        ("hv", 1.0, "final global hypervolume (m³)", "Final global hypervolume", "m³"),
+        ("wall", wall_seconds, f"wall time per job ({wall_unit})", "Wall time", wall_unit),
     )
-    axes[2].set_title("Mean wall time per job (s)", fontsize=9)
+
+    figure, axes = plt.subplots(
+        2, len(columns), figsize=(max(7.0, 5.6 * len(columns)), 9.0), squeeze=False
+    )
+    pooled = False  # a point of some column is the mean of several cells
+    for c, field in enumerate(columns):
+        others = [f for f in columns if f != field]
+        combinations = {tuple(_key(cell["values"][o]) for o in others) for cell in done}
+        by = others if len(combinations) <= MAX_SERIES else others[:1]
+        over = [f for f in others if f not in by] + (["seeds"] if seeds else [])
+        pooled = pooled or bool(over)
+        xs: dict[Any, Any] = {}  # each value as given, in the grid's order
+        series: dict[tuple, dict[Any, list[Mapping[str, Any]]]] = {}
+        names: dict[tuple, str] = {}
+        for cell in done:
+            x = _key(cell["values"][field])
+            xs.setdefault(x, cell["values"][field])
+            key = tuple(_key(cell["values"][o]) for o in by)
+            series.setdefault(key, defaultdict(list))[x].append(cell)
+            names[key] = ", ".join(f"{o} = {_value_label(cell['values'][o])}" for o in by)
+        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in xs.values())
+        order = sorted(xs) if numeric else list(xs)
+        log = numeric and min(order) > 0 and max(order) >= 20 * min(order)
+        joined = numeric and field != "seed"  # a line from seed to seed would be no trend
+        position = {x: float(x) if numeric else float(i) for i, x in enumerate(order)}
+        colours = (
+            plt.get_cmap("tab10") if len(series) <= 10 else plt.get_cmap("viridis", len(series))
+        )
+        for r, (metric, scale, ylabel, heading, unit) in enumerate(metrics):
+            ax = axes[r][c]
+            drawn: list[float] = []
+            for s, (key, groups) in enumerate(series.items()):
+                # side by side on a categorical axis, where a value's points would overlap
+                shift = 0.0 if numeric else (s - (len(series) - 1) / 2) * 0.5 / len(series)
+                at = [x for x in order if x in groups]
+                runs = [np.array([float(g[metric]) for g in groups[x]]) / scale for x in at]
+                px = np.array([position[x] + shift for x in at])
+                mean = np.array([v.mean() for v in runs])
+                bar = np.vstack([mean - [v.min() for v in runs], [v.max() for v in runs] - mean])
+                ax.errorbar(
+                    px,
+                    mean,
+                    yerr=bar,
+                    fmt="o-" if joined else "o",
+                    color=colours(s),
+                    capsize=4,
+                    markersize=5,
+                    label=names[key] or None,
+                )
+                if over:
+                    ax.scatter(
+                        np.repeat(px, [len(v) for v in runs]),
+                        np.concatenate(runs),
+                        s=14,
+                        facecolors="none",
+                        edgecolors=colours(s),
+                        alpha=0.7,
+                        zorder=3,
+                        gid="cells",
+                    )
+                drawn.extend(np.concatenate(runs).tolist())
+            if field == "seed":
+                mean_all = float(np.mean(drawn))
+                ax.axhline(mean_all, color="grey", linestyle=":", label=f"mean {mean_all:.4g}")
+                ax.legend(fontsize=8, loc="best")
+            floor, ceiling = min(min(drawn), 0.0), max(max(drawn), 0.0)
+            span = ceiling - floor or 1.0
+            ax.set_ylim(floor - (0.04 * span if floor < 0 else 0.0), ceiling + 0.1 * span)
+            ax.set_ylabel(ylabel)
+            lines = [f"{heading} against {field}"]
+            if over:
+                lines.append(f"each point the mean over {', '.join(over)}")
+            lines.append(_range_text(min(drawn), max(drawn), unit))
+            ax.set_title("\n".join(lines), fontsize=9)
+            if log:
+                ax.set_xscale("log")
+            ax.set_xticks([position[x] for x in order])
+            ax.set_xticklabels([_value_label(xs[x]) for x in order])
+            ax.minorticks_off()
+            if not numeric:
+                ax.set_xlim(-0.6, len(order) - 0.4)
+            ax.set_xlabel(field + (" (log scale)" if log else ""))
+            _plain(ax)
+            ax.grid(axis="y", alpha=0.3)
+        if by:
+            # below the column: the series run across the panel, a legend inside covers one
+            axes[1][c].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    if pooled:
+        of = f" (seeds {', '.join(_value_label(s) for s in seeds)})" if seeds else ""
+        how = f"point: the mean of its cells{of}; bar: min to max; dot: one cell"
+    else:
+        how = "one cell per point"
+    counted = f"{len(done)} of {len(cells)} cells succeeded"
+    figure.suptitle(f"{title or 'Sweep'} over {' x '.join(fields)}: {counted}\n{how}", fontsize=10)
     figure.tight_layout()
     return figure
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -107,25 +108,37 @@ async def front(
     responses=PNG,
 )
 async def trajectories_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
-    """Greedy rollouts from the state (default: the policy's default start) for phi in
-    {pi/2, 3pi/8, pi/4, pi/8, 0} (rows) and theta in {pi/4, 3pi/16, pi/8, pi/16, 0}
-    (columns); target green, obstacle grey."""
+    """Greedy rollouts from the state (default: the policy's default start) for theta in
+    {pi/2, pi/4, 3pi/16, pi/8, pi/16, 0} (rows) and phi in {pi/2, 3pi/8, pi/4, pi/8, 0}
+    (columns): the paper's grid and the axis preferences (theta = pi/2: phi = 0 evade
+    only, phi = pi/2 target only; theta = 0 obstacle only)."""
     start = service.start_of(await _policy(request, job_id), state)
     return await render(request, "trajectories_figure", start, policy_of=job_id)
 
 
+PreferenceAngle = Annotated[
+    float, Query(ge=0.0, le=math.pi / 2, allow_inf_nan=False, description="in [0, pi/2]")
+]
+
+
 @router.get(
     "/{job_id}/front.png",
-    summary="The learned front in 3-D",
+    summary="The learned trade-offs at a state",
     response_class=Response,
     responses=PNG,
 )
-async def front_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
-    """The fired rules' front points at the state (default: the default start), coloured
-    by action, and each ray's global Q."""
-    policy = await _policy(request, job_id)
-    observation = service.observe_state(policy, service.start_of(policy, state))
-    return await render(request, "front_figure", observation, policy_of=job_id)
+async def front_png(
+    job_id: JobID,
+    request: Request,
+    state: StateQuery,
+    theta: PreferenceAngle = math.pi / 4,
+    phi: PreferenceAngle = math.pi / 4,
+) -> Response:
+    """The fired rules' front points at the state (default: the default start) as three
+    2-D projections of the objectives, coloured by steering, each ray's global Q, and the
+    points the preference (theta, phi) picks."""
+    start = service.start_of(await _policy(request, job_id), state)
+    return await render(request, "front_figure", start, theta, phi, policy_of=job_id)
 
 
 @router.get("/{job_id}/q-sets", response_model=QSetsResponse, summary="A rule's Q-sets")

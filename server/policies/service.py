@@ -206,10 +206,6 @@ def start_of(policy: Policy, state: GameState | None) -> np.ndarray:
     return start
 
 
-def observe_state(policy: Policy, state: np.ndarray) -> np.ndarray:
-    return _observe(policy, state)
-
-
 def front_at(policy: Policy, state: GameState) -> FrontResponse:
     start = _state(state)
     return _front(policy, start, policy.global_q(_observe(policy, start)))

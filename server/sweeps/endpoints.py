@@ -60,7 +60,7 @@ def delete_sweep(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Respon
     "/{sweep_id}/figure.png", summary="The sweep's figures", response_class=Response, responses=PNG
 )
 async def sweep_figure(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Response:
-    """Final global hypervolume against H for each tau and for each gamma (mean and spread
-    over the other fields, e.g. seeds), and the mean wall time per (H, tau)."""
-    cells = await run_in_threadpool(service.figure_cells, db, sweep_id)
-    return await render(request, "sweep_figure", cells)
+    """The final global hypervolume and the wall time against each swept field: the other
+    swept fields as series, over the seeds the mean with min to max (`mofql.plots`)."""
+    args = await run_in_threadpool(service.figure_cells, db, sweep_id)
+    return await render(request, "sweep_figure", *args)

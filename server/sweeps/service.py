@@ -11,7 +11,7 @@ from typing import Any
 from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
-from mofql.config import TrainConfig
+from mofql.config import TrainConfig, closest_field
 from mofql.cost import estimate
 from server.db import Database
 from server.jobs import repository as jobs
@@ -33,13 +33,16 @@ from server.sweeps.schemas import SweepCell, SweepCreate, SweepList, SweepRead
 FIELDS = {f.name for f in dataclasses.fields(TrainConfig)}
 
 
+def _not_a_field(name: str) -> str:
+    close = closest_field(name)
+    return "not a training config field" + (f": did you mean {close}?" if close else "")
+
+
 def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
     """(cell values, full config) of every cell, each checked like a job's config."""
     unknown = sorted(set(body.grid) - FIELDS)
     if unknown:
-        raise invalid(
-            [field_error(["grid", k], "not a training config field", "extra") for k in unknown]
-        )
+        raise invalid([field_error(["grid", k], _not_a_field(k), "extra") for k in unknown])
     n_cells = 1
     for values in body.grid.values():
         n_cells *= len(values)
@@ -200,17 +203,22 @@ def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:
     return SweepList(items=items, next_cursor=encode_cursor(page[-1].pk) if more else None)
 
 
-def figure_cells(db: Database, sweep_id: str) -> list[dict[str, Any]]:
-    """Each succeeded cell's config, final global hypervolume and wall time."""
+def figure_cells(db: Database, sweep_id: str) -> tuple[list[str], list[dict[str, Any]], str]:
+    """The arguments of `mofql.plots.sweep_figure`: the swept fields, each cell's values of
+    them, final global hypervolume (None unless it succeeded) and wall time, and a title
+    naming the sweep; 409 before a cell has succeeded."""
     with db.read() as session:
-        sweep = repository.get(session, sweep_id)
-        if sweep is None:
-            raise not_found("sweep", sweep_id)
+        sweep = _sweep_or_404(session, sweep_id)
         cells = [
-            {"config": job.config, "hv": job.latest_global_hypervolume, "wall": job.wall_time}
+            {
+                "values": job.sweep_cell or {},
+                "hv": job.latest_global_hypervolume if job.status == JobStatus.succeeded else None,
+                "wall": job.wall_time,
+            }
             for job in repository.cells(session, sweep.pk)
-            if job.status == JobStatus.succeeded
         ]
-    if not cells:
+        fields = list(sweep.grid)
+        title = f"Sweep {sweep.name} ({sweep.id})" if sweep.name else f"Sweep {sweep.id}"
+    if all(cell["hv"] is None for cell in cells):
         raise conflict(f"sweep {sweep_id} has no succeeded cell yet")
-    return cells
+    return fields, cells, title

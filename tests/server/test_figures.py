@@ -3,6 +3,7 @@ figure processes of their own behind a bounded queue."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import time
@@ -43,12 +44,16 @@ def test_trajectories_png_is_the_paper_grid_of_the_policy(client, finished_job, 
     assert at_state == expected and at_state != served
 
 
-def test_front_png(client, finished_job, policy):
-    served = _png(client.get(f"/v1/policies/{finished_job['id']}/front.png"))
-    x = policy.observe(evaluation_starts(policy.config)[0])
-    assert served == plots.png(plots.front_figure(policy, x))
-    partial = client.get(f"/v1/policies/{finished_job['id']}/front.png", params={"evader_x": 1})
-    assert partial.status_code == 422
+def test_front_png_marks_the_queried_preference(client, finished_job, policy):
+    url = f"/v1/policies/{finished_job['id']}/front.png"
+    served = _png(client.get(url))
+    start = evaluation_starts(policy.config)[0]
+    assert served == plots.png(plots.front_figure(policy, start))  # theta = phi = pi/4
+    target_only = _png(client.get(url, params={"theta": math.pi / 2, "phi": math.pi / 2}))
+    assert target_only == plots.png(plots.front_figure(policy, start, math.pi / 2, math.pi / 2))
+    assert target_only != served
+    assert client.get(url, params={"evader_x": 1}).status_code == 422
+    assert client.get(url, params={"theta": 2}).status_code == 422  # above pi/2
 
 
 def _curve(client, job: dict, name: str) -> tuple[bytes, bytes]:
@@ -75,11 +80,10 @@ def test_curve_png_of_a_probed_job_draws_its_probes(client, finished_job):
     assert served != _curve(client, finished_job, "shared")[0]
 
 
-def test_sweep_figure_png(client):
-    sweep = client.post(
-        "/v1/sweeps",
-        json={"base": {**TINY, "episodes": 3}, "grid": {"n_rays": [2, 3], "tau": [1.0, 5.0]}},
-    ).json()
+def test_a_sweep_over_alpha_and_seed_draws_alpha_on_an_axis(client):
+    grid = {"alpha": [0.1, 0.5], "seed": [0, 1]}
+    body = {"base": {**TINY, "episodes": 3}, "grid": grid, "name": "alpha-study"}
+    sweep = client.post("/v1/sweeps", json=body).json()
     early = client.get(f"/v1/sweeps/{sweep['id']}/figure.png")
     assert early.status_code in (200, 409)  # 409 until a cell has succeeded
     deadline = time.monotonic() + 60
@@ -88,17 +92,18 @@ def test_sweep_figure_png(client):
         time.sleep(0.2)
         sweep = client.get(f"/v1/sweeps/{sweep['id']}").json()
     served = _png(client.get(f"/v1/sweeps/{sweep['id']}/figure.png"))
-    cells = []
-    for cell in sweep["cells"]:
-        job = client.get(f"/v1/jobs/{cell['job_id']}").json()
-        cells.append(
-            {
-                "config": job["config"],
-                "hv": job["progress"]["global_hypervolume"],
-                "wall": job["wall_time"],
-            }
-        )
-    assert served == plots.png(plots.sweep_figure(cells))
+    # the figure of what GET /v1/sweeps/{id} says, drawn here: the same PNG
+    cells = [
+        {"values": c["values"], "hv": c["final_global_hypervolume"], "wall": c["wall_time"]}
+        for c in sweep["cells"]
+    ]
+    title = f"Sweep alpha-study ({sweep['id']})"
+    figure = plots.sweep_figure(sweep["fields"], cells, title)
+    hv_ax, wall_ax = figure.axes  # one column: alpha; the seeds are its spread
+    assert hv_ax.get_xlabel() == wall_ax.get_xlabel() == "alpha"
+    assert [t.get_text() for t in hv_ax.get_xticklabels()] == ["0.1", "0.5"]
+    assert "seeds 0, 1" in figure._suptitle.get_text()
+    assert served == plots.png(figure)
     assert client.get("/v1/sweeps/sweep_nope/figure.png").status_code == 404
 
 
