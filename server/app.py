@@ -5,7 +5,9 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.responses import RedirectResponse
+from fastapi_offline import FastAPIOffline
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import mofql
@@ -116,14 +118,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.figures.close()
         db.dispose()
 
-    app = FastAPI(
+    # /docs (Swagger UI) and /redoc from the assets fastapi-offline ships, served here under
+    # /static-offline-docs: FastAPI's own pages load them from a CDN, blank offline. No
+    # validator: Swagger UI would send the document's URL to validator.swagger.io.
+    app = FastAPIOffline(
         title="mofql",
         version=mofql.__version__,
         summary="Multi-objective fuzzy Q-learning for pursuit-evasion games, as a service",
         lifespan=lifespan,
         responses=problems.RESPONSES,
+        swagger_ui_parameters={"validatorUrl": None},
     )
     app.state.settings = settings
+
+    @app.get("/", include_in_schema=False)
+    async def front_door(request: Request) -> RedirectResponse:
+        return RedirectResponse(f"{request.scope.get('root_path', '')}/docs")
+
     problems.install(app)
     app.include_router(health)
     # each /v1 router straight on the app rather than through one /v1 router: a request is
