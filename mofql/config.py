@@ -13,7 +13,7 @@ import dataclasses
 import difflib
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -430,10 +430,18 @@ class TrainConfig:
         return self.from_dict({**self.to_dict(), **changes})
 
 
-def _with_suggestion(name: Any, known: set[str]) -> str:
+def closest_field(name: Any, known: Collection[str] | None = None) -> str | None:
+    """The field name (of `known`, by default TrainConfig's) closest to a mistyped `name`,
+    if one is close: `n_ray` -> `n_rays`; else None."""
+    names = sorted(FIELD_NAMES if known is None else known)
+    close = difflib.get_close_matches(str(name), names, n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def _with_suggestion(name: Any, known: Collection[str]) -> str:
     """`name`, and the closest field name when one is close: `n_ray (did you mean n_rays?)`."""
-    close = difflib.get_close_matches(str(name), sorted(known), n=1, cutoff=0.6)
-    return f"{name} (did you mean {close[0]}?)" if close else str(name)
+    close = closest_field(name, known)
+    return f"{name} (did you mean {close}?)" if close else str(name)
 
 
 def fields_documentation() -> list[tuple[str, Any, str]]:
@@ -509,3 +517,6 @@ def _validate(f: dataclasses.Field, value: Any) -> Any:
             pairs.append((theta, phi))
         return tuple(pairs)
     raise AssertionError(f"unknown setting kind {kind}")
+
+
+FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(TrainConfig))

@@ -20,6 +20,8 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from mofql.config import closest_field
+
 MEDIA_TYPE = "application/problem+json"
 log = logging.getLogger("server")
 
@@ -172,6 +174,17 @@ def _allowed(request: Request) -> str:
     )
 
 
+def _message(error: Any) -> str:
+    """A validation error's message; for a mistyped training config field (in a job's
+    `config` or a sweep's `base`), the field it is close to."""
+    loc = error["loc"]
+    if error["type"] == "extra_forbidden" and len(loc) >= 2 and loc[-2] in ("config", "base"):
+        close = closest_field(loc[-1])
+        if close is not None:
+            return f"{error['msg']}: did you mean {close}?"
+    return error["msg"]
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(Problem)
     async def _problem(request: Request, problem: Problem) -> JSONResponse:
@@ -183,7 +196,7 @@ def install(app: FastAPI) -> None:
         for e in error.errors():
             if e["type"] == "json_invalid":
                 return respond(request, malformed(e.get("ctx", {}).get("error", "invalid JSON")))
-            errors.append(field_error(e["loc"], e["msg"], e["type"]))
+            errors.append(field_error(e["loc"], _message(e), e["type"]))
         return respond(request, invalid(errors))
 
     @app.exception_handler(StarletteHTTPException)

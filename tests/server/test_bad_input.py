@@ -77,6 +77,20 @@ def test_several_bad_fields_are_all_named_and_nothing_is_created(client):
     assert _count_jobs(client) == before
 
 
+def test_a_mistyped_config_field_is_answered_with_the_field_it_is_close_to(client):
+    job = client.post("/v1/jobs", json={"config": {"n_ray": 3, "episodez": 5, "colour": 1}})
+    assert job.status_code == 422
+    messages = {e["field"]: e["message"] for e in job.json()["errors"]}
+    assert messages["config.n_ray"].endswith("did you mean n_rays?")
+    assert messages["config.episodez"].endswith("did you mean episodes?")
+    assert "did you mean" not in messages["config.colour"]  # nothing is close to it
+    sweep = client.post("/v1/sweeps", json={"base": {"gama": 0.9}, "grid": {"sed": [1, 2]}})
+    assert sweep.status_code == 422
+    assert sweep.json()["errors"][0]["message"].endswith("did you mean gamma?")
+    grid = client.post("/v1/sweeps", json={"base": {}, "grid": {"sed": [1, 2]}})
+    assert grid.json()["errors"][0]["message"].endswith("did you mean seed?")
+
+
 def test_cross_field_rules_and_server_limits_are_422(client):
     answer = client.post("/v1/jobs", json={"config": {"n_rays": 2, "rays": [[0.1, 0.2]]}})
     assert answer.status_code == 422
