@@ -203,17 +203,22 @@ def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:
     return SweepList(items=items, next_cursor=encode_cursor(page[-1].pk) if more else None)
 
 
-def figure_cells(db: Database, sweep_id: str) -> list[dict[str, Any]]:
-    """Each succeeded cell's config, final global hypervolume and wall time."""
+def figure_cells(db: Database, sweep_id: str) -> tuple[list[str], list[dict[str, Any]], str]:
+    """The arguments of `mofql.plots.sweep_figure`: the swept fields, each cell's values of
+    them, final global hypervolume (None unless it succeeded) and wall time, and a title
+    naming the sweep; 409 before a cell has succeeded."""
     with db.read() as session:
-        sweep = repository.get(session, sweep_id)
-        if sweep is None:
-            raise not_found("sweep", sweep_id)
+        sweep = _sweep_or_404(session, sweep_id)
         cells = [
-            {"config": job.config, "hv": job.latest_global_hypervolume, "wall": job.wall_time}
+            {
+                "values": job.sweep_cell or {},
+                "hv": job.latest_global_hypervolume if job.status == JobStatus.succeeded else None,
+                "wall": job.wall_time,
+            }
             for job in repository.cells(session, sweep.pk)
-            if job.status == JobStatus.succeeded
         ]
-    if not cells:
+        fields = list(sweep.grid)
+        title = f"Sweep {sweep.name} ({sweep.id})" if sweep.name else f"Sweep {sweep.id}"
+    if all(cell["hv"] is None for cell in cells):
         raise conflict(f"sweep {sweep_id} has no succeeded cell yet")
-    return cells
+    return fields, cells, title
