@@ -76,6 +76,14 @@ def metrics(job_id: str, cursor: str | None) -> Call[m.MetricList]:
     return Call("GET", f"/v1/jobs/{job_id}/metrics", model(m.MetricList), params=params)
 
 
+def metrics_csv(job_id: str) -> Call[str]:
+    return Call("GET", f"/v1/jobs/{job_id}/metrics.csv", _text)
+
+
+def _text(response: httpx.Response) -> str:
+    return response.text
+
+
 def evaluation(job_id: str) -> Call[m.Evaluation]:
     return Call("GET", f"/v1/jobs/{job_id}/evaluation", model(m.Evaluation))
 

@@ -181,6 +181,11 @@ class Jobs:
         """Every episode's metrics, in order."""
         return self._client._drive(flows.metrics(self._client._retries, job_id))
 
+    def metrics_csv(self, job_id: str) -> str:
+        """Every episode's metrics as CSV: a header, then a row an episode, each probe value
+        in a column of its own (empty on an episode without a probe)."""
+        return self._client._call(calls.metrics_csv(job_id))
+
     def evaluation(self, job_id: str) -> m.Evaluation:
         """The stored evaluation of a succeeded job's policy (`Conflict` before it succeeded):
         every preference from the held-out starts, the return front, the headline."""
@@ -398,6 +403,9 @@ class AsyncJobs:
 
     async def metrics(self, job_id: str) -> builtins.list[m.EpisodeMetric]:
         return await self._client._drive(flows.metrics(self._client._retries, job_id))
+
+    async def metrics_csv(self, job_id: str) -> str:
+        return await self._client._call(calls.metrics_csv(job_id))
 
     async def evaluation(self, job_id: str) -> m.Evaluation:
         return await self._client._call(calls.evaluation(job_id))

@@ -1,5 +1,5 @@
 """The remote verbs of the `mofql` command, over the client library: submit (`--from JOB`:
-that job's config with changes), list, status, wait, cancel, resume, delete, front,
+that job's config with changes), list, status, wait, cancel, resume, delete, metrics, front,
 download (`--checkpoint`: a running, cancelled or failed job's last checkpoint), figure,
 sweep create/list/status/wait/cancel/delete; and `act` / `rollout` given a job id instead of
 a policy file ask the service.
@@ -164,6 +164,48 @@ def _delete(args: argparse.Namespace) -> int:
         _print_json({"id": args.job, "deleted": True})
     else:
         print(f"job {args.job} deleted")
+    return 0
+
+
+PROBE_SHOWN = 10  # the latest probes the summary of `mofql metrics` lists
+
+
+def _metrics(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        if args.csv:
+            sys.stdout.write(client.jobs.metrics_csv(args.job))
+            return 0
+        metrics = client.jobs.metrics(args.job)
+    if args.json:
+        _print_json(metrics)
+        return 0
+    if not metrics:
+        print(f"job {args.job} has no finished episode yet")
+        return 0
+    outcomes: dict[str, int] = {}
+    for metric in metrics:
+        outcomes[metric.outcome] = outcomes.get(metric.outcome, 0) + 1
+    print(
+        f"job {args.job}: {len(metrics)} episodes, {sum(e.steps for e in metrics)} steps; "
+        f"global hypervolume {_hv(metrics[-1].global_hypervolume)} after the last"
+    )
+    print("outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items())))
+    probed = [e for e in metrics if e.probe is not None]
+    if not probed:
+        print("no probes (probe_every 0)")
+        return 0
+    shown = probed[-PROBE_SHOWN:]
+    print(f"the last {len(shown)} of {len(probed)} probes:")
+    columns = ("target_only.target", "obstacle_only.collision", "evade_only.captured")
+    rows = [
+        [
+            e.episode,
+            *(f"{(e.probe or {}).get(c, 0.0):.3f}" for c in columns),
+            f"{(e.probe or {}).get('return_hypervolume', 0.0):.3f}",
+        ]
+        for e in shown
+    ]
+    print(table(rows, ["episode", *columns, "return_hypervolume"]))
     return 0
 
 
@@ -433,6 +475,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     waiting = verb("wait", _wait, "wait for a job, with a progress bar")
     waiting.add_argument("job")
     waiting.add_argument("--timeout", type=float)
+
+    metrics = verb("metrics", _metrics, "a job's per-episode metrics: a summary, --json or --csv")
+    metrics.add_argument("job")
+    metrics.add_argument(
+        "--csv", action="store_true", help="every episode as CSV, probes as columns, to stdout"
+    )
 
     front = verb("front", _front, "a policy's global Q per ray (its Pareto front)")
     front.add_argument("job")

@@ -21,6 +21,7 @@ import numpy as np
 
 from mofql.agent import _mean_global_hypervolume
 from mofql.config import BONUS_OUTCOMES, TrainConfig
+from mofql.game import OUTCOMES
 from mofql.pareto import _hypervolume, directions_of, non_dominated
 from mofql.policy import Policy
 from mofql.rollouts import Episodes, play_batch
@@ -34,6 +35,16 @@ AXES = {
     "target only": (math.pi / 2, math.pi / 2),
     "obstacle only": (0.0, 0.0),
 }
+# the keys of a probe (`probe`): each axis's rate of each outcome, then its return hypervolume
+PROBE_KEYS = (
+    *(
+        f"{axis.replace(' ', '_')}.{outcome}"
+        for axis in AXES
+        for outcome in OUTCOMES
+        if outcome != "running"
+    ),
+    "return_hypervolume",
+)
 HELD_OUT_TAG = 0x6D6F66716C  # "mofql": the first of the held-out starts' three seed numbers
 # the harness's discount of evaluated returns per step, and its hypervolume reference point
 # (evade, target, obstacle) for them, fixed so that every report, job and probe measures

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import JSONResponse, Response, StreamingResponse
 
 from server.deps import DatabaseDep, JobID, SettingsDep, TokenDep
 from server.figures import PNG, render
@@ -127,6 +127,23 @@ def job_metrics(
     limit = min(limit, max(10_000, settings.max_page_size))
     items, next_cursor = service.metrics(db, job_id, cursor, limit)
     return MetricList(items=items, next_cursor=next_cursor)
+
+
+@router.get(
+    "/{job_id}/metrics.csv",
+    summary="Every episode's metrics as CSV",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"text/csv": {}}}},
+)
+def job_metrics_csv(job_id: JobID, db: DatabaseDep) -> StreamingResponse:
+    """A header, then one row an episode in order: the columns of the JSON metrics (the
+    return as `return_ep`, `return_et`, `return_eo`) and each probe value in a column of its
+    own, empty on an episode without a probe. Streamed 10,000 episodes at a time."""
+    return StreamingResponse(
+        service.metrics_csv(db, job_id),
+        media_type="text/csv; charset=utf-8",
+        headers={"Content-Disposition": f'attachment; filename="metrics-{job_id}.csv"'},
+    )
 
 
 @router.get(

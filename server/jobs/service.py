@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import base64
 import binascii
+import csv
 import hashlib
+import io
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any
@@ -15,6 +18,7 @@ from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig
 from mofql.cost import Cost, estimate, format_bytes
+from mofql.evaluation import PROBE_KEYS
 from mofql.policy import Policy
 from mofql.train import Checkpoint
 from server.db import Database
@@ -380,6 +384,59 @@ def metrics(
         for m in page
     ]
     return items, encode_cursor(page[-1].episode + 1) if more else None
+
+
+# the columns of metrics.csv: an episode's metrics, its return per objective, then its probe
+METRIC_COLUMNS = (
+    "episode",
+    "steps",
+    "global_hypervolume",
+    "outcome",
+    "return_ep",
+    "return_et",
+    "return_eo",
+    *PROBE_KEYS,
+)
+CSV_PAGE = 10_000  # episodes read and written at a time: a 1e6-episode job is 100 reads
+
+
+def metrics_csv(db: Database, job_id: str) -> Iterator[str]:
+    """Every episode's metrics as CSV text, page after page: the header, then one row an
+    episode in order, a probe's values in its columns (empty on an episode without one).
+    An unknown job is a 404 here, before anything is streamed."""
+    with db.read() as session:
+        job_pk = job_or_404(session, job_id).pk
+
+    def pages() -> Iterator[str]:
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(METRIC_COLUMNS)
+        start = 0
+        while True:
+            with db.read() as session:
+                rows = repository.metrics(session, job_pk, start, CSV_PAGE)
+            for m in rows:
+                probe = m.probe or {}
+                writer.writerow(
+                    [
+                        m.episode,
+                        m.steps,
+                        m.global_hypervolume,
+                        m.outcome,
+                        m.return_ep,
+                        m.return_et,
+                        m.return_eo,
+                        *(probe.get(key, "") for key in PROBE_KEYS),
+                    ]
+                )
+            yield buffer.getvalue()
+            buffer.seek(0)
+            buffer.truncate()
+            if len(rows) < CSV_PAGE:
+                return
+            start = rows[-1].episode + 1
+
+    return pages()
 
 
 def evaluation(db: Database, job_id: str) -> EvaluationRead:

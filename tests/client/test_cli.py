@@ -220,6 +220,27 @@ def test_the_quickstart_example_runs(service, tmp_path):
     assert Policy.load(tmp_path / "quickstart-policy.npz").config.n_rays == 5
 
 
+def test_metrics_as_a_summary_json_and_csv(cli, mofql):
+    job = mofql.jobs.submit({**TINY, "probe_every": 5}, name="cli-metrics")
+    job = mofql.jobs.wait(job.id, timeout=120, progress=False)
+    metrics = mofql.jobs.metrics(job.id)
+    summary = cli("metrics", job.id).stdout
+    assert f"job {job.id}: 20 episodes, {job.steps} steps" in summary
+    assert f"global hypervolume {metrics[-1].global_hypervolume:.4f} after the last" in summary
+    assert "the last 4 of 4 probes:" in summary
+    probe = metrics[19].probe or {}
+    assert f"{probe['return_hypervolume']:.3f}" in summary.splitlines()[-1]
+    as_json = json.loads(cli("metrics", job.id, "--json").stdout)
+    assert [m["episode"] for m in as_json] == list(range(20))
+    assert as_json[4]["probe"] == metrics[4].probe
+    as_csv = cli("metrics", job.id, "--csv").stdout
+    assert as_csv == mofql.jobs.metrics_csv(job.id)
+    lines = as_csv.splitlines()
+    assert lines[0].startswith("episode,steps,global_hypervolume,outcome,") and len(lines) == 21
+    missing = cli("metrics", "job_nope", "--csv", ok=False)
+    _one_line_error(missing, "no job with id 'job_nope'")
+
+
 def test_figures_are_written_as_png(cli, tmp_path, trained):
     for kind in ("trajectories", "front", "curve"):
         done = cli("figure", kind, trained.id, "--out", f"{kind}.png")

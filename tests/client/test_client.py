@@ -172,6 +172,8 @@ def test_the_async_client_has_every_verb(service, tmp_path):
             assert job.status == "succeeded"
             assert (await mofql.jobs.get(job.id)).id == job.id
             assert len(await mofql.jobs.metrics(job.id)) == 4
+            csv_lines = (await mofql.jobs.metrics_csv(job.id)).splitlines()
+            assert csv_lines[0].startswith("episode,") and len(csv_lines) == 1 + 4
             assert (await mofql.jobs.evaluation(job.id)).headline == job.quality
             ids = [j.id async for j in mofql.jobs.list(page_size=3)]
             assert job.id in ids

@@ -3,6 +3,8 @@ idempotent submission."""
 
 from __future__ import annotations
 
+import csv
+import io
 import time
 import uuid
 from datetime import UTC, datetime
@@ -103,6 +105,42 @@ def test_a_job_that_has_not_succeeded_has_no_evaluation(client):
     late = client.get(f"/v1/jobs/{job['id']}/evaluation")
     assert late.status_code == 409
     assert f"job {job['id']} is cancelled" in late.json()["detail"]
+
+
+def test_metrics_as_csv_hold_every_episode_of_the_json_with_probes_as_columns(client):
+    done = wait_for(client, submit(client, {**TINY, "probe_every": 5}, name="csv")["id"])
+    answer = client.get(f"/v1/jobs/{done['id']}/metrics.csv")
+    assert answer.status_code == 200
+    assert answer.headers["content-type"].startswith("text/csv")
+    assert f"metrics-{done['id']}.csv" in answer.headers["content-disposition"]
+    rows = list(csv.DictReader(io.StringIO(answer.text)))
+    header = answer.text.splitlines()[0].split(",")
+    assert header[:7] == [
+        "episode",
+        "steps",
+        "global_hypervolume",
+        "outcome",
+        "return_ep",
+        "return_et",
+        "return_eo",
+    ]
+    assert set(header[7:]) == PROBE_KEYS
+    served = client.get(f"/v1/jobs/{done['id']}/metrics").json()["items"]
+    assert len(rows) == len(served) == 20
+    for row, m in zip(rows, served, strict=True):
+        assert int(row["episode"]) == m["episode"] and int(row["steps"]) == m["steps"]
+        assert float(row["global_hypervolume"]) == m["global_hypervolume"]  # exactly
+        assert row["outcome"] == m["outcome"]
+        returns = [float(row[k]) for k in ("return_ep", "return_et", "return_eo")]
+        assert returns == m["episode_return"]
+        if m["probe"] is None:
+            assert all(row[k] == "" for k in PROBE_KEYS)
+        else:
+            assert {k: float(row[k]) for k in PROBE_KEYS} == m["probe"]
+    assert sum(row["return_hypervolume"] != "" for row in rows) == 4
+    missing = client.get("/v1/jobs/job_nope/metrics.csv")
+    assert missing.status_code == 404
+    assert missing.headers["content-type"] == "application/problem+json"
 
 
 def test_metrics_page_through_a_cursor(client, finished_job):
