@@ -10,6 +10,7 @@ import argparse
 import logging
 import re
 import signal
+import socket
 import sys
 import threading
 from datetime import datetime, timedelta
@@ -86,6 +87,7 @@ def _serve(args: argparse.Namespace) -> int:
         upgrade(settings.database_url)
     _check_schema(settings)
     logging.getLogger("alembic").setLevel(logging.WARNING)
+    listening = _listen(settings.host, settings.port)  # before any worker starts
     executor = make_executor(settings, settings.workers)
     # uvicorn re-raises the signal that stopped it once it has shut down; with a handler of
     # ours in place that re-raise is harmless, and the workers are stopped below
@@ -93,7 +95,7 @@ def _serve(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: None)
     executor.start()
     try:
-        uvicorn.run(
+        config = uvicorn.Config(
             create_app(settings),
             host=settings.host,
             port=settings.port,
@@ -101,9 +103,27 @@ def _serve(args: argparse.Namespace) -> int:
             access_log=not args.no_access_log,
             timeout_graceful_shutdown=5,
         )
+        uvicorn.Server(config).run(sockets=[listening])
     finally:
         executor.stop()
+        listening.close()
     return 0
+
+
+def _listen(host: str, port: int) -> socket.socket:
+    """The API's socket, bound; a port in use is one line saying how to choose another."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    listening = socket.socket(family, socket.SOCK_STREAM)
+    listening.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        listening.bind((host, port))
+    except OSError as error:
+        listening.close()
+        raise UsageError(
+            f"cannot listen on {host}:{port}: {error.strerror or error} (another mofql serve "
+            "there?); choose another port with --port or MOFQL_PORT"
+        ) from None
+    return listening
 
 
 def _worker(args: argparse.Namespace) -> int:

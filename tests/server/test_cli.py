@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import socket
+
 import pytest
 
 from server.db import head_revision
@@ -47,3 +49,17 @@ def test_db_upgrade_downgrade_current(tmp_path):
     assert "revision 0001" in service.command("db", "downgrade", "0001").stdout
     assert "revision none" in service.command("db", "downgrade", "base").stdout
     assert "revision none" in service.command("db", "current").stdout
+
+
+def test_serve_on_a_port_in_use_says_how_to_choose_another(tmp_path):
+    service = Service(tmp_path, workers=1)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", service.port))
+        taken.listen()
+        done = service.command("serve", "--port", str(service.port), check=False)
+    assert done.returncode == 2
+    assert f"cannot listen on 127.0.0.1:{service.port}" in done.stderr
+    assert done.stderr.strip().splitlines()[-1].endswith("--port or MOFQL_PORT")
+    assert "Traceback" not in done.stderr
+    # no worker was started for a service that cannot serve
+    assert service.sql("SELECT COUNT(*) FROM workers")[0][0] == 0
