@@ -3,10 +3,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from mofql.cli import main
+from mofql.policy import Policy
 
 
 @pytest.fixture(scope="module")
@@ -217,3 +219,13 @@ def test_output_cut_short_by_a_pipe_ends_quietly(policy_file):
         code = process.wait(60)
     assert "Traceback" not in errors and "BrokenPipeError" not in errors, errors
     assert code == 141  # as a command killed by SIGPIPE
+
+
+def test_the_readmes_settings_file_trains_with_its_values(tmp_path):
+    example = Path(__file__).resolve().parent.parent / "examples" / "settings.toml"
+    out = tmp_path / "policy.npz"
+    args = ["train", "--config", str(example), "--episodes", "1", "--quiet", "--out", str(out)]
+    assert main(args) == 0
+    config = Policy.load(out).config
+    assert (config.seed, config.n_rays, config.pursuer_speed) == (1, 10, 1.1)
+    assert config.episodes == 1  # the flag beside --config overrides it
