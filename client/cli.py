@@ -142,7 +142,10 @@ def _wait(args: argparse.Namespace) -> int:
 
 def _cancel(args: argparse.Namespace) -> int:
     with _client(args) as client:
-        _show_job(client.jobs.cancel(args.job), args.json)
+        job = client.jobs.cancel(args.job)
+    _show_job(job, args.json)
+    if not args.json and job.status == "running" and job.cancel_requested:
+        print("cancel requested: the job stops after its current episode, checkpointed")
     return 0
 
 
