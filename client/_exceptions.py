@@ -100,10 +100,11 @@ class JobCancelled(MofqlError):
 
 
 class WaitTimedOut(MofqlError):
-    def __init__(self, what: Job | Sweep, timeout: float) -> None:
+    def __init__(self, what: Job | Sweep, timeout: float, kind: str) -> None:
+        # `kind` ("job" or "sweep") is given by the wait: an id's form is the service's own
         self.job = what
         self.timeout = timeout
-        kind = "sweep" if what.id.startswith("sweep") else "job"
+        self.kind = kind
         super().__init__(f"{kind} {what.id} did not finish within {timeout:g} s")
 
 

@@ -118,7 +118,7 @@ def wait_job(
             if _settled(job):
                 return job
             if deadline is not None and time.monotonic() >= deadline:
-                raise WaitTimedOut(job, timeout or 0.0)
+                raise WaitTimedOut(job, timeout or 0.0, "job")
             yield Sleep(poll)
     finally:
         bar.close()
@@ -135,7 +135,7 @@ def wait_sweep(
             if sweep.done:
                 return sweep
             if deadline is not None and time.monotonic() >= deadline:
-                raise WaitTimedOut(sweep, timeout or 0.0)
+                raise WaitTimedOut(sweep, timeout or 0.0, "sweep")
             yield Sleep(poll)
     finally:
         bar.close()

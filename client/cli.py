@@ -1,8 +1,8 @@
 """The remote verbs of the `mofql` command, over the client library: submit (`--from JOB`:
 that job's config with changes), list, status, wait, cancel, resume, delete, metrics, front,
 download (`--checkpoint`: a running, cancelled or failed job's last checkpoint), figure,
-sweep create/list/status/wait/cancel/delete; and `act` / `rollout` given a job id instead of
-a policy file ask the service.
+sweep create/list/status/wait/cancel/delete; and `act` / `rollout` with `--job ID` instead of
+`--policy FILE` ask the service.
 
 Output is a readable table by default, JSON with `--json`. An error of the service is one
 line naming the field that was wrong; the exit status is then 2."""
@@ -13,7 +13,6 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 from client import Client, MofqlError
@@ -25,6 +24,7 @@ from mofql.cli import (
     parse_state,
     print_action,
     print_rollout,
+    resolve_policy,
 )
 from mofql.config import TrainConfig
 
@@ -274,7 +274,7 @@ def _remote_act(args: argparse.Namespace) -> int:
         raise UsageError("give either --state or --observation")
     with _client(args) as client:
         action = client.policies.act(
-            args.policy, state, args.theta, args.phi, observation=args.observation
+            args.job, state, args.theta, args.phi, observation=args.observation
         )
     if args.json:
         _print_json(action)
@@ -287,8 +287,8 @@ def _remote_act(args: argparse.Namespace) -> int:
 
 def _remote_rollout(args: argparse.Namespace) -> int:
     with _client(args) as client:
-        rollout = client.policies.rollout(args.policy, _state_arg(args.state), args.theta, args.phi)
-        config = client.jobs.get(args.policy).config if args.plot else None
+        rollout = client.policies.rollout(args.job, _state_arg(args.state), args.theta, args.phi)
+        config = client.jobs.get(args.job).config if args.plot else None
     if args.plot:
         import numpy as np
 
@@ -426,11 +426,13 @@ def _one_line_errors(handler: Handler) -> Handler:
     return run
 
 
-def _remote_or_local(remote: Handler, local: Handler) -> Handler:
-    """`act` and `rollout` take a policy file, or the id of a job on the service."""
+def _job_or_policy(remote: Handler, local: Handler) -> Handler:
+    """`act` and `rollout` ask the service with `--job ID`, a policy file with `--policy
+    FILE`; both print the same JSON (the service's shape)."""
 
     def run(args: argparse.Namespace) -> int:
-        if args.policy.startswith("job_") and not Path(args.policy).exists():
+        resolve_policy(args)
+        if args.job is not None:
             return _one_line_errors(remote)(args)
         return local(args)
 
@@ -539,6 +541,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
     for name, handler in (("act", _remote_act), ("rollout", _remote_rollout)):
         parser = sub.choices[name]
-        parser.add_argument("--url", help="with a job id: the service (default: MOFQL_URL)")
-        parser.add_argument("--token", help="with a job id: bearer token (default: MOFQL_TOKEN)")
-        parser.set_defaults(handler=_remote_or_local(handler, parser.get_default("handler")))
+        parser.add_argument("--job", metavar="ID", help="the policy of this job on the service")
+        parser.add_argument("--url", help="with --job: the service (default: MOFQL_URL)")
+        parser.add_argument("--token", help="with --job: bearer token (default: MOFQL_TOKEN)")
+        parser.set_defaults(handler=_job_or_policy(handler, parser.get_default("handler")))

@@ -212,7 +212,30 @@ def _state_or_observation(args: argparse.Namespace, policy: Policy):
     return state, policy.observe(state)
 
 
+def resolve_policy(args: argparse.Namespace) -> None:
+    """Which policy `act` / `rollout` ask: `--policy FILE` (a policy file) or `--job ID` (a
+    job on the service, with the service's verbs installed). The positional form is taken
+    only when it names an existing file, so no argument is ever guessed to be a job id."""
+    positional = args.positional
+    args.positional = None
+    job = getattr(args, "job", None)
+    given = sum(value is not None for value in (args.policy, job, positional))
+    if given != 1:
+        raise UsageError(
+            f"{args.command}: give one of --policy FILE (a policy file) and --job ID (a job's "
+            "policy on the service)"
+        )
+    if positional is not None:
+        if not Path(positional).is_file():
+            raise UsageError(
+                f"{args.command}: no policy file {positional}: give --policy FILE for a file, "
+                f"or --job {positional} for a job on the service"
+            )
+        args.policy = positional
+
+
 def _act(args: argparse.Namespace) -> int:
+    resolve_policy(args)
     policy = Policy.load(args.policy)
     _, observation = _state_or_observation(args, policy)
     explanation = policy.explain(observation, args.theta, args.phi)
@@ -226,9 +249,8 @@ def _act(args: argparse.Namespace) -> int:
             strict=True,
         )
     ]
-    if args.json:
-        rules = [{"rule": r, "strength": s, "action": a, "steering": v} for r, s, a, v in fired]
-        print(json.dumps({"steering": explanation.steering, "rules": rules}))
+    if args.json:  # the service's answer, `mofql act --job` prints the same
+        print(json.dumps(explanation.to_dict()))
         return 0
     print_action(explanation.steering, fired)
     return 0
@@ -251,6 +273,7 @@ def print_rollout(outcome: str, steps: int, episode_return, least_distance: floa
 
 
 def _rollout(args: argparse.Namespace) -> int:
+    resolve_policy(args)
     policy = Policy.load(args.policy)
     rollout = policy.rollout(parse_state(args.state), args.theta, args.phi)
     if args.plot:
@@ -259,18 +282,8 @@ def _rollout(args: argparse.Namespace) -> int:
         save_trajectory(
             args.plot, policy.config, rollout.trajectory, rollout.outcome, args.theta, args.phi
         )
-    if args.json:
-        print(
-            json.dumps(
-                {
-                    "outcome": rollout.outcome,
-                    "steps": rollout.steps,
-                    "return": rollout.episode_return.tolist(),
-                    "min_obstacle_distance": rollout.min_obstacle_distance,
-                    "trajectory": rollout.trajectory.tolist(),
-                }
-            )
-        )
+    if args.json:  # the service's answer, `mofql rollout --job` prints the same
+        print(json.dumps(rollout.to_dict()))
         return 0
     print_rollout(
         rollout.outcome, rollout.steps, rollout.episode_return, rollout.min_obstacle_distance
@@ -346,6 +359,13 @@ def _compare_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", metavar="FILE", help="a policy file")
+    parser.add_argument(
+        "positional", nargs="?", metavar="FILE", help="a policy file (as --policy FILE)"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mofql", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -374,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(handler=_evaluate)
 
     act = sub.add_parser("act", help="the steering angle for a state and a preference")
-    act.add_argument("policy")
+    _add_policy_arguments(act)
     act.add_argument("--state", type=float, nargs="+", metavar="V", help="EX EY EH PX PY [PH]")
     act.add_argument(
         "--observation",
@@ -390,7 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
     act.set_defaults(handler=_act)
 
     rollout = sub.add_parser("rollout", help="one greedy episode of a preference")
-    rollout.add_argument("policy")
+    _add_policy_arguments(rollout)
     rollout.add_argument(
         "--state", type=float, nargs="+", metavar="V", required=True, help="EX EY EH PX PY [PH]"
     )

@@ -83,16 +83,51 @@ class Rollout:
     episode_return: np.ndarray  # (3,) sum of the vector rewards
     min_obstacle_distance: float
 
+    def to_dict(self) -> dict:
+        """As JSON values, in the shape of the service's rollout answer (docs/api.md)."""
+        return {
+            "outcome": self.outcome,
+            "steps": self.steps,
+            "return": self.episode_return.tolist(),
+            "min_obstacle_distance": self.min_obstacle_distance,
+            "trajectory": [state_dict(state) for state in self.trajectory],
+        }
+
 
 @dataclass(frozen=True)
 class Explanation:
     """The steering for one input and preference, with the rules behind it."""
 
     steering: float
+    observation: np.ndarray  # the fuzzy input the steering is for
     rules: np.ndarray
     strengths: np.ndarray
     actions: np.ndarray  # action index per fired rule
     action_values: np.ndarray  # steering angle per fired rule
+
+    def to_dict(self) -> dict:
+        """As JSON values, in the shape of the service's act answer (docs/api.md)."""
+        rules = [
+            {"rule": r, "strength": s, "action": a, "action_steering": v}
+            for r, s, a, v in zip(
+                self.rules.tolist(),
+                self.strengths.tolist(),
+                self.actions.tolist(),
+                self.action_values.tolist(),
+                strict=True,
+            )
+        ]
+        return {"steering": self.steering, "observation": self.observation.tolist(), "rules": rules}
+
+
+def state_dict(state) -> dict:
+    """A game state `(ex, ey, eh, px, py, ph)` as `{"evader": {x, y, heading}, "pursuer":
+    {x, y, heading}}`, the service's shape."""
+    ex, ey, eh, px, py, ph = (float(v) for v in state)
+    return {
+        "evader": {"x": ex, "y": ey, "heading": eh},
+        "pursuer": {"x": px, "y": py, "heading": ph},
+    }
 
 
 def game_state(
@@ -177,13 +212,14 @@ class Policy:
         preference `(theta, phi)`, with the fired rules, their strengths and chosen
         actions."""
         direction = ray_direction(theta, phi)
-        rules, strengths = fire(self.grid, self._input(observation))
+        x = self._input(observation)
+        rules, strengths = fire(self.grid, x)
         chosen = np.empty(rules.shape[0], dtype=np.int64)
         steering = _preferred_actions(
             self.tables, self._agent, direction, rules, strengths, rules.shape[0], chosen
         )
         return Explanation(
-            float(steering), rules, strengths, chosen, self._agent.action_values[chosen]
+            float(steering), x, rules, strengths, chosen, self._agent.action_values[chosen]
         )
 
     def act(self, observation, theta: float, phi: float) -> float:

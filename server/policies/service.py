@@ -11,7 +11,7 @@ from pydantic_core import to_json
 
 from mofql.fuzzy import input_kind
 from mofql.pareto import non_dominated
-from mofql.policy import Policy, game_state
+from mofql.policy import Policy, game_state, state_dict
 from mofql.starts import evaluation_starts
 from server.db import Database
 from server.jobs import repository
@@ -22,7 +22,6 @@ from server.policies.schemas import (
     FrontResponse,
     GameState,
     GameStateRead,
-    PlayerRead,
     QSet,
     QSetsResponse,
     RayQ,
@@ -129,10 +128,7 @@ def _observation(policy: Policy, values: list[float]) -> np.ndarray:
 
 
 def _state_read(state: np.ndarray) -> GameStateRead:
-    ex, ey, eh, px, py, ph = (float(v) for v in state)
-    return GameStateRead(
-        evader=PlayerRead(x=ex, y=ey, heading=eh), pursuer=PlayerRead(x=px, y=py, heading=ph)
-    )
+    return GameStateRead.model_validate(state_dict(state))
 
 
 def act(policy: Policy, body: ActRequest) -> bytes:
@@ -143,20 +139,8 @@ def act(policy: Policy, body: ActRequest) -> bytes:
     else:
         assert body.observation is not None  # the request model checks one is given
         observation = _observation(policy, body.observation)
-    explained = policy.explain(observation, body.theta, body.phi)
-    rules = [
-        {"rule": r, "strength": s, "action": a, "action_steering": v}
-        for r, s, a, v in zip(
-            explained.rules.tolist(),
-            explained.strengths.tolist(),
-            explained.actions.tolist(),
-            explained.action_values.tolist(),
-            strict=True,
-        )
-    ]
-    return to_json(
-        {"steering": explained.steering, "observation": observation.tolist(), "rules": rules}
-    )
+    # `Explanation.to_dict` is the answer's shape, which `mofql act --policy` prints too
+    return to_json(policy.explain(observation, body.theta, body.phi).to_dict())
 
 
 def rollout(policy: Policy, body: RolloutRequest, max_rollout_steps: int) -> RolloutResponse:
@@ -170,13 +154,8 @@ def rollout(policy: Policy, body: RolloutRequest, max_rollout_steps: int) -> Rol
     start = _state(body.state)
     _observe(policy, start)
     result = policy.rollout(start, body.theta, body.phi, max_steps=steps)
-    return RolloutResponse(
-        outcome=result.outcome,
-        steps=result.steps,
-        return_=tuple(result.episode_return.tolist()),
-        min_obstacle_distance=result.min_obstacle_distance,
-        trajectory=[_state_read(s) for s in result.trajectory],
-    )
+    # `Rollout.to_dict` is the answer's shape, which `mofql rollout --policy` prints too
+    return RolloutResponse.model_validate(result.to_dict())
 
 
 def _front(policy: Policy, state: np.ndarray, q: np.ndarray) -> FrontResponse:

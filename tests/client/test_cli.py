@@ -57,11 +57,14 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
     listed = cli("list", "--status", "succeeded", "--limit", "200").stdout
     assert job in listed and listed.splitlines()[0].split()[:3] == ["id", "name", "status"]
 
-    act = cli("act", job, "--state", "1", "5", "0", "3", "1", "--theta", "0.7", "--phi", "0.3")
+    act = cli(
+        "act", "--job", job, "--state", "1", "5", "0", "3", "1", "--theta", "0.7", "--phi", "0.3"
+    )
     assert act.stdout.startswith("steering ") and "rule" in act.stdout
     act_json = json.loads(
         cli(
             "act",
+            "--job",
             job,
             "--observation",
             "6",
@@ -105,6 +108,7 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
 
     rollout = cli(
         "rollout",
+        "--job",
         job,
         "--state",
         "1",
@@ -172,6 +176,9 @@ def test_cancel_and_sweeps(cli):
     ]
 
 
+NOPE_ACT = ["--observation", "1", "1", "1", "0", "--theta", "0", "--phi", "0"]
+
+
 @pytest.mark.parametrize(
     "args, expected",
     [
@@ -187,8 +194,16 @@ def test_cancel_and_sweeps(cli):
         (["sweep", "create", "--grid", "nope=1"], "grid.nope: not a training config field"),
         (["sweep", "create"], "give at least one --grid"),
         (
-            ["act", "job_nope", "--observation", "1", "1", "1", "0", "--theta", "0", "--phi", "0"],
+            ["act", "--job", "job_nope", *NOPE_ACT],
             "no job with id 'job_nope'",
+        ),
+        (  # the positional form only names a file: a job id is told the new form
+            ["act", "job_nope", *NOPE_ACT],
+            "no policy file job_nope: give --policy FILE for a file, or --job job_nope",
+        ),
+        (
+            ["rollout", "--state", "1", "5", "0", "3", "1", "--theta", "0", "--phi", "0"],
+            "rollout: give one of --policy FILE (a policy file) and --job ID",
         ),
     ],
 )
@@ -239,6 +254,30 @@ def test_metrics_as_a_summary_json_and_csv(cli, mofql):
     assert lines[0].startswith("episode,steps,global_hypervolume,outcome,") and len(lines) == 21
     missing = cli("metrics", "job_nope", "--csv", ok=False)
     _one_line_error(missing, "no job with id 'job_nope'")
+
+
+def test_act_and_rollout_print_the_same_json_locally_and_from_the_service(cli, trained):
+    cli("download", trained.id, "--out", "same.npz")
+    state = ["--state", "1", "5", "0.3", "3", "1"]
+    for preference in (["--theta", "0", "--phi", "0"], ["--theta", "1.2", "--phi", "0.4"]):
+        for given in (state, ["--observation", "6", "3", "2.5", "0.2", "-1.0"]):
+            args = ["act", *given, *preference, "--json"]
+            remote = json.loads(cli(*args, "--job", trained.id).stdout)
+            local = json.loads(cli(*args, "--policy", "same.npz").stdout)
+            assert set(remote) == {"steering", "observation", "rules"}
+            assert local == remote
+        args = ["rollout", *state, *preference, "--json"]
+        remote = json.loads(cli(*args, "--job", trained.id).stdout)
+        local = json.loads(cli(*args, "--policy", "same.npz").stdout)
+        assert set(remote["trajectory"][0]) == {"evader", "pursuer"}
+        assert len(remote["trajectory"]) == remote["steps"] + 1
+        assert local == remote
+    positional = json.loads(
+        cli("act", "same.npz", *state, "--theta", "0", "--phi", "0", "--json").stdout
+    )
+    assert positional == json.loads(
+        cli("act", "--policy", "same.npz", *state, "--theta", "0", "--phi", "0", "--json").stdout
+    )
 
 
 def test_figures_are_written_as_png(cli, tmp_path, trained):

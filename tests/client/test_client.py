@@ -134,6 +134,12 @@ def test_wait_raises_on_cancel_and_on_timeout(mofql):
     with pytest.raises(WaitTimedOut) as late:
         mofql.jobs.wait(job.id, timeout=0.3, progress=False, poll=0.05)
     assert late.value.job.id == job.id
+    assert str(late.value) == f"job {job.id} did not finish within 0.3 s"
+    sweep = mofql.sweeps.create({**TINY, "episodes": 100_000}, {"seed": [1]})
+    with pytest.raises(WaitTimedOut) as late_sweep:
+        mofql.sweeps.wait(sweep.id, timeout=0.2, progress=False, poll=0.05)
+    assert str(late_sweep.value) == f"sweep {sweep.id} did not finish within 0.2 s"
+    mofql.sweeps.cancel(sweep.id)
     mofql.jobs.cancel(job.id)
     with pytest.raises(JobCancelled, match="cancelled after"):
         mofql.jobs.wait(job.id, timeout=30, progress=False, poll=0.05)
