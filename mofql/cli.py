@@ -87,7 +87,13 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         "--set", action="append", metavar="KEY=VALUE", help="one setting (value as JSON)"
     )
     parser.add_argument("--episodes", type=int)
-    parser.add_argument("--rays", dest="n_rays", type=int, help="H, the number of rays")
+    parser.add_argument(
+        "--n-rays",
+        "--rays",  # its first name, kept
+        dest="n_rays",
+        type=int,
+        help="n_rays, H: the number of rays (the ray list itself: --set 'rays=[[t, p], ...]')",
+    )
     parser.add_argument("--tau", type=float)
     parser.add_argument("--gamma", type=float)
     parser.add_argument("--alpha", type=float)

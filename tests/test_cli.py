@@ -229,3 +229,12 @@ def test_the_readmes_settings_file_trains_with_its_values(tmp_path):
     config = Policy.load(out).config
     assert (config.seed, config.n_rays, config.pursuer_speed) == (1, 10, 1.1)
     assert config.episodes == 1  # the flag beside --config overrides it
+
+
+def test_the_ray_count_flag_is_named_after_its_field(tmp_path, capsys):
+    out = tmp_path / "policy.npz"
+    assert main(["train", "--episodes", "1", "--n-rays", "4", "--quiet", "--out", str(out)]) == 0
+    assert Policy.load(out).config.n_rays == 4
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    assert "the ray list itself: --set 'rays=" in " ".join(capsys.readouterr().out.split())
