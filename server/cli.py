@@ -87,7 +87,7 @@ def _serve(args: argparse.Namespace) -> int:
         upgrade(settings.database_url)
     _check_schema(settings)
     logging.getLogger("alembic").setLevel(logging.WARNING)
-    listening = _listen(settings.host, settings.port)  # before any worker starts
+    _check_port(settings.host, settings.port)  # before any worker starts
     executor = make_executor(settings, settings.workers)
     # uvicorn re-raises the signal that stopped it once it has shut down; with a handler of
     # ours in place that re-raise is harmless, and the workers are stopped below
@@ -95,7 +95,7 @@ def _serve(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: None)
     executor.start()
     try:
-        config = uvicorn.Config(
+        uvicorn.run(
             create_app(settings),
             host=settings.host,
             port=settings.port,
@@ -103,27 +103,25 @@ def _serve(args: argparse.Namespace) -> int:
             access_log=not args.no_access_log,
             timeout_graceful_shutdown=5,
         )
-        uvicorn.Server(config).run(sockets=[listening])
     finally:
         executor.stop()
-        listening.close()
     return 0
 
 
-def _listen(host: str, port: int) -> socket.socket:
-    """The API's socket, bound; a port in use is one line saying how to choose another."""
+def _check_port(host: str, port: int) -> None:
+    """A port in use is one line saying how to choose another. uvicorn then binds the port
+    itself: with a socket of ours handed to it, every request took 45 ms instead of 2
+    (measured; small answers waiting on delayed ACKs, it seems)."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    listening = socket.socket(family, socket.SOCK_STREAM)
-    listening.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    try:
-        listening.bind((host, port))
-    except OSError as error:
-        listening.close()
-        raise UsageError(
-            f"cannot listen on {host}:{port}: {error.strerror or error} (another mofql serve "
-            "there?); choose another port with --port or MOFQL_PORT"
-        ) from None
-    return listening
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as error:
+            raise UsageError(
+                f"cannot listen on {host}:{port}: {error.strerror or error} (another mofql "
+                "serve there?); choose another port with --port or MOFQL_PORT"
+            ) from None
 
 
 def _worker(args: argparse.Namespace) -> int:
