@@ -20,7 +20,8 @@ Sections (each saves its results under benchmarks/results/ so the report can be 
 7. figures: /healthz and GET /v1/jobs/{id} while 45 clients ask for figures
    (`benchmarks/figures.py`);
 8. cost: `mofql.cost.estimate` beside measured runs of the same configs
-   (`benchmarks/cost.py`).
+   (`benchmarks/cost.py`);
+9. act_batch: `POST /v1/policies/{id}/act-batch` end to end (`benchmarks/act_batch.py`).
 """
 
 from __future__ import annotations
@@ -286,6 +287,12 @@ def bench_service() -> dict:
     return run()
 
 
+def bench_act_batch() -> dict:
+    from benchmarks.act_batch import bench_act_batch as run
+
+    return run()
+
+
 def bench_cost() -> dict:
     from benchmarks.cost import bench_cost as run
 
@@ -526,6 +533,7 @@ def write_report() -> None:
     service = _load("service")
     figures = _load("figures")
     cost = _load("cost")
+    act_batch = _load("act_batch")
     executors = _load("executors")
     evaluation = _load("evaluation")
     cells = _protocol_cells()
@@ -656,6 +664,10 @@ def write_report() -> None:
         from benchmarks.cost import cost_section
 
         out += cost_section(cost)
+    if act_batch:
+        from benchmarks.act_batch import act_batch_section
+
+        out += act_batch_section(act_batch)
     if executors:
         out += executors_section(executors)
     table, totals = protocol_tables(cells, training)
@@ -720,6 +732,7 @@ SECTIONS = (
     "service",
     "figures",
     "cost",
+    "act_batch",
     "executors",
     "report",
 )
@@ -745,6 +758,7 @@ def main() -> None:
         "service": bench_service,
         "figures": bench_figures,
         "cost": bench_cost,
+        "act_batch": bench_act_batch,
         "executors": bench_executors,
     }
     for name in args.only:

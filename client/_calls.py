@@ -102,6 +102,39 @@ def act(
     return Call("POST", f"/v1/policies/{job_id}/act", model(m.Action), json=body)
 
 
+def act_batch(
+    job_id: str,
+    states: Any,
+    observations: Any,
+    theta: float | None,
+    phi: float | None,
+    preferences: Any,
+) -> Call[list[float]]:
+    if (states is None) == (observations is None):
+        raise ValueError("give exactly one of states and observations")
+    if (theta is None or phi is None) == (preferences is None):
+        raise ValueError("give theta and phi (one preference for all) or preferences")
+    body = m.ActBatchRequest(
+        states=None if states is None else _rows(states),
+        observations=None if observations is None else _rows(observations),
+        theta=None if theta is None else float(theta),
+        phi=None if phi is None else float(phi),
+        preferences=None if preferences is None else _rows(preferences),
+    )
+    payload = body.model_dump(exclude_none=True)
+    return Call("POST", f"/v1/policies/{job_id}/act-batch", _steering, json=payload)
+
+
+def _rows(rows: Any) -> list[list[float]]:
+    """Rows of numbers (lists, tuples or an array's rows) as JSON lists of floats."""
+    rows = rows.tolist() if hasattr(rows, "tolist") else rows
+    return [[float(v) for v in row] for row in rows]
+
+
+def _steering(response: httpx.Response) -> list[float]:
+    return m.ActBatch.model_validate_json(response.content).steering
+
+
 def rollout(
     job_id: str, state: Any, theta: float, phi: float, max_steps: int | None
 ) -> Call[m.Rollout]:

@@ -225,6 +225,23 @@ class Policies:
         preference `(theta, phi)`."""
         return self._client._call(calls.act(job_id, state, theta, phi, observation))
 
+    def act_batch(
+        self,
+        job_id: str,
+        states: Any = None,
+        theta: float | None = None,
+        phi: float | None = None,
+        *,
+        observations: Any = None,
+        preferences: Any = None,
+    ) -> list[float]:
+        """The steering angles for many game states (rows `[ex, ey, eh, px, py]` or with
+        the pursuer's heading as a 6th value) or fuzzy inputs `observations`, at one
+        preference `(theta, phi)` or one `[theta, phi]` row each (`preferences`); each as
+        `act` answers it, in one request (at most the server's MOFQL_MAX_BATCH_STATES)."""
+        call = calls.act_batch(job_id, states, observations, theta, phi, preferences)
+        return self._client._call(call)
+
     def rollout(
         self, job_id: str, state: Any, theta: float, phi: float, max_steps: int | None = None
     ) -> m.Rollout:
@@ -438,6 +455,19 @@ class AsyncPolicies:
         observation: Any = None,
     ) -> m.Action:
         return await self._client._call(calls.act(job_id, state, theta, phi, observation))
+
+    async def act_batch(
+        self,
+        job_id: str,
+        states: Any = None,
+        theta: float | None = None,
+        phi: float | None = None,
+        *,
+        observations: Any = None,
+        preferences: Any = None,
+    ) -> list[float]:
+        call = calls.act_batch(job_id, states, observations, theta, phi, preferences)
+        return await self._client._call(call)
 
     async def rollout(
         self, job_id: str, state: Any, theta: float, phi: float, max_steps: int | None = None

@@ -65,6 +65,20 @@ class ActRequest(_Model):
     phi: float
 
 
+class ActBatchRequest(_Model):
+    states: list[list[float]] | None = None  # [ex, ey, eh, px, py] or with ph
+    observations: list[list[float]] | None = None
+    theta: float | None = None
+    phi: float | None = None
+    preferences: list[list[float]] | None = None  # [theta, phi] per state
+
+
+class ActBatch(_Model):
+    """The steering for each state of an act-batch request, in their order."""
+
+    steering: list[float]
+
+
 class RolloutRequest(_Model):
     state: GameState
     theta: float

@@ -25,6 +25,7 @@ import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -40,7 +41,7 @@ from mofql.agent import (
     refresh_all,
 )
 from mofql.config import TrainConfig
-from mofql.fuzzy import fire
+from mofql.fuzzy import _fire, fire
 from mofql.game import (
     OUTCOMES,
     _observation,
@@ -63,6 +64,30 @@ def _preferred_actions(q: QTables, agent: AgentParams, direction, rules, strengt
         chosen[c] = _rule_action_for_ray(q, agent, rules[c], direction, bounds)
         steering += strengths[c] * agent.action_values[chosen[c]]
     return steering
+
+
+@njit(cache=True, nogil=True)  # a service answers other requests meanwhile
+def _steer_batch(q: QTables, agent: AgentParams, grid, inputs, directions, out) -> None:
+    """The steering for each row of `inputs` (fuzzy inputs) and its row of `directions`
+    (or the one row, for all), into `out`: `_preferred_actions` per input."""
+    rules = np.empty(grid.max_fired, dtype=np.int64)
+    strengths = np.empty(grid.max_fired)
+    bounds = np.empty((2, 3))
+    one = directions.shape[0] == 1
+    for i in range(inputs.shape[0]):
+        n = _fire(inputs[i], grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+        direction = directions[0] if one else directions[i]
+        steering = 0.0
+        for c in range(n):
+            action = _rule_action_for_ray(q, agent, rules[c], direction, bounds)
+            steering += strengths[c] * agent.action_values[action]
+        out[i] = steering
+
+
+@njit(cache=True, nogil=True)
+def _observe_batch(states, game, inputs: int, out) -> None:
+    for i in range(states.shape[0]):
+        _observation(states[i], game, inputs, out[i])
 
 
 @njit(cache=True)
@@ -148,6 +173,22 @@ def game_state(
     return state
 
 
+def _directions(thetas: np.ndarray, phis: np.ndarray) -> np.ndarray:
+    """`ray_direction` of each `(theta, phi)`, as rows."""
+    for name, angles in (("theta", thetas), ("phi", phis)):
+        _first_bad((angles >= 0) & (angles <= np.pi / 2), name, "not an angle in [0, pi/2]")
+    return np.column_stack(
+        [np.sin(thetas) * np.cos(phis), np.sin(thetas) * np.sin(phis), np.cos(thetas)]
+    )
+
+
+def _first_bad(good: Any, what: str, why: str) -> None:
+    """A `ValueError` naming the first row that is not `good`."""
+    if not good.all():
+        index = int(np.argmin(good))
+        raise ValueError(f"{what} {index} is {why}")
+
+
 class Policy:
     """A trained MO-FQL policy for every preference `(theta, phi)` in `[0, pi/2]^2`."""
 
@@ -227,6 +268,47 @@ class Policy:
         default `[d_ET, d_EP, d_EO, b_E]`) and the preference `(theta, phi)`, both angles in
         [0, pi/2]."""
         return self.explain(observation, theta, phi).steering
+
+    def observe_batch(self, states) -> np.ndarray:
+        """The fuzzy inputs `(n, inputs)` of `n` game states: rows of 6 numbers (evader x,
+        y, heading, pursuer x, y, heading) or of 5 (the pursuer facing the evader)."""
+        array = np.asarray(states, dtype=np.float64)
+        if array.ndim != 2 or array.shape[1] not in (5, 6):
+            raise ValueError(
+                "game states must be rows of 5 or 6 numbers (evader x y heading, pursuer x y "
+                f"[heading]), got shape {array.shape}"
+            )
+        if array.shape[1] == 5:
+            toward = np.arctan2(array[:, 1] - array[:, 4], array[:, 0] - array[:, 3])
+            array = np.column_stack([array, toward])
+        _first_bad(np.isfinite(array).all(axis=1), "game state", "not finite")
+        out = np.empty((array.shape[0], len(self.input_names)))
+        _observe_batch(np.ascontiguousarray(array), self._game, self._grid.inputs, out)
+        _first_bad(np.isfinite(out).all(axis=1), "game state", "too far out: a distance overflows")
+        return out
+
+    def act_batch(self, observations, theta, phi) -> np.ndarray:
+        """The steering angles `(n,)` for `n` rows of fuzzy inputs (`observe_batch` of game
+        states, or given) and one preference `(theta, phi)` for all, or one each (`theta`
+        and `phi` arrays of `n`); each equals `act` of its row. Compiled: one call."""
+        x = np.asarray(observations, dtype=np.float64)
+        names = self.input_names
+        if x.ndim != 2 or x.shape[1] != len(names):
+            raise ValueError(
+                f"observations of this policy are rows of {len(names)} values "
+                f"[{', '.join(names)}] (inputs {self.config.inputs!r}), got shape {x.shape}"
+            )
+        _first_bad(np.isfinite(x).all(axis=1), "observation", "not finite")
+        thetas, phis = np.broadcast_arrays(np.asarray(theta, float), np.asarray(phi, float))
+        if thetas.ndim > 1 or thetas.size not in (1, x.shape[0]):
+            raise ValueError(
+                f"give one preference for all {x.shape[0]} observations or one each, got "
+                f"{thetas.size}"
+            )
+        directions = _directions(thetas.reshape(-1), phis.reshape(-1))
+        out = np.empty(x.shape[0])
+        _steer_batch(self.tables, self._agent, self._grid, np.ascontiguousarray(x), directions, out)
+        return out
 
     def rule_actions(self, theta: float, phi: float) -> np.ndarray:
         """Every rule's action for the preference `(theta, phi)`: `(rules,)` action indices,

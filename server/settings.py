@@ -27,6 +27,7 @@ class Settings(BaseSettings):
     max_page_size: int = Field(200, ge=1, description="largest `limit` of a list")
     max_sweep_cells: int = Field(1000, ge=1, description="most jobs one sweep may create")
     max_rollout_steps: int = Field(10_000, ge=1, description="longest rollout answered")
+    max_batch_states: int = Field(5000, ge=1, description="most states of one act-batch request")
     max_job_memory_bytes: int = Field(
         2 * 1024**3,
         ge=1024**2,

@@ -176,3 +176,45 @@ def test_a_file_from_before_a_setting_loads_with_what_it_was_trained_with(tmp_pa
     buffer = io.BytesIO()
     np.savez(buffer, **archive)
     assert Checkpoint.from_bytes(buffer.getvalue()).config == policy.config
+
+
+@pytest.mark.parametrize("fixture", ["small_result", "small_paper_result"])
+def test_batches_equal_one_state_at_a_time(fixture, request):
+    policy = request.getfixturevalue(fixture).policy
+    rng = np.random.default_rng(3)
+    n = 400
+    xy = rng.uniform(-2.0, 12.0, (n, 4))  # inside and outside the arena
+    states = np.column_stack(
+        [xy[:, :2], rng.uniform(-7, 7, n), xy[:, 2:], rng.uniform(-math.pi, math.pi, n)]
+    )
+    observations = policy.observe_batch(states)
+    assert np.array_equal(observations, [policy.observe(s) for s in states])
+    facing = policy.observe_batch(states[:, :5])  # the pursuer facing the evader
+    expected = [policy.observe(game_state(tuple(s[:3]), tuple(s[3:5]))) for s in states]
+    assert np.array_equal(facing, expected)
+    thetas, phis = rng.uniform(0, math.pi / 2, n), rng.uniform(0, math.pi / 2, n)
+    each = policy.act_batch(observations, thetas, phis)
+    assert each.tolist() == [
+        policy.act(x, t, p) for x, t, p in zip(observations, thetas, phis, strict=True)
+    ]
+    assert policy.act_batch(observations, 0.3, 1.2).tolist() == [
+        policy.act(x, 0.3, 1.2) for x in observations
+    ]
+
+
+def test_batches_refuse_what_is_wrong_naming_the_row(small_result):
+    policy = small_result.policy
+    good = np.tile([1.0, 5.0, 0.0, 3.0, 1.0, 0.0], (3, 1))
+    with pytest.raises(ValueError, match="rows of 5 or 6 numbers"):
+        policy.observe_batch(good[:, :4])
+    bad = good.copy()
+    bad[2, 0] = np.nan
+    with pytest.raises(ValueError, match="game state 2 is not finite"):
+        policy.observe_batch(bad)
+    x = policy.observe_batch(good)
+    with pytest.raises(ValueError, match="rows of 5 values"):
+        policy.act_batch(x[:, :4], 0.0, 0.0)
+    with pytest.raises(ValueError, match="one preference for all 3 observations or one each"):
+        policy.act_batch(x, [0.1, 0.2], [0.1, 0.2])
+    with pytest.raises(ValueError, match="theta 1 is not an angle"):
+        policy.act_batch(x, [0.1, 2.0, 0.1], [0.1, 0.2, 0.3])

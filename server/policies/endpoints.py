@@ -13,6 +13,8 @@ from server.deps import DatabaseDep, JobID, SettingsDep
 from server.figures import PNG, render
 from server.policies import service
 from server.policies.schemas import (
+    ActBatchRequest,
+    ActBatchResponse,
     ActRequest,
     ActResponse,
     EvaderState,
@@ -38,6 +40,21 @@ async def _policy(request: Request, job_id: str):
 async def act(job_id: JobID, body: ActRequest, request: Request) -> Response:
     # the body is the ActResponse's JSON already (response_model documents it)
     content = service.act(await _policy(request, job_id), body)
+    return Response(content, media_type="application/json")
+
+
+@router.post(
+    "/{job_id}/act-batch",
+    response_model=ActBatchResponse,
+    summary="Steering for many states",
+)
+async def act_batch(
+    job_id: JobID, body: ActBatchRequest, request: Request, settings: SettingsDep
+) -> Response:
+    """Each state's steering, as `act` answers it, in one compiled pass (for controllers:
+    at most `MOFQL_MAX_BATCH_STATES` states a request)."""
+    policy = await _policy(request, job_id)
+    content = await run_in_threadpool(service.act_batch, policy, body, settings.max_batch_states)
     return Response(content, media_type="application/json")
 
 

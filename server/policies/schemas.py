@@ -65,6 +65,47 @@ class ActRequest(_Strict):
         return self
 
 
+StateRow = Annotated[
+    list[FiniteFloat],
+    Field(
+        min_length=5,
+        max_length=6,
+        description="evader x, y, heading, pursuer x, y (m, rad) and optionally the "
+        "pursuer's heading (without it the pursuer faces the evader)",
+    ),
+]
+ObservationRow = Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX_INPUTS)]
+PreferenceRow = Annotated[list[Angle], Field(min_length=2, max_length=2)]
+
+
+class ActBatchRequest(_Strict):
+    """Many states (or fuzzy inputs) at once, for controllers: one preference for all
+    (`theta`, `phi`) or one each (`preferences`)."""
+
+    states: list[StateRow] | None = Field(None, description="game states, or give observations")
+    observations: list[ObservationRow] | None = Field(
+        None, description="fuzzy inputs instead of states, each as `act`'s `observation`"
+    )
+    theta: Angle | None = Field(None, description="the preference of every state, with phi")
+    phi: Angle | None = None
+    preferences: list[PreferenceRow] | None = Field(
+        None, description="one [theta, phi] per state, instead of theta and phi"
+    )
+
+    @model_validator(mode="after")
+    def _inputs_and_preferences(self) -> Self:
+        if (self.states is None) == (self.observations is None):
+            raise ValueError("give exactly one of states and observations")
+        one = self.theta is not None and self.phi is not None
+        if one == (self.preferences is not None) or (self.theta is None) != (self.phi is None):
+            raise ValueError("give theta and phi (one preference for all) or preferences")
+        return self
+
+
+class ActBatchResponse(BaseModel):
+    steering: list[float] = Field(description="rad, one per state, in their order")
+
+
 class FiredRule(BaseModel):
     rule: int
     strength: float = Field(description="normalised firing strength")

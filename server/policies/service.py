@@ -18,6 +18,7 @@ from server.jobs import repository
 from server.jobs.service import job_or_404
 from server.jobs.states import JobStatus
 from server.policies.schemas import (
+    ActBatchRequest,
     ActRequest,
     FrontResponse,
     GameState,
@@ -141,6 +142,43 @@ def act(policy: Policy, body: ActRequest) -> bytes:
         observation = _observation(policy, body.observation)
     # `Explanation.to_dict` is the answer's shape, which `mofql act --policy` prints too
     return to_json(policy.explain(observation, body.theta, body.phi).to_dict())
+
+
+def act_batch(policy: Policy, body: ActBatchRequest, max_states: int) -> bytes:
+    """The `ActBatchResponse` as JSON: each state's steering, equal to `act`'s; 422 naming
+    the field and row that is wrong, or the count over `MOFQL_MAX_BATCH_STATES`."""
+    field = "states" if body.states is not None else "observations"
+    rows = body.states if body.states is not None else body.observations
+    assert rows is not None  # the request model checks one is given
+    if len(rows) > max_states:
+        message = f"{len(rows)} {field}; at most {max_states} per request on this server"
+        raise invalid([field_error([field], message, "limit")])
+    if body.preferences is not None and len(body.preferences) != len(rows):
+        message = f"{len(body.preferences)} preferences for {len(rows)} {field}: one each"
+        raise invalid([field_error(["preferences"], message, "length")])
+    if not rows:
+        return to_json({"steering": []})
+    try:
+        if len({len(row) for row in rows}) > 1:
+            raise ValueError(f"all {field} must have the same number of values")
+        array = np.asarray(rows, dtype=np.float64)
+        if body.states is not None:
+            observations = policy.observe_batch(array)
+        else:  # as `act` checks a given observation: its distances at least 0
+            observations = array
+            names = policy.input_names
+            distances = [i for i, name in enumerate(names) if name.startswith("d_")]
+            if array.shape[1] == len(names) and (array[:, distances] < 0).any():
+                row = int(np.argmax((array[:, distances] < 0).any(axis=1)))
+                raise ValueError(f"observation {row} has a distance below 0 ({', '.join(names)})")
+        if body.preferences is not None:
+            angles = np.asarray(body.preferences, dtype=np.float64)
+            steering = policy.act_batch(observations, angles[:, 0], angles[:, 1])
+        else:
+            steering = policy.act_batch(observations, body.theta, body.phi)
+    except ValueError as error:
+        raise invalid([field_error([field], str(error), "value_error")]) from None
+    return to_json({"steering": steering.tolist()})
 
 
 def rollout(policy: Policy, body: RolloutRequest, max_rollout_steps: int) -> RolloutResponse:

@@ -95,6 +95,18 @@ def test_policy_queries_match_the_downloaded_policy(mofql, trained, tmp_path):
     sets = mofql.policies.q_sets(trained.id, rule)
     assert len(sets.sets) == policy.config.n_actions
     assert mofql.version().api == "v1"
+    # many states in one request: each as the local policy's act
+    rng = np.random.default_rng(4)
+    states = np.column_stack([rng.uniform(0, 10, (50, 2)), rng.uniform(-3, 3, 50)])
+    states = np.column_stack([states, rng.uniform(0, 10, (50, 2))])  # the pursuer faces E
+    local_x = policy.observe_batch(states)
+    batch = mofql.policies.act_batch(trained.id, states, theta=0.7, phi=0.3)
+    assert batch == [policy.act(row, 0.7, 0.3) for row in local_x]
+    preferences = [(0.1 * i % 1.5, 0.05 * i % 1.5) for i in range(50)]
+    each = mofql.policies.act_batch(trained.id, states, preferences=preferences)
+    assert each == [policy.act(x, t, p) for x, (t, p) in zip(local_x, preferences, strict=True)]
+    with pytest.raises(ValueError, match="give theta and phi"):
+        mofql.policies.act_batch(trained.id, states)
 
 
 def test_act_sends_an_observation_of_any_length(mofql, tmp_path):
@@ -184,6 +196,7 @@ def test_the_async_client_has_every_verb(service, tmp_path):
             ids = [j.id async for j in mofql.jobs.list(page_size=3)]
             assert job.id in ids
             action = await mofql.policies.act(job.id, STATE, theta=0.2, phi=1.0)
+            batch = await mofql.policies.act_batch(job.id, [[1.0, 5.0, 0.0, 3.0, 1.0]], 0.2, 1.0)
             rollout = await mofql.policies.rollout(job.id, STATE, theta=0.2, phi=1.0)
             front = await mofql.policies.front(job.id)
             sets = await mofql.policies.q_sets(job.id, 0)
@@ -191,6 +204,7 @@ def test_the_async_client_has_every_verb(service, tmp_path):
             policy = Policy.load(path)
             x = policy.observe(game_state(*STATE))
             assert action.steering == pytest.approx(policy.act(x, 0.2, 1.0), abs=1e-12)
+            assert batch == [action.steering]
             assert rollout.steps >= 1 and len(front.rays) == TINY["n_rays"]
             assert sets.rule == 0
             sweep = await mofql.sweeps.create({**TINY, "episodes": 2}, {"seed": [5]})

@@ -35,6 +35,8 @@ PAIRS: dict[type[BaseModel], str] = {
     m.Version: "VersionRead",
     m.JobCreate: "JobCreate",
     m.ActRequest: "ActRequest",
+    m.ActBatchRequest: "ActBatchRequest",
+    m.ActBatch: "ActBatchResponse",
     m.RolloutRequest: "RolloutRequest",
     m.SweepCreate: "SweepCreate",
     m.GameState: "GameState",
@@ -44,6 +46,7 @@ PAIRS: dict[type[BaseModel], str] = {
 REQUESTS = {
     m.JobCreate,
     m.ActRequest,
+    m.ActBatchRequest,
     m.RolloutRequest,
     m.SweepCreate,
     m.GameState,

@@ -146,3 +146,96 @@ def test_a_job_without_a_policy_yet_is_a_conflict(client):
         assert "only a succeeded job has a policy" in answer.json()["detail"]
     finally:
         client.post(f"/v1/jobs/{job['id']}/cancel")
+
+
+def _random_states(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    positions = rng.uniform(0.0, 10.0, (n, 4))
+    headings = rng.uniform(-math.pi, math.pi, (n, 2))
+    return np.column_stack([positions[:, :2], headings[:, 0], positions[:, 2:], headings[:, 1]])
+
+
+def test_act_batch_answers_what_act_answers_for_each_state(client, finished_job, policy):
+    url = f"/v1/policies/{finished_job['id']}"
+    states = _random_states(300, seed=5)
+    rng = np.random.default_rng(6)
+    preferences = rng.uniform(0.0, math.pi / 2, (300, 2))
+
+    one = client.post(
+        f"{url}/act-batch", json={"states": states.tolist(), "theta": 0.4, "phi": 1.1}
+    )
+    assert one.status_code == 200, one.text
+    each = client.post(
+        f"{url}/act-batch", json={"states": states.tolist(), "preferences": preferences.tolist()}
+    )
+    assert each.status_code == 200, each.text
+    # the policy file, one state at a time, as the local `act`
+    for i, state in enumerate(states):
+        x = policy.observe(state)
+        assert one.json()["steering"][i] == policy.act(x, 0.4, 1.1)
+        assert each.json()["steering"][i] == policy.act(x, *preferences[i])
+    # and the single-state route, for some of them, pursuer heading given or not
+    for i in range(0, 300, 30):
+        ex, ey, eh, px, py, _ = states[i].tolist()
+        single = {"evader": {"x": ex, "y": ey, "heading": eh}, "pursuer": {"x": px, "y": py}}
+        act = client.post(f"{url}/act", json={"state": single, "theta": 0.4, "phi": 1.1}).json()
+        five = client.post(
+            f"{url}/act-batch", json={"states": [states[i, :5].tolist()], "theta": 0.4, "phi": 1.1}
+        ).json()
+        assert five["steering"] == [act["steering"]]
+        observed = client.post(
+            f"{url}/act-batch",
+            json={"observations": [act["observation"]], "theta": 0.4, "phi": 1.1},
+        ).json()
+        assert observed["steering"] == [act["steering"]]
+
+
+@pytest.mark.parametrize(
+    "body, field, says",
+    [
+        ({"states": [[1, 5, 0, 3, 1]]}, "body", "give theta and phi"),
+        (
+            {"states": [[1, 5, 0, 3, 1]], "observations": [[1, 1]], "theta": 0, "phi": 0},
+            "body",
+            "exactly one",
+        ),
+        (
+            {"states": [[1, 5, 0, 3, 1], [1, 5, 0, 3, 1, 0]], "theta": 0, "phi": 0},
+            "states",
+            "same number",
+        ),
+        ({"states": [[1, 5, 0, 3]], "theta": 0, "phi": 0}, "states.0", "at least 5"),
+        (
+            {"states": [[1, 5, 0, 3, 1]], "preferences": [[0, 0], [1, 1]]},
+            "preferences",
+            "2 preferences for 1 states",
+        ),
+        (
+            {"states": [[1, 5, 0, 3, 1]], "preferences": [[0, 2]]},
+            "preferences.0.1",
+            "less than or equal",
+        ),
+        ({"observations": [[1, 2, 3]], "theta": 0, "phi": 0}, "observations", "rows of 5 values"),
+        (
+            {"observations": [[1, -2, 3, 0, 0], [1, 2, 3, 0, 0]], "theta": 0, "phi": 0},
+            "observations",
+            "observation 0 has a distance below 0",
+        ),
+        (
+            {"states": [[1e308, 5, 0, -1e308, 1]], "theta": 0, "phi": 0},
+            "states",
+            "game state 0 is too far out",
+        ),
+        (
+            {"observations": [[1, 2, 3, 0, 0]] * 5001, "theta": 0, "phi": 0},
+            "observations",
+            "5001 observations; at most 5000",
+        ),
+    ],
+)
+def test_act_batch_names_what_is_wrong(client, finished_job, body, field, says):
+    answer = client.post(f"/v1/policies/{finished_job['id']}/act-batch", json=body)
+    assert answer.status_code == 422, answer.text
+    assert answer.headers["content-type"] == "application/problem+json"
+    errors = answer.json()["errors"]
+    assert any(e["field"] == field and says in e["message"] for e in errors), errors
