@@ -13,6 +13,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from client import Client, MofqlError
@@ -261,6 +262,43 @@ def _download(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare_jobs(args: argparse.Namespace) -> int:
+    """The fields in which the jobs' configs differ, and with --out their learning curves
+    overlaid in one figure."""
+    with _client(args) as client:
+        jobs = [client.jobs.get(job_id) for job_id in args.jobs]
+        metrics = [client.jobs.metrics(job.id) for job in jobs] if args.out else []
+    labels = [f"{job.id}" + (f" ({job.name})" if job.name else "") for job in jobs]
+    fields = sorted(set().union(*(job.config for job in jobs)))
+    differ = {
+        field: [job.config.get(field) for job in jobs]
+        for field in fields
+        if len({json.dumps(job.config.get(field), sort_keys=True) for job in jobs}) > 1
+    }
+    if args.out:
+        from mofql import plots
+
+        runs = [
+            {
+                "label": label,
+                "hypervolumes": [e.global_hypervolume for e in episodes],
+                "probes": [(e.episode, e.probe) for e in episodes if e.probe is not None],
+            }
+            for label, episodes in zip(labels, metrics, strict=True)
+        ]
+        Path(args.out).write_bytes(plots.png(plots.compare_figure(runs)))
+    if args.json:
+        print(json.dumps({"jobs": labels, "differences": differ, "figure": args.out}))
+        return 0
+    if differ:
+        print(table([[field, *values] for field, values in differ.items()], ["field", *labels]))
+    else:
+        print(f"the {len(jobs)} jobs have the same config")
+    if args.out:
+        print(f"learning curves of {len(jobs)} jobs written to {args.out}")
+    return 0
+
+
 def _figure(args: argparse.Namespace) -> int:
     with _client(args) as client:
         path = client.figure(args.kind, args.id, args.out, _state_arg(args.state))
@@ -486,6 +524,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     metrics.add_argument(
         "--csv", action="store_true", help="every episode as CSV, probes as columns, to stdout"
     )
+
+    compare = verb(
+        "compare-jobs", _compare_jobs, "the config fields in which jobs differ; their curves"
+    )
+    compare.add_argument("jobs", nargs="+", metavar="JOB")
+    compare.add_argument("--out", metavar="PNG", help="write their learning curves overlaid")
 
     front = verb("front", _front, "a policy's global Q per ray (its Pareto front)")
     front.add_argument("job")

@@ -472,6 +472,61 @@ def curve_figure(
     return figure
 
 
+COMPARED = (
+    ("target_only.target", "target only: reached the target (rate)"),
+    ("obstacle_only.collision", "obstacle only: hit the obstacle (rate)"),
+    ("return_hypervolume", "return hypervolume of the probes (m³)"),
+)
+
+
+def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
+    """Learning curves of several jobs overlaid, a colour each: the global hypervolume
+    (a moving mean of 1/20 of the episodes) and, from the probes (`(episode, probe)`
+    pairs), the target-only target rate, the obstacle-only collision rate and the return
+    hypervolume. Each run: `{"label", "hypervolumes", "probes"}`."""
+    plt = _pyplot()
+    figure, axes = plt.subplots(2, 2, figsize=(12.5, 8.0))
+    hv_ax, *probe_axes = axes.ravel()
+    colours = plt.get_cmap("tab10")
+    for i, run in enumerate(runs):
+        colour = colours(i % 10)
+        values = np.asarray(run["hypervolumes"], dtype=np.float64)
+        window = max(1, len(values) // 20)
+        if len(values) >= window > 1:
+            smooth = np.convolve(values, np.ones(window) / window, mode="valid")
+            hv_ax.plot(np.arange(window - 1, len(values)), smooth, color=colour, label=run["label"])
+        else:
+            hv_ax.plot(values, color=colour, label=run["label"])
+        probes = run["probes"]
+        for ax, (key, _) in zip(probe_axes, COMPARED, strict=True):
+            ax.plot(
+                [episode for episode, _ in probes],
+                [probe[key] for _, probe in probes],
+                color=colour,
+                marker="o" if len(probes) <= 60 else None,
+                markersize=3,
+                label=run["label"],
+            )
+    hv_ax.set_title("Global hypervolume of the learned Q-sets (moving mean)", fontsize=9)
+    hv_ax.set_ylabel("global hypervolume (m³)")
+    for ax, (key, label) in zip(probe_axes, COMPARED, strict=True):
+        ax.set_title(f"Probe: {label}", fontsize=9)
+        ax.set_ylabel(label.rsplit(" (", 1)[0] if key != "return_hypervolume" else "m³")
+        if key != "return_hypervolume":
+            ax.set_ylim(-0.03, 1.03)
+    if not any(run["probes"] for run in runs):
+        for ax in probe_axes:
+            ax.text(0.5, 0.5, "no probes (probe_every = 0)", ha="center", transform=ax.transAxes)
+    for ax in axes.ravel():
+        ax.set_xlabel("episode")
+        _plain(ax)
+    handles, labels = hv_ax.get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=min(4, len(runs)), fontsize=8)
+    figure.suptitle(title or f"Learning curves of {len(runs)} jobs", fontsize=10)
+    figure.tight_layout(rect=(0, 0.06, 1, 1))
+    return figure
+
+
 def _value_label(value: Any) -> str:
     """A swept field's value as a label: numbers in their shortest form."""
     if isinstance(value, float):

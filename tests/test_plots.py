@@ -285,3 +285,21 @@ def test_the_synthetic_figure_finds_each_surface():
     titles = [ax.get_title() for ax in figure.axes]
     assert [t.split(":")[0] for t in titles] == ["convex", "plane", "concave"]
     assert all("150 of 500 on the front" in t for t in titles)
+
+
+def test_the_comparison_overlays_each_job_in_every_panel():
+    probe = {"target_only.target": 0.5, "obstacle_only.collision": 0.1, "return_hypervolume": 20.0}
+    runs = [
+        {"label": "job_a (tau 1)", "hypervolumes": list(range(100)), "probes": [(49, probe)]},
+        {"label": "job_b (tau 5)", "hypervolumes": [5.0] * 100, "probes": [(49, probe)]},
+    ]
+    figure = plots.compare_figure(runs)
+    axes = figure.axes
+    assert len(axes) == 4
+    for ax in axes:
+        assert [line.get_label() for line in ax.get_lines()] == ["job_a (tau 1)", "job_b (tau 5)"]
+        assert ax.get_xlabel() == "episode"
+    assert "target only: reached the target" in axes[1].get_title()
+    assert axes[0].get_ylabel() == "global hypervolume (m³)"
+    (legend,) = figure.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["job_a (tau 1)", "job_b (tau 5)"]

@@ -368,3 +368,21 @@ def test_cancel_of_a_running_job_says_the_cancel_was_taken(cli):
     assert " running " in printed  # it runs on until the end of its episode
     assert "cancel requested: the job stops after its current episode" in printed
     assert "was cancelled after" in cli("wait", job, "--timeout", "30", ok=False).stderr
+
+
+def test_compare_jobs_names_the_differing_fields_and_overlays_their_curves(cli, tmp_path):
+    base = ["--set", "episodes=20", "--set", "n_rays=3", "--set", "eval_starts=2"]
+    probed = [*base, "--set", "probe_every=5", "--set", "probe_starts=2"]
+    a = json.loads(cli("submit", *probed, "--tau", "1.5", "--name", "a", "--json").stdout)["id"]
+    b = json.loads(cli("submit", *probed, "--tau", "4.0", "--name", "b", "--json").stdout)["id"]
+    for job in (a, b):
+        cli("wait", job, "--timeout", "120")
+    out = tmp_path / "compare.png"
+    printed = cli("compare-jobs", a, b, "--out", str(out)).stdout.splitlines()
+    header, *rows = printed[: len(printed) - 1]
+    assert header.split()[:3] == ["field", a, "(a)"]
+    assert [row.split() for row in rows] == [["tau", "1.5", "4.0"]]  # the only difference
+    assert printed[-1] == f"learning curves of 2 jobs written to {out}"
+    assert out.read_bytes().startswith(b"\x89PNG")
+    same = json.loads(cli("compare-jobs", a, a, "--json").stdout)
+    assert same["differences"] == {} and same["figure"] is None
