@@ -7,7 +7,7 @@ from __future__ import annotations
 import asyncio
 import builtins
 import time
-from collections.abc import AsyncIterator, Iterator, Mapping
+from collections.abc import AsyncIterator, Callable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, TypeVar
@@ -102,6 +102,17 @@ class Client:
     def _call(self, call: Call[T]) -> T:
         return self._drive(flows.request(self._retries, call))
 
+    def _every(self, page_of: Callable[[str | None], Call[Any]]) -> Iterator[Any]:
+        """Every item of a paged list (`page_of(cursor)`), page after page as the
+        iteration goes."""
+        cursor = None
+        while True:
+            page = self._call(page_of(cursor))
+            yield from page.items
+            if page.next_cursor is None:
+                return
+            cursor = page.next_cursor
+
     def version(self) -> m.Version:
         return self._call(calls.version())
 
@@ -149,13 +160,7 @@ class Jobs:
 
     def list(self, status: str | None = None, page_size: int = 50) -> Iterator[m.Job]:
         """Every job (newest first), fetching page after page as the iteration goes."""
-        cursor = None
-        while True:
-            page = self._client._call(calls.list_jobs(status, cursor, page_size))
-            yield from page.items
-            if page.next_cursor is None:
-                return
-            cursor = page.next_cursor
+        yield from self._client._every(lambda cursor: calls.list_jobs(status, cursor, page_size))
 
     def cancel(self, job_id: str) -> m.Job:
         return self._client._call(calls.cancel(job_id))
@@ -283,13 +288,7 @@ class Sweeps:
 
     def list(self, page_size: int = 20) -> Iterator[m.Sweep]:
         """Every sweep (newest first), fetching page after page as the iteration goes."""
-        cursor = None
-        while True:
-            page = self._client._call(calls.list_sweeps(cursor, page_size))
-            yield from page.items
-            if page.next_cursor is None:
-                return
-            cursor = page.next_cursor
+        yield from self._client._every(lambda cursor: calls.list_sweeps(cursor, page_size))
 
     def cancel(self, sweep_id: str) -> m.Sweep:
         """Cancel every unfinished cell at once (`Conflict` when all have finished)."""
@@ -352,6 +351,16 @@ class AsyncClient:
     async def _call(self, call: Call[T]) -> T:
         return await self._drive(flows.request(self._retries, call))
 
+    async def _every(self, page_of: Callable[[str | None], Call[Any]]) -> AsyncIterator[Any]:
+        cursor = None
+        while True:
+            page = await self._call(page_of(cursor))
+            for item in page.items:
+                yield item
+            if page.next_cursor is None:
+                return
+            cursor = page.next_cursor
+
     async def version(self) -> m.Version:
         return await self._call(calls.version())
 
@@ -394,14 +403,10 @@ class AsyncJobs:
         return await self._client._call(calls.get_job(job_id))
 
     async def list(self, status: str | None = None, page_size: int = 50) -> AsyncIterator[m.Job]:
-        cursor = None
-        while True:
-            page = await self._client._call(calls.list_jobs(status, cursor, page_size))
-            for job in page.items:
-                yield job
-            if page.next_cursor is None:
-                return
-            cursor = page.next_cursor
+        async for job in self._client._every(
+            lambda cursor: calls.list_jobs(status, cursor, page_size)
+        ):
+            yield job
 
     async def cancel(self, job_id: str) -> m.Job:
         return await self._client._call(calls.cancel(job_id))
@@ -505,14 +510,8 @@ class AsyncSweeps:
         return await self._client._call(calls.get_sweep(sweep_id))
 
     async def list(self, page_size: int = 20) -> AsyncIterator[m.Sweep]:
-        cursor = None
-        while True:
-            page = await self._client._call(calls.list_sweeps(cursor, page_size))
-            for sweep in page.items:
-                yield sweep
-            if page.next_cursor is None:
-                return
-            cursor = page.next_cursor
+        async for sweep in self._client._every(lambda cursor: calls.list_sweeps(cursor, page_size)):
+            yield sweep
 
     async def cancel(self, sweep_id: str) -> m.Sweep:
         return await self._client._call(calls.cancel_sweep(sweep_id))

@@ -103,13 +103,16 @@ def _submit(args: argparse.Namespace) -> int:
         # --from: the job's whole config, and the flags' settings over it
         base = {} if args.from_job is None else _from_job(client, args.from_job)
         config = {**base, **config_values(args)}
-        job = client.jobs.submit(config, name=args.name, preset=args.preset)
-        if args.wait:
-            job = client.jobs.wait(
-                job.id, timeout=args.timeout, progress=not args.json, file=sys.stderr
-            )
+        job = _waited(client, client.jobs.submit(config, name=args.name, preset=args.preset), args)
     _show_job(job, args.json)
     return 0
+
+
+def _waited(client: Client, job: m.Job, args: argparse.Namespace) -> m.Job:
+    """`job`, or with --wait the job once it has finished (a progress bar unless --json)."""
+    if not args.wait:
+        return job
+    return client.jobs.wait(job.id, timeout=args.timeout, progress=not args.json, file=sys.stderr)
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -152,11 +155,7 @@ def _cancel(args: argparse.Namespace) -> int:
 
 def _resume(args: argparse.Namespace) -> int:
     with _client(args) as client:
-        job = client.jobs.resume(args.job)
-        if args.wait:
-            job = client.jobs.wait(
-                job.id, timeout=args.timeout, progress=not args.json, file=sys.stderr
-            )
+        job = _waited(client, client.jobs.resume(args.job), args)
     _show_job(job, args.json)
     return 0
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from mofql.benchmark.harness import EVALUATION_STARTS, preferences
 from mofql.config import TrainConfig
 
 # --- memory (bytes) ---
@@ -44,8 +45,8 @@ _GLOBAL_HV_SECONDS = 0.005e-6
 # a greedy physics step of the batched play of probes and the final evaluation: per fired
 # rule and front point
 _GREEDY_SECONDS = 0.004e-6
-# the final evaluation (mofql.benchmark.harness.evaluate_policy): starts x preferences
-_EVALUATION_EPISODES = 200 * 28
+# the final evaluation (evaluate_policy): its held-out starts x its preferences
+_EVALUATION_EPISODES = EVALUATION_STARTS * len(preferences())
 
 
 @dataclass(frozen=True)

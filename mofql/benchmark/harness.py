@@ -376,8 +376,11 @@ __all__ = [
 ]
 
 
+EVALUATION_STARTS = 200  # the held-out starts of a stored evaluation (evaluate_policy)
+
+
 def evaluate_policy(
-    policy, starts: int = 200, start_seed: int = 0, discount: float = DISCOUNT
+    policy, starts: int = EVALUATION_STARTS, start_seed: int = 0, discount: float = DISCOUNT
 ) -> dict[str, Any]:
     """The harness's measurement of one MO-FQL policy (what `mofql compare --policy FILE`
     reports and a finished job stores), in the policy's own game without its bonuses:

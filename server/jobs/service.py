@@ -39,9 +39,9 @@ from server.settings import Settings
 
 def make_config(
     values: dict[str, Any], preset: str, settings: Settings, where: str = "config"
-) -> TrainConfig:
-    """The core's config of a checked body, with the core's own cross-field checks and the
-    service's limits as 422 problems naming the field."""
+) -> tuple[TrainConfig, Cost]:
+    """The core's config of a checked body and its estimated cost, with the core's own
+    cross-field checks and the service's limits as 422 problems naming the field."""
     try:
         config = TrainConfig.preset(preset, **values)
     except ValueError as error:
@@ -66,8 +66,9 @@ def make_config(
         )
     if errors:
         raise invalid(errors)
-    cost_errors(estimate(config), settings, where)
-    return config
+    cost = estimate(config)
+    cost_errors(cost, settings, where)
+    return config, cost
 
 
 def cost_errors(cost: Cost, settings: Settings, where: str) -> None:
@@ -187,7 +188,7 @@ def submit(
 ) -> Submitted:
     """Create a job; with a key, a resubmission of the same body gets the first answer's
     status and the same job, as it is now, and creates nothing."""
-    config = make_config(body.config.model_dump(exclude_unset=True), body.preset, settings)
+    config, _ = make_config(body.config.model_dump(exclude_unset=True), body.preset, settings)
     values = config.to_dict()
     request_hash = hashlib.sha256(
         json.dumps({"config": values, "name": body.name}, sort_keys=True).encode()

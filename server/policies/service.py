@@ -167,7 +167,7 @@ def act_batch(policy: Policy, body: ActBatchRequest, max_states: int) -> bytes:
         else:  # as `act` checks a given observation: its distances at least 0
             observations = array
             names = policy.input_names
-            distances = [i for i, name in enumerate(names) if name.startswith("d_")]
+            distances = [i for i, name in enumerate(names) if input_kind(name) == "distance"]
             if array.shape[1] == len(names) and (array[:, distances] < 0).any():
                 row = int(np.argmax((array[:, distances] < 0).any(axis=1)))
                 raise ValueError(f"observation {row} has a distance below 0 ({', '.join(names)})")

@@ -12,7 +12,6 @@ from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig, closest_field
-from mofql.cost import estimate
 from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.schemas import TrainConfigBody
@@ -72,8 +71,9 @@ def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
                     for e in error.errors()
                 ]
             ) from None
-        config = make_config(checked.model_dump(exclude_unset=True), body.preset, settings, where)
-        seconds += estimate(config).seconds
+        given = checked.model_dump(exclude_unset=True)
+        config, cost = make_config(given, body.preset, settings, where)
+        seconds += cost.seconds
         cells.append((values, config.to_dict()))
     if seconds > settings.max_sweep_seconds:
         message = (
