@@ -22,7 +22,7 @@ async def healthz() -> dict[str, str]:
     return {"status": "ok"}
 
 
-@health.get("/readyz", summary="Database reachable, schema at head, workers alive")
+@health.get("/readyz", summary="Database reachable, schema at head, a worker ready")
 def readyz(db: DatabaseDep, settings: SettingsDep) -> JSONResponse:
     checks: dict[str, str] = {"database": "ok", "schema": "unknown", "workers": "unknown"}
     n = 0
@@ -31,8 +31,10 @@ def readyz(db: DatabaseDep, settings: SettingsDep) -> JSONResponse:
             session.execute(text("SELECT 1"))
             revision, head = current_revision(db.engine), head_revision()
             checks["schema"] = "ok" if revision == head else f"at {revision}, head is {head}"
-            n = workers.alive(session, settings.lease_seconds)
-            checks["workers"] = f"{n} alive" if n else "none alive"
+            n, warming = workers.alive(session, settings.lease_seconds)
+            checks["workers"] = f"{n} ready" if n else "none ready"
+            if warming:  # loading (after an install: compiling) the kernels a job runs
+                checks["workers"] += f", {warming} warming up"
     except Exception as error:
         checks["database"] = f"unreachable: {type(error).__name__}"
     if checks["database"] == "ok" and checks["schema"] == "ok" and n > 0:

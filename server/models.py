@@ -228,5 +228,6 @@ class Worker(Base):
     pid: Mapped[int] = mapped_column(Integer)
     started_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     heartbeat_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    ready_at: Mapped[datetime | None] = mapped_column(DateTime)  # NULL while warming up
     stopped_at: Mapped[datetime | None] = mapped_column(DateTime)
     job_pk: Mapped[int | None] = mapped_column(Integer)

@@ -99,7 +99,9 @@ class Service:
             timeout=120,
         )
 
-    def start(self, timeout: float = 90.0) -> None:
+    def start(self, timeout: float = 180.0, wait: bool = True) -> None:
+        """Start `mofql serve`; with `wait`, until /readyz answers 200 (a worker has warmed
+        up: about a minute on a fresh install, whose kernels are compiled first)."""
         self.process = subprocess.Popen(
             [MOFQL, "serve", "--port", str(self.port), "--workers", str(self.workers)],
             env=self.env,
@@ -108,6 +110,8 @@ class Service:
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
+        if not wait:
+            return
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.process.poll() is not None:

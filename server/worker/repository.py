@@ -1,4 +1,4 @@
-"""Queries on the workers table (who is alive, for /readyz)."""
+"""Queries on the workers table (who is alive and ready, for /readyz)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,17 @@ from sqlalchemy.orm import Session
 from server.models import Worker, utcnow
 
 
-def register(session: Session, worker_id: str, host: str, pid: int) -> None:
-    session.add(Worker(id=worker_id, host=host, pid=pid))
+def register(session: Session, worker_id: str, host: str, pid: int, ready: bool = True) -> None:
+    """A new worker; `ready=False` for one that warms up first (then `ready` when it has)."""
+    session.add(Worker(id=worker_id, host=host, pid=pid, ready_at=utcnow() if ready else None))
+
+
+def ready(session: Session, worker_id: str) -> None:
+    session.execute(
+        update(Worker)
+        .where(Worker.id == worker_id)
+        .values(ready_at=utcnow(), heartbeat_at=utcnow())
+    )
 
 
 def heartbeat(session: Session, worker_id: str, job_pk: int | None) -> None:
@@ -26,16 +35,16 @@ def stopped(session: Session, worker_id: str) -> None:
     )
 
 
-def alive(session: Session, within_seconds: float) -> int:
+def alive(session: Session, within_seconds: float) -> tuple[int, int]:
+    """(ready, warming up): the workers not stopped that beat within `within_seconds`."""
     since = utcnow() - timedelta(seconds=within_seconds)
-    return int(
-        session.scalar(
-            select(func.count())
-            .select_from(Worker)
-            .where(Worker.stopped_at.is_(None), Worker.heartbeat_at >= since)
-        )
-        or 0
-    )
+    rows = session.execute(
+        select(Worker.ready_at.is_not(None), func.count())
+        .where(Worker.stopped_at.is_(None), Worker.heartbeat_at >= since)
+        .group_by(Worker.ready_at.is_not(None))
+    ).all()
+    counts = {bool(is_ready): int(n) for is_ready, n in rows}
+    return counts.get(True, 0), counts.get(False, 0)
 
 
 def get(session: Session, worker_id: str) -> Worker | None:

@@ -9,6 +9,7 @@ deterministic (per-episode seeding in the core), so no metric is lost or written
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import socket
@@ -16,6 +17,7 @@ import threading
 import time
 import traceback
 import uuid
+from collections.abc import Iterator
 from typing import Any
 
 from mofql.benchmark.harness import evaluate_policy
@@ -58,6 +60,18 @@ def default_front(policy: Policy) -> list[dict[str, float]]:
         {"ray": i, "theta": float(t), "phi": float(p), "q_ep": a, "q_et": b, "q_eo": c}
         for i, ((t, p), (a, b, c)) in enumerate(zip(policy.ray_angles, q.tolist(), strict=True))
     ]
+
+
+def warm_up(threads: int = 1) -> None:
+    """Run every compiled kernel a job runs once, on a tiny job, so that a worker's first job
+    does not wait for them: a few episodes of the defaults with probes and evaluation starts,
+    the policy saved, its front and its harness evaluation (as `JobRunner._train` does).
+    About a second with numba's on-disk cache, about a minute after an install."""
+    config = TrainConfig(episodes=2, max_steps=5, probe_every=1, probe_starts=1, eval_starts=1)
+    policy = run(config, threads=threads).policy
+    policy.to_bytes()
+    default_front(policy)
+    evaluate_policy(policy, starts=1)
 
 
 class DatabaseReporter(Reporter):
@@ -189,11 +203,23 @@ class JobRunner:
     def serve_forever(self) -> None:
         self.db.check_schema()
         self.db.transaction(
-            lambda s: workers.register(s, self.worker_id, socket.gethostname(), os.getpid())
+            lambda s: workers.register(
+                s, self.worker_id, socket.gethostname(), os.getpid(), ready=False
+            )
         )
-        log.info("worker %s ready", self.worker_id)
-        last_beat = time.monotonic()
+        log.info(
+            "worker %s warming up (loading, or after an install compiling, the kernels)",
+            self.worker_id,
+        )
         try:
+            began = time.perf_counter()
+            with self._beating():
+                warm_up(self.settings.worker_threads)
+            self.db.transaction(lambda s: workers.ready(s, self.worker_id))
+            log.info(
+                "worker %s ready (warmed up in %.1f s)", self.worker_id, time.perf_counter() - began
+            )
+            last_beat = time.monotonic()
             while not self.stop.is_set():
                 if not self.run_one():
                     if time.monotonic() - last_beat > 1.0:
@@ -203,6 +229,26 @@ class JobRunner:
         finally:
             self.db.transaction(lambda s: workers.stopped(s, self.worker_id))
             self.db.dispose()
+
+    @contextlib.contextmanager
+    def _beating(self) -> Iterator[None]:
+        """Heartbeats from a thread meanwhile (a cold compilation takes about a minute)."""
+        done = threading.Event()
+
+        def beat() -> None:
+            while not done.wait(1.0):
+                try:
+                    self.db.transaction(lambda s: workers.heartbeat(s, self.worker_id, None))
+                except Exception:  # a database hiccup: the next beat tries again
+                    log.warning("could not write the heartbeat of %s", self.worker_id)
+
+        thread = threading.Thread(target=beat, daemon=True, name="warm-up-heartbeat")
+        thread.start()
+        try:
+            yield
+        finally:
+            done.set()
+            thread.join()
 
     def run_one(self) -> bool:
         """Claim and run one job; False when there was none."""

@@ -68,7 +68,7 @@ def test_a_job_runs_as_a_ray_task_with_the_local_executors_result(on_ray):
         ]
         assert episodes == list(range(TINY["episodes"]))
         _same_q_sets_as_a_local_run(client, done)
-        assert client.get("/readyz").json()["checks"]["workers"].endswith("alive")
+        assert client.get("/readyz").json()["checks"]["workers"].endswith("ready")
 
 
 def test_cancel_reaches_the_running_task(on_ray):
