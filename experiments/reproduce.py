@@ -24,7 +24,11 @@ each, the paper preset — waits with a progress bar, and writes into `--out`:
     .venv/bin/python experiments/reproduce.py                  # the full protocol, 3 seeds
     .venv/bin/python experiments/reproduce.py --quick          # a few minutes: a smoke run
 The sweep is resumable: `--sweep ID` waits for (and reports) an existing sweep;
-`--sweep ID --no-wait` reports the cells finished so far."""
+`--sweep ID --no-wait` reports the cells finished so far. `--redraw` draws the figures again
+from the `summary.json` in `--out` (after the figures changed) in minutes: `sweep.png` from
+its cells, and the representative cell's figures from one job of the same config, which
+trains the same policy (training is deterministic; the final global hypervolume is checked
+against the cell's)."""
 
 from __future__ import annotations
 
@@ -74,8 +78,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--no-wait", action="store_true", help="with --sweep: report the cells finished so far"
     )
+    parser.add_argument(
+        "--redraw", action="store_true", help="draw the figures again from --out's summary.json"
+    )
     parser.add_argument("--url")
     args = parser.parse_args(argv)
+    if args.redraw:
+        return redraw(args.out, args.url)
     if args.quick:
         args.hs, args.taus, args.gammas = QUICK["hs"], QUICK["taus"], QUICK["gammas"]
         args.seeds, args.episodes = QUICK["seeds"], QUICK["episodes"]
@@ -119,21 +128,9 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "trends.md").write_text(trends(rows))
 
         mofql.figure("sweep", sweep.id, args.out / "sweep.png")
-        shown = [
-            r
-            for r in rows
-            if (r["H"], r["tau"], r["gamma"]) == tuple(args.show) and r["status"] == "succeeded"
-        ]
-        if shown:
-            job = min(shown, key=lambda r: r["seed"])["job"]
-            for kind in ("trajectories", "front", "curve"):
-                mofql.figure(kind, job, args.out / f"{kind}.png")
-            mofql.figure(
-                "trajectories", job, args.out / "trajectories_obstacle.png", OBSTACLE_START
-            )
-            with tempfile.TemporaryDirectory() as tmp:
-                policy = Policy.load(mofql.policies.download(job, Path(tmp) / "policy.npz"))
-            (args.out / "selection.md").write_text(selection_table(policy, job, args.taus))
+        shown = shown_cell(rows, args.show)
+        if shown is not None:
+            draw_policy(mofql, shown["job"], args.out, args.taus)
     (args.out / "synthetic.png").write_bytes(plots.png(plots.synthetic_figure()))
     summary = {
         "sweep": sweep.id,
@@ -147,6 +144,76 @@ def main(argv: list[str] | None = None) -> int:
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(f"wrote {args.out}")
+    return 0
+
+
+def shown_cell(rows: list[dict], show) -> dict | None:
+    """The representative cell's row of the least seed, if it succeeded."""
+    shown = [
+        r
+        for r in rows
+        if (r["H"], r["tau"], r["gamma"]) == tuple(show) and r["status"] == "succeeded"
+    ]
+    return min(shown, key=lambda r: r["seed"]) if shown else None
+
+
+def draw_policy(
+    mofql: Client, job: str, out: Path, taus: list[float], cell: str | None = None
+) -> None:
+    """The figures and the selection table of the representative cell's policy (of job
+    `job`, the sweep's job `cell` if another)."""
+    for kind in ("trajectories", "front", "curve"):
+        mofql.figure(kind, job, out / f"{kind}.png")
+    mofql.figure("trajectories", job, out / "trajectories_obstacle.png", OBSTACLE_START)
+    with tempfile.TemporaryDirectory() as tmp:
+        policy = Policy.load(mofql.policies.download(job, Path(tmp) / "policy.npz"))
+    (out / "selection.md").write_text(selection_table(policy, cell or job, taus))
+
+
+def redraw(out: Path, url: str | None) -> int:
+    """Every figure again from `out`'s summary.json: the sweep's from its cells, the
+    representative cell's from one new job of its config (same policy: checked)."""
+    summary = json.loads((out / "summary.json").read_text())
+    rows = summary["cells"]
+    cells = [
+        {
+            "values": {"n_rays": r["H"], "tau": r["tau"], "gamma": r["gamma"], "seed": r["seed"]},
+            "hv": r["final_global_hypervolume"] if r["status"] == "succeeded" else None,
+            "wall": r["wall_time_s"],
+        }
+        for r in rows
+    ]
+    title = f"Sweep paper protocol ({summary['sweep']})"
+    figure = plots.sweep_figure(["n_rays", "tau", "gamma", "seed"], cells, title)
+    (out / "sweep.png").write_bytes(plots.png(figure))
+    (out / "synthetic.png").write_bytes(plots.png(plots.synthetic_figure()))
+    shown = shown_cell(rows, summary["show"])
+    if shown is None:
+        print(f"wrote {out}/sweep.png; the representative cell did not succeed")
+        return 0
+    with Client(url, timeout=120) as mofql:
+        config = {
+            "episodes": summary["episodes"],
+            "n_rays": shown["H"],
+            "tau": shown["tau"],
+            "gamma": shown["gamma"],
+            "seed": shown["seed"],
+        }
+        name = (
+            f"paper protocol, H = {shown['H']}, tau = {shown['tau']:g}, "
+            f"gamma = {shown['gamma']:g}, seed {shown['seed']}"
+        )
+        job = mofql.jobs.wait(mofql.jobs.submit(config, preset="paper", name=name).id)
+        hv = job.progress.global_hypervolume
+        if job.status != "succeeded" or hv != shown["final_global_hypervolume"]:
+            print(
+                f"job {job.id} ({job.status}) is not the cell {shown['job']}: final global "
+                f"hypervolume {hv} against {shown['final_global_hypervolume']}; not drawn",
+                file=sys.stderr,
+            )
+            return 1
+        draw_policy(mofql, job.id, out, summary["taus"], cell=shown["job"])
+    print(f"wrote {out} (the representative cell's policy again as {job.id})")
     return 0
 
 

@@ -241,7 +241,7 @@ def trajectories_figure(
             draw_trajectory(ax, config, rollout.trajectory)
             name = _axis_preference(theta, phi)
             ending = f"{rollout.outcome.replace('_', ' ')} ({rollout.steps} steps)"
-            title = f"{name}: {ending}" if name else ending
+            title = f"{name}:\n{ending}" if name else ending  # bold on one line overflows
             if r == 0:
                 title = f"φ = {_angle(phi)}\n{title}"
             ax.set_title(title, fontsize=8, fontweight="bold" if name else "normal")
@@ -546,6 +546,8 @@ def _range_text(low: float, high: float, unit: str, of: str = "cell") -> str:
     tell them apart, and, when they are within 5% of each other, how far apart they are."""
     if low == high:
         return f"every {of} {low:.4g} {unit}"
+    if low > 0 and high >= 10**LOG_DECADES * low:  # decades apart: significant digits
+        return f"{of}s from {low:.3g} to {high:.3g} {unit}"
     magnitude = max(abs(low), abs(high))
     decimals = max(0, 2 - math.floor(math.log10(magnitude)))
     while f"{low:.{decimals}f}" == f"{high:.{decimals}f}" and decimals < 12:
@@ -565,8 +567,25 @@ def _time_unit(seconds: float) -> tuple[str, float]:
 
 
 # a column draws each combination of the other swept fields as a series up to this many;
-# past it, the values of the first other field, over the rest (its title says which)
+# past it, the values of the other field that moves the metrics most, over the rest (its
+# title says which)
 MAX_SERIES = 8
+LOG_DECADES = 2  # a panel whose values span more decades than this has a log y axis
+
+
+def _effect(cells: Sequence[Mapping[str, Any]], field: str, metrics: Sequence[str]) -> float:
+    """How much `field` moves the metrics: the largest over them of the range of the means
+    of each value's cells, relative to the largest of those means (0 to 1)."""
+    largest = 0.0
+    for metric in metrics:
+        groups: dict[Any, list[float]] = defaultdict(list)
+        for cell in cells:
+            groups[_key(cell["values"][field])].append(float(cell[metric]))
+        means = [float(np.mean(v)) for v in groups.values()]
+        top = max(abs(m) for m in means)
+        if top > 0:
+            largest = max(largest, (max(means) - min(means)) / top)
+    return largest
 
 
 def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], title: str = "") -> Any:
@@ -576,12 +595,14 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
 
     A column per swept field other than `seed`, its values on the x axis; above, the final
     global hypervolume, below, the wall time of a job. In a column each combination of the
-    other swept fields is a series (past `MAX_SERIES` of them, each value of the first other
-    field, and the title names the fields a point is over). A point is the mean of its
-    cells: over the seeds, when `seed` was swept; its bar the min to max, its dots the
-    cells. A field the sweep did not vary is not drawn: every cell has the same. Each y
-    axis starts at 0, so that small differences look small, and its panel states the range
-    of the values."""
+    other swept fields is a series (past `MAX_SERIES` of them, each value of the other field
+    that moves the panel's metric most, and its title names the fields a point is over),
+    named in a legend below the panel. A point
+    is the mean of its cells: over the seeds, when `seed` was swept; its bar the min to max,
+    its dots the cells. A field the sweep did not vary is not drawn: every cell has the
+    same. Each y axis starts at 0, so that small differences look small (unless the values
+    span more than `LOG_DECADES` decades: then a log axis, named), and its panel states the
+    range of the values."""
     plt = _pyplot()
     done = [c for c in cells if c.get("hv") is not None]
     if not done:
@@ -596,34 +617,37 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
     )
 
     figure, axes = plt.subplots(
-        2, len(columns), figsize=(max(7.0, 5.6 * len(columns)), 9.0), squeeze=False
+        2, len(columns), figsize=(max(7.0, 5.6 * len(columns)), 10.5), squeeze=False
     )
     pooled = False  # a point of some column is the mean of several cells
     for c, field in enumerate(columns):
         others = [f for f in columns if f != field]
         combinations = {tuple(_key(cell["values"][o]) for o in others) for cell in done}
-        by = others if len(combinations) <= MAX_SERIES else others[:1]
-        over = [f for f in others if f not in by] + (["seeds"] if seeds else [])
-        pooled = pooled or bool(over)
         xs: dict[Any, Any] = {}  # each value as given, in the grid's order
-        series: dict[tuple, dict[Any, list[Mapping[str, Any]]]] = {}
-        names: dict[tuple, str] = {}
         for cell in done:
-            x = _key(cell["values"][field])
-            xs.setdefault(x, cell["values"][field])
-            key = tuple(_key(cell["values"][o]) for o in by)
-            series.setdefault(key, defaultdict(list))[x].append(cell)
-            names[key] = ", ".join(f"{o} = {_value_label(cell['values'][o])}" for o in by)
+            xs.setdefault(_key(cell["values"][field]), cell["values"][field])
         numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in xs.values())
         order = sorted(xs) if numeric else list(xs)
         log = numeric and min(order) > 0 and max(order) >= 20 * min(order)
         joined = numeric and field != "seed"  # a line from seed to seed would be no trend
         position = {x: float(x) if numeric else float(i) for i, x in enumerate(order)}
-        colours = (
-            plt.get_cmap("tab10") if len(series) <= 10 else plt.get_cmap("viridis", len(series))
-        )
         for r, (metric, scale, ylabel, heading, unit) in enumerate(metrics):
             ax = axes[r][c]
+            if len(combinations) <= MAX_SERIES:
+                by = others
+            else:  # each panel its own: the field that moves its metric most
+                by = [max(others, key=lambda o, m=metric: _effect(done, o, (m,)))]
+            over = [f for f in others if f not in by] + (["seeds"] if seeds else [])
+            pooled = pooled or bool(over)
+            series: dict[tuple, dict[Any, list[Mapping[str, Any]]]] = {}
+            names: dict[tuple, str] = {}
+            for cell in done:
+                key = tuple(_key(cell["values"][o]) for o in by)
+                series.setdefault(key, defaultdict(list))[_key(cell["values"][field])].append(cell)
+                names[key] = ", ".join(f"{o} = {_value_label(cell['values'][o])}" for o in by)
+            colours = (
+                plt.get_cmap("tab10") if len(series) <= 10 else plt.get_cmap("viridis", len(series))
+            )
             drawn: list[float] = []
             for s, (key, groups) in enumerate(series.items()):
                 # side by side on a categorical axis, where a value's points would overlap
@@ -659,10 +683,16 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
                 mean_all = float(np.mean(drawn))
                 ax.axhline(mean_all, color="grey", linestyle=":", label=f"mean {mean_all:.4g}")
                 ax.legend(fontsize=8, loc="best")
-            floor, ceiling = min(min(drawn), 0.0), max(max(drawn), 0.0)
-            span = ceiling - floor or 1.0
-            ax.set_ylim(floor - (0.04 * span if floor < 0 else 0.0), ceiling + 0.1 * span)
-            ax.set_ylabel(ylabel)
+            low, high = min(drawn), max(drawn)
+            log_y = low > 0 and high >= 10**LOG_DECADES * low
+            if log_y:  # from 0 the smaller values would all lie on the axis
+                ax.set_yscale("log")
+                ax.set_ylim(low / 1.5, high * 1.5)
+            else:
+                floor, ceiling = min(low, 0.0), max(high, 0.0)
+                span = ceiling - floor or 1.0
+                ax.set_ylim(floor - (0.04 * span if floor < 0 else 0.0), ceiling + 0.1 * span)
+            ax.set_ylabel(ylabel + (" (log scale)" if log_y else ""))
             lines = [f"{heading} against {field}"]
             if over:
                 lines.append(f"each point the mean over {', '.join(over)}")
@@ -678,9 +708,9 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
             ax.set_xlabel(field + (" (log scale)" if log else ""))
             _plain(ax)
             ax.grid(axis="y", alpha=0.3)
-        if by:
-            # below the column: the series run across the panel, a legend inside covers one
-            axes[1][c].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+            if by:
+                # below the panel: the series run across it, a legend inside covers one
+                ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3)
     if pooled:
         of = f" (seeds {', '.join(_value_label(s) for s in seeds)})" if seeds else ""
         how = f"point: the mean of its cells{of}; bar: min to max; dot: one cell"

@@ -52,7 +52,7 @@ def test_the_trajectory_grid_is_rows_theta_columns_phi_with_the_axis_preferences
         assert ax.get_xlim() == (0, policy.config.arena_width)
     # the README's headline preferences, named where they are
     named = {
-        i: ax.get_title().split("\n")[-1].split(":")[0]
+        i: ax.get_title().split("\n")[-2].rstrip(":")  # the line above the outcome
         for i, ax in enumerate(figure.axes)
         if " only:" in ax.get_title()
     }
@@ -260,6 +260,33 @@ def test_each_swept_field_is_an_axis_and_the_others_its_series():
     assert set(_series(h_hv)) == {f"tau = {tau}" for tau in range(1, 6)}
     assert "each point the mean over gamma" in h_hv.get_title()
     np.testing.assert_allclose(_series(h_hv)["tau = 2"][1], [2 * 2 * 0.7, 3 * 2 * 0.7, 4 * 2 * 0.7])
+
+
+def test_past_max_series_each_panel_draws_the_field_that_moves_it_and_decades_get_a_log_axis():
+    """The paper's protocol in shape: gamma moves the hypervolume by decades, H the wall
+    time; each panel's series are the field that moves its own metric, so that neither
+    effect is averaged into a bar."""
+    fields, cells = _sweep(
+        {"n_rays": [5, 10, 20], "tau": [1.0, 2.0, 5.0], "gamma": [0.1, 0.5, 0.9]},
+        hv=lambda v: 10.0 ** (5 * v["gamma"]) / 1e3,  # 0.0032 to 32
+        wall=lambda v: 6.0 * v["n_rays"] + v["tau"],
+    )
+    (h_hv, tau_hv, gamma_hv), (h_wall, tau_wall, _) = np.array(
+        plots.sweep_figure(fields, cells).axes
+    ).reshape(2, 3)
+    gammas = {f"gamma = {g}" for g in (0.1, 0.5, 0.9)}
+    assert set(_series(h_hv)) == gammas and set(_series(tau_hv)) == gammas
+    assert set(_series(tau_wall)) == {f"n_rays = {h}" for h in (5, 10, 20)}
+    assert set(_series(gamma_hv)) == {f"n_rays = {h}" for h in (5, 10, 20)}  # both flat: first
+    assert "each point the mean over tau" in h_hv.get_title()
+    assert tau_wall.get_ylabel() == "wall time per job (min)"  # up to 125 s
+    np.testing.assert_allclose(_series(tau_wall)["n_rays = 10"][1], np.array([61, 62, 65]) / 60)
+    # five decades: a log axis, named, and the range in significant digits
+    assert h_hv.get_yscale() == "log" and h_hv.get_ylabel().endswith("(log scale)")
+    assert "cells from 0.00316 to 31.6 m³" in h_hv.get_title()
+    assert h_wall.get_yscale() == "linear" and h_wall.get_ylim()[0] == 0
+    for ax in (h_hv, h_wall):  # each panel its own legend
+        assert ax.get_legend() is not None
 
 
 def test_a_sweep_of_words_and_of_seeds_alone():

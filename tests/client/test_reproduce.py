@@ -60,6 +60,36 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sweep"].startswith("sweep_") and len(summary["cells"]) == 8
 
+    # --redraw: the sweep's figure from summary.json, the policy's from one new job of the
+    # representative cell's config: the same policy, so the same figures and table
+    drawn = {
+        name: (out / name).read_bytes()
+        for name in ("sweep.png", "trajectories.png", "trajectories_obstacle.png", "front.png")
+    }
+    selection_before = (out / "selection.md").read_text()
+    for name in drawn:
+        (out / name).unlink()
+    redone = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "experiments" / "reproduce.py"),
+            "--redraw",
+            "--out",
+            str(out),
+            "--url",
+            service.url,
+        ],
+        env=os.environ,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert redone.returncode == 0, redone.stderr
+    assert "the representative cell's policy again as job_" in redone.stdout
+    for name, before in drawn.items():
+        assert (out / name).read_bytes() == before, name
+    assert (out / "selection.md").read_text() == selection_before
+
 
 def test_trends_pair_cells_that_differ_in_one_setting_only():
     reproduce = _reproduce()
