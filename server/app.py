@@ -5,18 +5,19 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
-from fastapi.responses import RedirectResponse
+from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import mofql
-from server import problems
+from server import dashboard, problems
 from server.auth import TokenAuth, TokenCache
 from server.db import Database
 from server.figures import Figures
 from server.health import health, version
 from server.jobs.endpoints import router as jobs_router
+from server.jobs.events import JobEvents
+from server.jobs.events import router as events_router
 from server.jobs.retention import Retention
 from server.policies.endpoints import router as policies_router
 from server.policies.service import PolicyCache
@@ -113,7 +114,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         retention = Retention(db, settings, app.state.policies.forget)
         retention.start()
         app.state.figures = Figures(settings)
+        app.state.events = JobEvents(db)  # GET /v1/events: one poll for every listener
         yield
+        await app.state.events.close()
         retention.stop()
         app.state.figures.close()
         db.dispose()
@@ -131,16 +134,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
 
-    @app.get("/", include_in_schema=False)
-    async def front_door(request: Request) -> RedirectResponse:
-        return RedirectResponse(f"{request.scope.get('root_path', '')}/docs")
-
     problems.install(app)
+    dashboard.install(app)  # GET /: the web dashboard (server/dashboard), its assets under /ui
     app.include_router(health)
     # each /v1 router straight on the app rather than through one /v1 router: a request is
     # then matched through one level of included routers, not two (measured: about 20 us
     # less per /v1 request); the routes, their order and the OpenAPI document are the same
-    for router in (jobs_router, policies_router, sweeps_router, version):
+    for router in (jobs_router, policies_router, sweeps_router, version, events_router):
         app.include_router(router, prefix="/v1")
     app.add_middleware(TokenAuth, prefix="/v1")
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)

@@ -1,0 +1,90 @@
+// Learning curves with plotly.js (the plotly package's own bundle, served by the service):
+// the series of mofql.plots.curve_figure and compare_figure.
+
+import { every } from "./api.js";
+
+const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+export const colour = (i) => COLOURS[i % COLOURS.length];
+
+// The moving mean of 1/20 of the values, as mofql.plots draws it: [x, y].
+export function movingMean(values) {
+  const window = Math.max(1, Math.floor(values.length / 20));
+  if (window <= 1 || values.length < window) return [values.map((_, i) => i), values];
+  const xs = [];
+  const ys = [];
+  let sum = 0;
+  for (let i = 0; i < values.length; i++) {
+    sum += values[i];
+    if (i >= window) sum -= values[i - window];
+    if (i >= window - 1) {
+      xs.push(i);
+      ys.push(sum / window);
+    }
+  }
+  return [xs, ys];
+}
+
+// A job's learning curve data from GET /v1/jobs/{id}/metrics (every page).
+export async function run(job) {
+  const episodes = await every(`jobs/${job.id}/metrics`);
+  return {
+    label: job.name ? `${job.id} (${job.name})` : job.id,
+    hypervolumes: episodes.map((e) => e.global_hypervolume),
+    probes: episodes.filter((e) => e.probe).map((e) => [e.episode, e.probe]),
+  };
+}
+
+const PANELS = [
+  ["global_hypervolume", "Global hypervolume of the learned Q-sets (moving mean), m³"],
+  ["target_only.target", "Probe: target only, reached the target (rate)"],
+  ["obstacle_only.collision", "Probe: obstacle only, hit the obstacle (rate)"],
+  ["return_hypervolume", "Probe: return hypervolume of the probes (m³)"],
+];
+
+// Four panels: the global hypervolume's moving mean (with the raw values when one run is
+// drawn), the target-only target rate, the obstacle-only collision rate and the return
+// hypervolume of the probes; a colour a run.
+export function curves(element, runs) {
+  const traces = [];
+  runs.forEach((r, i) => {
+    const c = colour(i);
+    const group = `run${i}`;
+    if (runs.length === 1 && r.hypervolumes.length) {
+      traces.push({
+        x: r.hypervolumes.map((_, e) => e), y: r.hypervolumes, name: "per episode", type: "scatter", mode: "lines",
+        line: { color: c, width: 1 }, opacity: 0.35, xaxis: "x", yaxis: "y", legendgroup: "raw", hoverinfo: "x+y",
+      });
+    }
+    const [mx, my] = movingMean(r.hypervolumes);
+    traces.push({ x: mx, y: my, name: r.label, type: "scatter", mode: "lines", line: { color: c }, xaxis: "x", yaxis: "y", legendgroup: group });
+    PANELS.slice(1).forEach(([key], p) => {
+      traces.push({
+        x: r.probes.map(([e]) => e), y: r.probes.map(([, probe]) => probe[key]), name: r.label, type: "scatter",
+        mode: r.probes.length <= 60 ? "lines+markers" : "lines", marker: { size: 5 }, line: { color: c },
+        xaxis: `x${p + 2}`, yaxis: `y${p + 2}`, legendgroup: group, showlegend: false,
+      });
+    });
+  });
+  const axis = (title, extra = {}) => ({ title: { text: title, font: { size: 11 } }, automargin: true, ...extra });
+  const layout = {
+    grid: { rows: 2, columns: 2, pattern: "independent", ygap: 0.32, xgap: 0.12 },
+    height: 560, margin: { t: 36, r: 16, b: 40, l: 56 }, showlegend: true,
+    legend: { orientation: "h", y: -0.14, font: { size: 11 } },
+    xaxis: axis("episode"), yaxis: axis("m³"),
+    xaxis2: axis("episode", { matches: "x" }), yaxis2: axis("rate", { range: [-0.03, 1.03] }),
+    xaxis3: axis("episode", { matches: "x" }), yaxis3: axis("rate", { range: [-0.03, 1.03] }),
+    xaxis4: axis("episode", { matches: "x" }), yaxis4: axis("m³"),
+    annotations: PANELS.map(([, title], p) => ({
+      text: title, showarrow: false, font: { size: 12 }, xref: `x${p ? p + 1 : ""} domain`, yref: `y${p ? p + 1 : ""} domain`,
+      x: 0.5, y: 1.13, xanchor: "center",
+    })),
+  };
+  if (!runs.some((r) => r.probes.length)) {
+    for (let p = 2; p <= 4; p++) {
+      layout.annotations.push({ text: "no probes yet (or probe_every = 0)", showarrow: false, xref: `x${p} domain`, yref: `y${p} domain`, x: 0.5, y: 0.5 });
+    }
+  }
+  element.dataset.runs = String(runs.length);
+  element.dataset.episodes = runs.map((r) => r.hypervolumes.length).join(",");
+  return Plotly.react(element, traces, layout, { displaylogo: false, responsive: true });
+}

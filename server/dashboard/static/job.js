@@ -1,0 +1,129 @@
+// A job: its state, attempts and timings, its quality and evaluation, its learning curves
+// (drawn as mofql.plots.curve_figure draws them) and its config beside the defaults.
+
+import { ApiError, get } from "./api.js";
+import { bus } from "./app.js";
+import { curves, run } from "./charts.js";
+import { actions, configSchema } from "./jobs.js";
+import { badge, h, notice, number, progressBar, rate, seconds, throttle, when } from "./util.js";
+
+const OUTCOMES = ["target", "captured", "collision", "out_of_bounds", "timeout"];
+
+function facts(job) {
+  const item = (name, value) => [h("dt", {}, name), h("dd", {}, value)];
+  return h(
+    "dl",
+    { class: "facts" },
+    item("status", [badge(job.status), job.cancel_requested ? " (cancel requested)" : ""]),
+    item("progress", progressBar(job.progress)),
+    item("global hypervolume", number(job.progress.global_hypervolume, 5)),
+    item("attempts", `${job.attempts} (claims by a worker; a resumed or recovered job has more than one)`),
+    item("steps", number(job.steps)),
+    item("training time", seconds(job.wall_time)),
+    item("created", when(job.created_at)),
+    item("started", when(job.started_at)),
+    item("finished", when(job.finished_at)),
+    job.sweep_id ? item("sweep", h("a", { href: `#/sweeps/${job.sweep_id}` }, job.sweep_id)) : null,
+    job.error ? item("error", h("pre", { class: "error" }, job.error)) : null,
+  );
+}
+
+function quality(job, evaluation) {
+  const q = job.quality;
+  if (!q) return h("p", { class: "empty" }, "The evaluation (200 held-out starts, 28 preferences) is measured once the job has succeeded.");
+  const figure = (name, value, better) => h("div", { class: "figure" }, h("strong", {}, value), h("span", {}, name), h("small", {}, better));
+  const head = h(
+    "div",
+    { class: "figures" },
+    figure("target only: reached the target", rate(q.target_only_target_rate), "higher is better"),
+    figure("obstacle only: hit the obstacle", rate(q.obstacle_only_collision_rate), "lower is better"),
+    figure("evade only: captured", rate(q.evade_only_capture_rate), "lower is better"),
+    figure("return hypervolume", `${number(q.return_hypervolume, 4)} m³`, "higher is better"),
+  );
+  if (!evaluation) return head;
+  const table = h(
+    "table",
+    { class: "evaluation" },
+    h("thead", {}, h("tr", {}, h("th", {}, "preference"), h("th", {}, "θ"), h("th", {}, "φ"), OUTCOMES.map((o) => h("th", {}, o)), h("th", {}, "mean steps"))),
+    h("tbody", {}, evaluation.preferences.map((p) =>
+      h("tr", {}, h("td", {}, p.preference), h("td", { class: "num" }, p.theta.toFixed(3)), h("td", { class: "num" }, p.phi.toFixed(3)),
+        OUTCOMES.map((o) => h("td", { class: "num" }, rate(p.outcome_rates[o] ?? 0))), h("td", { class: "num" }, p.mean_steps.toFixed(0))))),
+  );
+  return h("div", {}, head, h("details", {}, h("summary", {}, `Every preference (${evaluation.starts} held-out starts each; front hypervolume ${number(evaluation.front.hypervolume, 4)} m³, expected utility ${number(evaluation.front.expected_utility, 4)})`), table));
+}
+
+async function configTable(job) {
+  const properties = (await configSchema()).properties;
+  const rows = Object.entries(job.config).map(([name, value]) => {
+    const fallback = properties[name]?.default;
+    const differs = fallback !== undefined && JSON.stringify(fallback) !== JSON.stringify(value);
+    return h("tr", { class: differs ? "differs" : "" }, h("td", {}, name), h("td", {}, JSON.stringify(value)), h("td", { class: "hint" }, fallback === undefined ? "" : JSON.stringify(fallback)));
+  });
+  return h("table", { class: "config" }, h("thead", {}, h("tr", {}, h("th", {}, "setting"), h("th", {}, "value"), h("th", {}, "default preset's"))), h("tbody", {}, rows));
+}
+
+export function jobPage(main, { id }) {
+  const header = h("div", { class: "toolbar" });
+  const factsSlot = h("section", { class: "panel" });
+  const qualitySlot = h("section", { class: "panel" });
+  const chart = h("div", { id: "curves", class: "chart" });
+  const configSlot = h("section", { class: "panel" });
+  main.append(header, factsSlot, h("section", { class: "panel" }, h("h2", {}, "Quality"), qualitySlot), h("section", { class: "panel" }, h("h2", {}, "Learning curves"), chart), h("section", { class: "panel" }, h("h2", {}, "Config"), configSlot));
+  let job = null;
+  let evaluation = null;
+
+  const drawCurves = throttle(async () => {
+    try {
+      const r = await run(job);
+      if (!r.hypervolumes.length) {
+        chart.replaceChildren(h("p", { class: "empty" }, "No episode yet."));
+        return;
+      }
+      if (chart.querySelector("p.empty")) chart.replaceChildren();
+      await curves(chart, [r]);
+    } catch (error) {
+      notice(`curves: ${error.message}`, "error");
+    }
+  }, 2000);
+
+  async function show(next, fresh) {
+    const finishedNow = job && job.status !== "succeeded" && next.status === "succeeded";
+    job = next;
+    header.replaceChildren(h("h1", {}, job.name || job.id), job.name ? h("small", {}, job.id) : null, actions(job, (answer) => {
+      if (answer?.deleted) location.hash = "#/";
+      else if (answer?.id) show(answer, false);
+    }));
+    header.dataset.status = job.status;
+    factsSlot.replaceChildren(h("h2", {}, "State"), facts(job));
+    if (job.status === "succeeded" && (fresh || finishedNow || !evaluation)) {
+      try {
+        evaluation = await get(`jobs/${job.id}/evaluation`);
+      } catch (error) {
+        if (!(error instanceof ApiError && error.status === 409)) throw error;
+      }
+    }
+    qualitySlot.replaceChildren(quality(job, evaluation));
+    if (fresh) configSlot.replaceChildren(await configTable(job));
+    if (job.progress.episode > 0 || fresh) drawCurves();
+  }
+
+  async function load() {
+    try {
+      await show(await get(`jobs/${id}`), true);
+    } catch (error) {
+      if (error instanceof ApiError && error.status === 404) main.replaceChildren(h("p", { class: "error" }, `No job ${id}.`));
+      else if (!(error instanceof ApiError && error.status === 401)) notice(error.message, "error");
+    }
+  }
+
+  const off = bus.on((kind, event) => {
+    if (kind === "ready") load();
+    else if (kind === "job" && event.type === "changed" && event.job.id === id && job) show(event.job, false);
+    else if (kind === "job" && event.type === "deleted" && event.job_id === id) main.replaceChildren(h("p", { class: "empty" }, `Job ${id} was deleted.`));
+  });
+  if (bus.ready) load();
+  return () => {
+    off();
+    if (window.Plotly) Plotly.purge(chart);
+  };
+}

@@ -1,0 +1,454 @@
+"""The web dashboard in a real browser: Debian's chromium driven by Playwright, against a
+real `mofql serve` with real workers. Every test fails on a request to any host but the
+service's and on a console error it did not expect (the 4xx answers a test provokes).
+
+Each page's screenshot is written to MOFQL_UI_SCREENSHOTS (a directory; `docs/ui` to
+refresh the committed ones) or, without it, to the test's temporary directory."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import httpx
+import pytest
+
+from tests.service import TINY, Service, submit, wait_for
+
+sync_api = pytest.importorskip("playwright.sync_api", reason="playwright (the dev extra)")
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+H10 = {"episodes": 60, "n_rays": 10, "eval_starts": 2, "max_steps": 150, "seed": 4}
+LONG = {**TINY, "episodes": 100000}  # runs until it is cancelled
+ALL_CELLS = (
+    "(s) => [...document.querySelectorAll('#cells tbody tr')].every(r => r.dataset.status === s)"
+)
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory) -> Iterator[Service]:
+    running = Service(tmp_path_factory.mktemp("dashboard"), workers=2)
+    running.start()
+    yield running
+    running.stop()
+
+
+@pytest.fixture(scope="module")
+def client(service) -> Iterator[httpx.Client]:
+    with service.client() as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def trained(client) -> dict:
+    """A succeeded job of H = 10, the explorer's policy (submitted first, trained meanwhile)."""
+    return submit(client, H10, name="h10")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator:
+    if CHROMIUM is None:
+        pytest.skip("no chromium: `apt-get install chromium` (.ci/run installs it)")
+    with sync_api.sync_playwright() as playwright:
+        launched = playwright.chromium.launch(
+            executable_path=CHROMIUM, args=["--no-sandbox", "--enable-unsafe-swiftshader"]
+        )
+        yield launched
+        launched.close()
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory) -> Path:
+    directory = os.environ.get("MOFQL_UI_SCREENSHOTS")
+    path = Path(directory) if directory else tmp_path_factory.mktemp("screenshots")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+class Tab:
+    """A browser tab of its own (its own sessionStorage) that records every request, the
+    ones to another host (aborted), the console's errors and the page's exceptions."""
+
+    def __init__(self, browser, service: Service) -> None:
+        self.service = service
+        self.netloc = urlsplit(service.url).netloc
+        self.context = browser.new_context(viewport={"width": 1360, "height": 900})
+        self.foreign: list[str] = []
+        self.errors: list[str] = []
+        self.requests: list[tuple[str, str]] = []
+        self.context.route("**/*", self._route)
+        self.page = self.context.new_page()
+        self.page.set_default_timeout(60_000)
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("pageerror", lambda error: self.errors.append(f"exception: {error}"))
+        self.page.on("dialog", lambda dialog: dialog.accept())
+
+    def _route(self, route) -> None:
+        url = route.request.url
+        self.requests.append((route.request.method, url))
+        if url.startswith("data:") or urlsplit(url).netloc == self.netloc:
+            route.continue_()
+        else:
+            self.foreign.append(url)
+            route.abort()
+
+    def open(self, fragment: str = "") -> None:
+        self.page.goto(f"{self.service.url}/{fragment}")
+
+    def live(self) -> None:
+        """Wait until the page's event stream is open."""
+        self.page.wait_for_selector("#live[data-live='true']", state="attached")
+
+    def check(self, *statuses: int) -> None:
+        """No request left the service; no console error but the answers of `statuses`."""
+        assert self.foreign == [], self.foreign
+        expected = tuple(f"status of {s} " for s in statuses)
+        unexpected = [
+            e
+            for e in self.errors
+            if not (e.startswith("Failed to load resource") and any(s in e for s in expected))
+        ]
+        assert unexpected == [], unexpected
+
+    def shot(self, directory: Path, name: str) -> None:
+        self.page.wait_for_timeout(300)  # let a transition finish
+        self.page.screenshot(path=str(directory / f"{name}.png"), full_page=True)
+
+    def close(self) -> None:
+        self.context.close()
+
+
+@pytest.fixture
+def tab(browser, service) -> Iterator[Tab]:
+    opened = Tab(browser, service)
+    yield opened
+    opened.close()
+
+
+def _row(tab: Tab, job_id: str):
+    return tab.page.locator(f"#jobs tr[data-job-id='{job_id}']")
+
+
+def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, trained):
+    tab.open()
+    tab.live()
+    tab.page.evaluate("window.sameDocument = true")
+    tab.page.click("#new-job summary")
+    tab.page.fill("#field-name", "from the form")
+    tab.page.fill("#field-episodes", "400")
+    tab.page.fill("#field-n_rays", "3")
+    tab.page.click("#submit-form details summary")
+    tab.page.fill("#field-eval_starts", "2")
+    tab.page.fill("#field-max_steps", "150")
+    tab.page.click("#submit-form button[type=submit]")
+    row = tab.page.locator("#jobs tr", has_text="from the form")
+    row.wait_for()
+    job_id = row.get_attribute("data-job-id")
+    seen: set[int] = set()
+    deadline = time.monotonic() + 120
+    while row.get_attribute("data-status") != "succeeded":
+        assert time.monotonic() < deadline, f"still {row.get_attribute('data-status')}"
+        seen.add(int(row.locator(".progress").get_attribute("data-episode")))
+        time.sleep(0.1)
+    moving = sorted(e for e in seen if 0 < e < 400)
+    assert len(moving) >= 2, f"the progress bar showed only {sorted(seen)}"
+    assert row.locator(".progress").get_attribute("data-episode") == "400"
+    # the quality figures of the evaluation, as the API has them
+    quality = tab.service.client().get(f"/v1/jobs/{job_id}").json()["quality"]
+    target = f"{100 * quality['target_only_target_rate']:.1f}%"
+    assert row.locator("td[data-quality='target']").inner_text() == target
+    # all of it without a reload, and from the event stream: the list was read once, and
+    # no job was polled
+    assert tab.page.evaluate("window.sameDocument") is True
+    reads = [url for method, url in tab.requests if method == "GET" and "/v1/jobs" in url]
+    assert len(reads) == 1 and "/v1/jobs?" in reads[0], reads
+    body = tab.service.client().get(f"/v1/jobs/{job_id}").json()
+    assert body["name"] == "from the form"
+    assert {k: body["config"][k] for k in ("episodes", "n_rays", "eval_starts", "max_steps")} == {
+        "episodes": 400,
+        "n_rays": 3,
+        "eval_starts": 2,
+        "max_steps": 150,
+    }
+    tab.check()
+
+
+def test_a_validation_error_shows_at_its_field(tab, shots):
+    tab.open()
+    tab.live()
+    tab.page.click("#new-job summary")
+    tab.page.fill("#field-name", "invalid")
+    tab.page.fill("#field-tau", "-1")
+    tab.page.click("#submit-form details summary")
+    tab.page.fill("#field-gamma", "1.5")
+    tab.page.click("#submit-form button[type=submit]")
+    tau = tab.page.locator(".field[data-field='tau']")
+    tau.locator(".error:not(:empty)").wait_for()
+    assert "invalid" in (tau.get_attribute("class") or "")
+    assert tau.locator(".error").inner_text() == "Input should be greater than or equal to 0"
+    gamma = tab.page.locator(".field[data-field='gamma']")
+    assert gamma.locator(".error").inner_text() == "Input should be less than 1"
+    # the other fields carry no error, and nothing was submitted
+    assert tab.page.locator(".field.invalid").count() == 2
+    assert "2 invalid field(s)" in tab.page.locator(".form-error").inner_text()
+    assert tab.page.locator("#jobs tr", has_text="invalid").count() == 0
+    tau.scroll_into_view_if_needed()
+    tab.page.screenshot(path=str(shots / "form.png"))
+    tab.check(422)
+
+
+def test_cancel_works_from_the_page(tab, client):
+    job = submit(client, LONG, name="to cancel")
+    tab.open()
+    tab.live()
+    row = _row(tab, job["id"])
+    tab.page.wait_for_selector(f"#jobs tr[data-job-id='{job['id']}'][data-status='running']")
+    row.locator("button[data-action='cancel']").click()
+    tab.page.wait_for_selector(f"#jobs tr[data-job-id='{job['id']}'][data-status='cancelled']")
+    answer = client.get(f"/v1/jobs/{job['id']}").json()
+    assert answer["status"] == "cancelled" and answer["cancel_requested"] is True
+    # a cancelled job offers resume and delete, not cancel
+    assert row.locator("button[data-action='resume']").count() == 1
+    assert row.locator("button[data-action='cancel']").count() == 0
+    tab.check()
+
+
+def test_the_page_loads_from_the_service_alone_and_filters(tab, client, trained, shots):
+    wait_for(client, trained["id"])
+    tab.open()
+    tab.live()
+    tab.page.wait_for_selector(f"#jobs tr[data-job-id='{trained['id']}']")
+    assert tab.page.evaluate("typeof window.Plotly") == "object"  # the bundled plotly.js
+    listed = client.get("/v1/jobs").json()["items"]
+    assert tab.page.locator("#jobs tbody tr").count() == len(listed)
+    tab.shot(shots, "jobs")
+    tab.page.select_option("#status-filter", "cancelled")
+    tab.page.wait_for_function(
+        "() => [...document.querySelectorAll('#jobs tbody tr[data-status]')]"
+        ".every(r => r.dataset.status === 'cancelled')"
+    )
+    cancelled = [j for j in listed if j["status"] == "cancelled"]
+    assert tab.page.locator("#jobs tbody tr[data-status]").count() == len(cancelled)
+    tab.page.select_option("#status-filter", "")
+    tab.page.fill("#name-filter", "h10")
+    tab.page.wait_for_function(
+        "() => document.querySelectorAll('#jobs tbody tr[data-status]').length === 1"
+    )
+    assert _row(tab, trained["id"]).count() == 1
+    tab.check()
+    # every request went to the service, and the page itself forbids any other
+    assert all(urlsplit(url).netloc == tab.netloc for _, url in tab.requests)
+    policy = httpx.get(tab.service.url).headers["content-security-policy"]
+    assert "connect-src 'self'" in policy
+
+
+def test_the_job_page_draws_its_learning_curves(tab, client, trained, shots):
+    job = wait_for(client, trained["id"])
+    tab.open(f"#/jobs/{job['id']}")
+    tab.page.wait_for_selector("#curves .main-svg")
+    tab.page.wait_for_selector("#curves[data-episodes='60']", state="attached")
+    # the four panels: global hypervolume's moving mean and three probe series
+    assert tab.page.locator("#curves .cartesianlayer > .subplot").count() == 4
+    config = tab.page.locator("table.config tr", has_text="n_rays")
+    assert "10" in config.inner_text()
+    tab.page.wait_for_selector("table.evaluation", state="attached")
+    assert tab.page.locator("table.evaluation tbody tr").count() == 28
+    tab.shot(shots, "job")
+    tab.check()
+
+
+def _rollout(client, job_id: str, state: dict, theta: float, phi: float) -> list[list[float]]:
+    answer = client.post(
+        f"/v1/policies/{job_id}/rollout", json={"state": state, "theta": theta, "phi": phi}
+    )
+    assert answer.status_code == 200, answer.text
+    return [[t["evader"]["x"], t["evader"]["y"]] for t in answer.json()["trajectory"]]
+
+
+def _drawn(tab: Tab) -> tuple[list[list[float]], dict, float, float]:
+    path = tab.page.locator("#evader-path")
+    return (
+        json.loads(path.get_attribute("data-points")),
+        json.loads(path.get_attribute("data-state")),
+        float(path.get_attribute("data-theta")),
+        float(path.get_attribute("data-phi")),
+    )
+
+
+def test_the_explorer_draws_the_rollout_of_the_preference_and_the_start(
+    tab, client, trained, shots
+):
+    job = wait_for(client, trained["id"])
+    tab.open(f"#/explore/{job['id']}")
+    tab.page.wait_for_selector("#arena[data-drawn]", state="attached")
+    first, state, theta, phi = _drawn(tab)
+    assert math.isclose(theta, math.pi / 4, abs_tol=1e-3) and math.isclose(
+        phi, math.pi / 4, abs_tol=1e-3
+    )
+    assert first == _rollout(client, job["id"], state, theta, phi)
+
+    # a slider moved: theta to 0 (obstacle only), by the keyboard as a user would
+    tab.page.focus("#theta")
+    tab.page.keyboard.press("Home")
+    tab.page.wait_for_selector("#evader-path[data-theta='0']", state="attached")
+    moved, state, theta, phi = _drawn(tab)
+    assert moved == _rollout(client, job["id"], state, 0.0, phi)
+    tab.page.focus("#phi")
+    tab.page.keyboard.press("End")  # phi = pi/2
+    tab.page.wait_for_function(
+        "() => Math.abs(document.getElementById('evader-path').dataset.phi - Math.PI / 2) < 1e-9"
+    )
+    tab.page.keyboard.press("Home")
+    tab.page.focus("#theta")
+    tab.page.keyboard.press("End")  # theta = pi/2, phi = 0: evade only
+    tab.page.wait_for_function(
+        "() => { const d = document.getElementById('evader-path').dataset;"
+        " return Math.abs(d.theta - Math.PI / 2) < 1e-9 && Number(d.phi) === 0; }"
+    )
+    evade, state, theta, phi = _drawn(tab)
+    assert evade == _rollout(client, job["id"], state, theta, phi)
+    assert moved != first or evade != first, "the path did not change with the preference"
+
+    # the evader dragged to (3, 2) on the arena
+    box = tab.page.locator("#evader circle").bounding_box()
+    target = tab.page.evaluate(
+        """() => { const svg = document.getElementById('arena');
+                   const g = svg.querySelector('g'); const p = svg.createSVGPoint();
+                   p.x = 3; p.y = 2; const q = p.matrixTransform(g.getScreenCTM());
+                   return [q.x, q.y]; }"""
+    )
+    tab.page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    tab.page.mouse.down()
+    tab.page.mouse.move(*target, steps=8)
+    tab.page.mouse.up()
+    tab.page.wait_for_function(
+        "() => { const s = JSON.parse(document.getElementById('evader-path').dataset.state);"
+        " return Math.abs(s.evader.x - 3) < 0.05 && Math.abs(s.evader.y - 2) < 0.05; }"
+    )
+    tab.page.wait_for_timeout(500)  # the last of the drag's changes drawn
+    dragged, state, theta, phi = _drawn(tab)
+    assert dragged == _rollout(client, job["id"], state, theta, phi)
+    outcome = client.post(
+        f"/v1/policies/{job['id']}/rollout", json={"state": state, "theta": theta, "phi": phi}
+    ).json()
+    assert tab.page.inner_text("#rollout-outcome") == outcome["outcome"]
+    assert tab.page.inner_text("#rollout-steps") == str(outcome["steps"])
+
+    # the fired rules and the steering there, as act answers them
+    act = client.post(
+        f"/v1/policies/{job['id']}/act", json={"state": state, "theta": theta, "phi": phi}
+    ).json()
+    tab.page.wait_for_function(
+        "(n) => document.querySelectorAll('#rules table.rules tbody tr').length === n",
+        arg=len(act["rules"]),
+    )
+    assert tab.page.inner_text("#steering").startswith(f"{act['steering']:.4f} rad")
+    # the 3-D front at that state, the picked ray marked
+    tab.page.wait_for_selector("#front[data-chosen] .gl-container", state="attached")
+    chosen = int(tab.page.get_attribute("#front", "data-chosen"))
+    assert 0 <= chosen < 10
+    # for the picture: the target-only preference, and a drag of the slider from there
+    tab.page.click("text=target only")
+    tab.page.wait_for_function(
+        "() => Number(document.getElementById('evader-path').dataset.phi) === Math.PI / 2"
+    )
+    tab.page.focus("#phi")
+    for _ in range(15):
+        tab.page.keyboard.press("ArrowLeft")
+    tab.page.wait_for_timeout(800)
+    tab.shot(shots, "explorer")
+    tab.check()
+
+
+def test_a_sweep_shows_its_cells_and_figure_live_and_is_cancelled_from_the_page(tab, client, shots):
+    done = client.post(
+        "/v1/sweeps", json={"base": TINY, "grid": {"tau": [1.0, 5.0]}, "name": "tau"}
+    ).json()
+    tab.open(f"#/sweeps/{done['id']}")
+    tab.live()
+    tab.page.wait_for_selector("#cells tbody tr[data-status]")
+    assert tab.page.locator("#cells tbody tr").count() == 2
+    tab.page.wait_for_function(ALL_CELLS, arg="succeeded")
+    tab.page.wait_for_selector("#sweep-figure")
+    tab.page.wait_for_function("() => document.getElementById('sweep-figure').naturalWidth > 0")
+    tab.shot(shots, "sweep")
+
+    running = client.post(
+        "/v1/sweeps", json={"base": LONG, "grid": {"seed": [1, 2, 3]}, "name": "long"}
+    ).json()
+    tab.open(f"#/sweeps/{running['id']}")
+    tab.page.wait_for_selector("#cells tbody tr[data-status='running']")
+    tab.page.click("button[data-action='cancel-sweep']")
+    tab.page.wait_for_function(ALL_CELLS, arg="cancelled")
+    assert client.get(f"/v1/sweeps/{running['id']}").json()["done"] is True
+    tab.open("#/sweeps")
+    tab.page.wait_for_selector(f"#sweeps tr[data-sweep-id='{done['id']}']")
+    tab.page.wait_for_selector(f"#sweeps tr[data-sweep-id='{running['id']}']")
+    tab.check(409)  # the figure before a cell had succeeded
+
+
+def test_compare_shows_the_differing_fields_and_the_curves_overlaid(tab, client, shots):
+    one = submit(client, {**TINY, "tau": 1.0, "episodes": 120}, name="tau 1")
+    two = submit(client, {**TINY, "tau": 5.0, "episodes": 120}, name="tau 5")
+    for job in (one, two):
+        wait_for(client, job["id"])
+    tab.open()
+    tab.live()
+    for job in (one, two):
+        _row(tab, job["id"]).locator("input[type=checkbox]").check()
+    tab.page.click("text=compare ticked")
+    tab.page.wait_for_selector("#diff table.diff")
+    assert set(
+        tab.page.locator("#diff tr[data-field]").evaluate_all("rs => rs.map(r => r.dataset.field)")
+    ) == {"tau"}
+    tab.page.wait_for_selector("#compare-curves[data-runs='2'] .main-svg")
+    assert tab.page.locator("#compare-curves .cartesianlayer > .subplot").count() == 4
+    tab.shot(shots, "compare")
+    tab.check()
+
+
+def test_with_tokens_on_no_data_shows_before_a_token_is_given(browser, service, client, shots):
+    known = [job["id"] for job in client.get("/v1/jobs").json()["items"]]
+    token = service.command("token", "create", "--name", "ui").stdout.strip().splitlines()[-1]
+    tab = Tab(browser, service)
+    answers: list[tuple[str, int]] = []
+    tab.page.on(
+        "response", lambda r: answers.append((r.url, r.status)) if "/v1/" in r.url else None
+    )
+    try:
+        tab.open()
+        tab.page.wait_for_selector("#token-form")
+        assert tab.page.locator("#jobs").count() == 0
+        text = tab.page.inner_text("body")
+        assert not any(job_id in text for job_id in known)
+        assert answers and all(status == 401 for _, status in answers), answers
+        tab.shot(shots, "token")
+        tab.page.fill("#token", "mofql_not-a-token")
+        tab.page.click("#token-form button")
+        tab.page.wait_for_selector("#token-form .error")
+        assert "not valid" in tab.page.inner_text("#token-form .error")
+        assert all(status == 401 for _, status in answers), answers
+        tab.page.fill("#token", token)
+        tab.page.click("#token-form button")
+        tab.page.wait_for_selector(f"#jobs tr[data-job-id='{known[0]}']")
+        tab.live()  # the event stream, with the header, is open too
+        stored = tab.page.evaluate(
+            "() => [sessionStorage.getItem('mofql.token'), localStorage.length, document.cookie]"
+        )
+        assert stored == [token, 0, ""]
+        # another tab has no token: it asks again
+        other = tab.context.new_page()
+        other.goto(service.url)
+        other.wait_for_selector("#token-form")
+        assert other.locator("#jobs").count() == 0
+        other.close()
+        tab.check(401)
+    finally:
+        tab.close()
+        service.command("token", "auth", "off")
