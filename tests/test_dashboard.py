@@ -227,7 +227,6 @@ def test_the_page_loads_from_the_service_alone_and_filters(tab, client, trained,
     assert tab.page.evaluate("typeof window.Plotly") == "object"  # the bundled plotly.js
     listed = client.get("/v1/jobs").json()["items"]
     assert tab.page.locator("#jobs tbody tr").count() == len(listed)
-    tab.shot(shots, "jobs")
     tab.page.select_option("#status-filter", "cancelled")
     tab.page.wait_for_function(
         "() => [...document.querySelectorAll('#jobs tbody tr[data-status]')]"
@@ -398,10 +397,18 @@ def test_compare_shows_the_differing_fields_and_the_curves_overlaid(tab, client,
     two = submit(client, {**TINY, "tau": 5.0, "episodes": 120}, name="tau 5")
     for job in (one, two):
         wait_for(client, job["id"])
+    busy = submit(client, {**TINY, "episodes": 5000}, name="training")
     tab.open()
     tab.live()
     for job in (one, two):
         _row(tab, job["id"]).locator("input[type=checkbox]").check()
+    # the list as it looks with a job training: the picture of the jobs page
+    progress = _row(tab, busy["id"]).locator(".progress")
+    tab.page.wait_for_function(
+        "(e) => Number(e.dataset.episode) > 0", arg=progress.element_handle(), timeout=120_000
+    )
+    tab.shot(shots, "jobs")
+    client.post(f"/v1/jobs/{busy['id']}/cancel")
     tab.page.click("text=compare ticked")
     tab.page.wait_for_selector("#diff table.diff")
     assert set(

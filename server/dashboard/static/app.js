@@ -57,7 +57,10 @@ function showPage() {
   main.append(h("p", { class: "empty" }, "No such page. ", h("a", { href: "#/" }, "The jobs.")));
 }
 
+// `problem`: the 401 that asked; its reason is shown when a token had been given (a first
+// visit needs none)
 function askForToken(problem) {
+  const hadToken = Boolean(auth.token);
   stream?.close();
   stream = null;
   if (cleanup) cleanup();
@@ -66,7 +69,7 @@ function askForToken(problem) {
   document.body.classList.add("locked");
   setLive(false);
   const input = h("input", { type: "password", id: "token", name: "token", autocomplete: "off", placeholder: "mofql_...", required: true, size: 52 });
-  const why = problem?.detail && auth.token !== null ? problem.detail : problem?.detail;
+  const why = hadToken || problem?.signedOut ? problem?.detail : null;
   const form = h(
     "form",
     { class: "token-form", id: "token-form" },
@@ -118,5 +121,5 @@ onUnauthorized((problem) => askForToken(problem));
 window.addEventListener("hashchange", () => {
   if (!document.body.classList.contains("locked")) showPage();
 });
-document.getElementById("logout").addEventListener("click", () => askForToken({ detail: "Signed out of this tab." }));
+document.getElementById("logout").addEventListener("click", () => askForToken({ detail: "The token was forgotten in this tab.", signedOut: true }));
 start();

@@ -248,9 +248,19 @@ export function explorerPage(main, { id }) {
       notice(error instanceof ApiError ? error.message : String(error), "error");
     };
     let pathDrawn = false;
+    let rest = 2; // the rules and the front, drawn after the path
     const later = [];
-    const afterPath = (work) => {
-      if (pathDrawn) setTimeout(() => mine === sequence && work(), 0);
+    const afterPath = (draw) => {
+      const work = () => {
+        if (mine !== sequence) return;
+        draw();
+        if (--rest === 0) {
+          requestAnimationFrame(() => {
+            if (mine === sequence) svg.dataset.complete = (performance.now() - started).toFixed(1);
+          });
+        }
+      };
+      if (pathDrawn) setTimeout(work, 0);
       else later.push(work);
     };
     post(`policies/${id}/rollout`, { state: start, theta: t, phi: p }, { signal }).then((rollout) => {
@@ -272,7 +282,7 @@ export function explorerPage(main, { id }) {
         svg.dataset.drawn = String(mine);
         timing.textContent = `path drawn ${ms.toFixed(0)} ms after the change`;
         pathDrawn = true;
-        for (const work of later.splice(0)) setTimeout(() => mine === sequence && work(), 0);
+        for (const work of later.splice(0)) setTimeout(work, 0);
       });
     }, failed);
     post(`policies/${id}/act`, { state: start, theta: t, phi: p }, { signal }).then((action) => afterPath(() => drawRules(action)), failed);
