@@ -34,9 +34,11 @@ ALL_CELLS = (
 @pytest.fixture(scope="module")
 def service(tmp_path_factory) -> Iterator[Service]:
     running = Service(tmp_path_factory.mktemp("dashboard"), workers=2)
-    running.start()
-    yield running
-    running.stop()
+    try:
+        running.start()
+        yield running
+    finally:  # also when it never got ready: no process is left behind
+        running.stop()
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +143,7 @@ def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, 
     tab.page.evaluate("window.sameDocument = true")
     tab.page.click("#new-job summary")
     tab.page.fill("#field-name", "from the form")
-    tab.page.fill("#field-episodes", "400")
+    tab.page.fill("#field-episodes", "800")
     tab.page.fill("#field-n_rays", "3")
     tab.page.click("#submit-form details summary")
     tab.page.fill("#field-eval_starts", "2")
@@ -156,9 +158,9 @@ def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, 
         assert time.monotonic() < deadline, f"still {row.get_attribute('data-status')}"
         seen.add(int(row.locator(".progress").get_attribute("data-episode")))
         time.sleep(0.1)
-    moving = sorted(e for e in seen if 0 < e < 400)
+    moving = sorted(e for e in seen if 0 < e < 800)
     assert len(moving) >= 2, f"the progress bar showed only {sorted(seen)}"
-    assert row.locator(".progress").get_attribute("data-episode") == "400"
+    assert row.locator(".progress").get_attribute("data-episode") == "800"
     # the quality figures of the evaluation, as the API has them
     quality = tab.service.client().get(f"/v1/jobs/{job_id}").json()["quality"]
     target = f"{100 * quality['target_only_target_rate']:.1f}%"
@@ -171,7 +173,7 @@ def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, 
     body = tab.service.client().get(f"/v1/jobs/{job_id}").json()
     assert body["name"] == "from the form"
     assert {k: body["config"][k] for k in ("episodes", "n_rays", "eval_starts", "max_steps")} == {
-        "episodes": 400,
+        "episodes": 800,
         "n_rays": 3,
         "eval_starts": 2,
         "max_steps": 150,

@@ -25,9 +25,11 @@ from tests.service import TINY, Service, submit, wait_for
 @pytest.fixture(scope="module")
 def service(tmp_path_factory) -> Iterator[Service]:
     running = Service(tmp_path_factory.mktemp("events"), workers=2)
-    running.start()
-    yield running
-    running.stop()
+    try:
+        running.start()
+        yield running
+    finally:  # also when it never got ready: no process is left behind
+        running.stop()
 
 
 class Stream:

@@ -89,7 +89,6 @@ export function explorerPage(main, { id }) {
   let state = null; // {evader: {x, y, heading}, pursuer: {x, y}}
   let controller = null;
   let sequence = 0;
-  const latencies = [];
 
   const theta = slider("theta", "θ (0: obstacle only)", 0, HALF_PI, Math.PI / 4, "any");
   const phi = slider("phi", "φ (0: evade, π/2: target)", 0, HALF_PI, Math.PI / 4, "any");
@@ -277,7 +276,6 @@ export function explorerPage(main, { id }) {
       requestAnimationFrame(() => {
         if (mine !== sequence) return;
         const ms = performance.now() - started;
-        latencies.push(ms);
         svg.dataset.latency = ms.toFixed(1);
         svg.dataset.drawn = String(mine);
         timing.textContent = `path drawn ${ms.toFixed(0)} ms after the change`;
@@ -311,7 +309,6 @@ export function explorerPage(main, { id }) {
     }
   }
 
-  window.mofqlExplorer = { latencies };
   if (bus.ready) load();
   const off = bus.on((kind) => kind === "ready" && !job && load());
   return () => {

@@ -221,14 +221,25 @@ export function jobsPage(main, { query }) {
     if (!shown.length) body.append(h("tr", {}, h("td", { colspan: 11, class: "empty" }, loaded ? "No job here yet: submit one with New job." : "Loading…")));
   }
 
+  // one redraw a frame, however many events came (a sweep adds its cells at once)
+  let drawing = false;
+  function redraw() {
+    if (drawing) return;
+    drawing = true;
+    requestAnimationFrame(() => {
+      drawing = false;
+      draw();
+    });
+  }
+
   function upsert(job, force = false) {
     const known = jobs.get(job.id);
     if (known && known.updated_at > job.updated_at && !force) return;
     if (status && job.status !== status && !known) return;
     jobs.set(job.id, job);
     const existing = body.querySelector(`tr[data-job-id="${job.id}"]`);
-    if (existing && matches(job)) existing.replaceWith(row(job, selected, changed));
-    else draw();
+    if (existing && matches(job) && !drawing) existing.replaceWith(row(job, selected, changed));
+    else redraw();
   }
 
   async function load(next) {
@@ -262,7 +273,7 @@ export function jobsPage(main, { query }) {
   function apply(event) {
     if (event.type === "deleted") {
       jobs.delete(event.job_id);
-      draw();
+      redraw();
     } else upsert(event.job);
   }
 
