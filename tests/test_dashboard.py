@@ -424,6 +424,8 @@ def test_compare_shows_the_differing_fields_and_the_curves_overlaid(tab, client,
 
 def test_with_tokens_on_no_data_shows_before_a_token_is_given(browser, service, client, shots):
     known = [job["id"] for job in client.get("/v1/jobs").json()["items"]]
+    if not known:  # run alone: a job to be hidden, then shown
+        known = [wait_for(client, submit(client, name="hidden")["id"])["id"]]
     token = service.command("token", "create", "--name", "ui").stdout.strip().splitlines()[-1]
     tab = Tab(browser, service)
     answers: list[tuple[str, int]] = []
@@ -461,3 +463,30 @@ def test_with_tokens_on_no_data_shows_before_a_token_is_given(browser, service, 
     finally:
         tab.close()
         service.command("token", "auth", "off")
+
+
+def test_a_read_only_token_sees_the_jobs_and_its_writes_are_refused_by_the_api(
+    browser, service, client
+):
+    busy = submit(client, LONG, name="busy")
+    wait_for(client, busy["id"], until=("running",))
+    token = service.command("token", "create", "--name", "viewer", "--read-only").stdout
+    token = token.strip().splitlines()[-1]
+    tab = Tab(browser, service)
+    try:
+        tab.open()
+        tab.page.fill("#token", token)
+        tab.page.click("#token-form button")
+        row = _row(tab, busy["id"])
+        row.locator("button[data-action='cancel']").click()
+        note = tab.page.locator("#notice .note.error")
+        note.wait_for()
+        assert "read-only scope" in note.inner_text()
+        headers = {"Authorization": f"Bearer {token}"}
+        job = client.get(f"/v1/jobs/{busy['id']}", headers=headers).json()
+        assert job["status"] == "running" and job["cancel_requested"] is False
+        tab.check(401, 403)  # the first visit asks without a token
+    finally:
+        tab.close()
+        service.command("token", "auth", "off")
+        client.post(f"/v1/jobs/{busy['id']}/cancel")
