@@ -636,7 +636,8 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
             if len(combinations) <= MAX_SERIES:
                 by = others
             else:  # each panel its own: the field that moves its metric most
-                by = [max(others, key=lambda o, m=metric: _effect(done, o, (m,)))]
+                effects = {o: _effect(done, o, (metric,)) for o in others}
+                by = [max(others, key=effects.__getitem__)]
             over = [f for f in others if f not in by] + (["seeds"] if seeds else [])
             pooled = pooled or bool(over)
             series: dict[tuple, dict[Any, list[Mapping[str, Any]]]] = {}
