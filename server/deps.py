@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 from fastapi import Depends, Path, Request
+from fastapi.concurrency import run_in_threadpool
 
+from mofql.policy import Policy
 from server.auth import TokenIdentity, current_token
 from server.db import Database
 from server.settings import Settings
+
+if TYPE_CHECKING:  # the policy service's modules import this one (pagination)
+    from server.policies.service import PolicyCache
 
 
 def get_db(request: Request) -> Database:
@@ -24,3 +29,20 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 TokenDep = Annotated[TokenIdentity, Depends(current_token)]  # the request's token
 JobID = Annotated[str, Path(description="a job's id", max_length=64)]
 SweepID = Annotated[str, Path(description="a sweep's id", max_length=64)]
+
+
+def get_policies(request: Request) -> PolicyCache:
+    return request.app.state.policies
+
+
+PoliciesDep = Annotated["PolicyCache", Depends(get_policies)]
+
+
+async def get_policy(job_id: JobID, policies: PoliciesDep) -> Policy:
+    """The policy of the route's job: from memory when warm (no thread hop, no database),
+    else loaded in a worker thread; a 404 or 409 problem when the job has none."""
+    policy = policies.warm(job_id)
+    return policy if policy is not None else await run_in_threadpool(policies.get, job_id)
+
+
+PolicyDep = Annotated[Policy, Depends(get_policy)]

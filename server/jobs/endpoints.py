@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Query, Request
+from fastapi import APIRouter, Header, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response, StreamingResponse
 
@@ -13,11 +13,10 @@ from server.figures import PNG, render
 from server.jobs import service
 from server.jobs.schemas import EvaluationRead, JobCreate, JobList, JobRead, MetricList
 from server.jobs.states import JobStatus
-from server.problems import field_error, invalid
+from server.pagination import Cursor, JobsLimit, MetricsLimit
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
-Cursor = Annotated[str | None, Query(max_length=64, description="from a previous page")]
 IdempotencyKey = Annotated[
     str | None,
     Header(
@@ -27,14 +26,6 @@ IdempotencyKey = Annotated[
         description="resubmitting with the same key and body answers the same job, created once",
     ),
 ]
-
-
-def _limit(limit: int, settings) -> int:
-    if limit > settings.max_page_size:
-        raise invalid(
-            [field_error(["query", "limit"], f"at most {settings.max_page_size}", "limit")]
-        )
-    return limit
 
 
 @router.post("", status_code=201, response_model=JobRead, summary="Submit a training job")
@@ -52,13 +43,9 @@ def submit_job(
 
 @router.get("", response_model=JobList, summary="List jobs, newest first")
 def list_jobs(
-    db: DatabaseDep,
-    settings: SettingsDep,
-    status: JobStatus | None = None,
-    cursor: Cursor = None,
-    limit: Annotated[int, Query(ge=1)] = 50,
+    db: DatabaseDep, limit: JobsLimit, status: JobStatus | None = None, cursor: Cursor = None
 ) -> JobList:
-    items, next_cursor = service.list_jobs(db, status, cursor, _limit(limit, settings))
+    items, next_cursor = service.list_jobs(db, status, cursor, limit)
     return JobList(items=items, next_cursor=next_cursor)
 
 
@@ -118,13 +105,8 @@ def checkpoint_policy(job_id: JobID, db: DatabaseDep) -> Response:
 
 @router.get("/{job_id}/metrics", response_model=MetricList, summary="Per-episode metrics")
 def job_metrics(
-    job_id: JobID,
-    db: DatabaseDep,
-    settings: SettingsDep,
-    cursor: Cursor = None,
-    limit: Annotated[int, Query(ge=1, description="episodes per page")] = 10_000,
+    job_id: JobID, db: DatabaseDep, limit: MetricsLimit, cursor: Cursor = None
 ) -> MetricList:
-    limit = min(limit, max(10_000, settings.max_page_size))
     items, next_cursor = service.metrics(db, job_id, cursor, limit)
     return MetricList(items=items, next_cursor=next_cursor)
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import base64
-import binascii
 import csv
 import hashlib
 import io
@@ -33,6 +31,7 @@ from server.jobs.schemas import (
 )
 from server.jobs.states import RESUMABLE, TERMINAL, JobStatus
 from server.models import Job, aware, utcnow
+from server.pagination import decode_cursor, encode_cursor, split_page
 from server.problems import Problem, conflict, field_error, invalid, not_found
 from server.settings import Settings
 
@@ -119,24 +118,6 @@ def check_quota(session: Session, settings: Settings, token_pk: int | None, addi
             "urn:mofql:quota",
             headers={"Retry-After": str(QUOTA_RETRY_SECONDS)},
         )
-
-
-def encode_cursor(value: int) -> str:
-    return base64.urlsafe_b64encode(str(value).encode()).decode().rstrip("=")
-
-
-def decode_cursor(cursor: str | None) -> int | None:
-    if cursor is None:
-        return None
-    try:
-        value = int(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode())
-        if not 0 <= value < 2**63:  # what the server gives fits a database integer
-            raise ValueError(value)
-        return value
-    except (binascii.Error, ValueError, UnicodeDecodeError):
-        raise invalid(
-            [field_error(["query", "cursor"], "not a cursor this server gave", "cursor")]
-        ) from None
 
 
 def to_read(job: Job, sweep_id: str | None = None) -> JobRead:
@@ -250,7 +231,7 @@ def list_jobs(
     before = decode_cursor(cursor)
     with db.read() as session:
         rows = repository.list_jobs(session, status.value if status else None, before, limit + 1)
-        page, more = rows[:limit], len(rows) > limit
+        page, more = split_page(rows, limit)
         sweeps = repository.sweep_ids(session, {j.sweep_pk for j in page if j.sweep_pk})
         items = [to_read(j, sweeps.get(j.sweep_pk) if j.sweep_pk else None) for j in page]
     return items, encode_cursor(page[-1].pk) if more else None
@@ -372,7 +353,7 @@ def metrics(
     with db.read() as session:
         job = job_or_404(session, job_id)
         rows = repository.metrics(session, job.pk, start, limit + 1)
-    page, more = rows[:limit], len(rows) > limit
+    page, more = split_page(rows, limit)
     items = [
         EpisodeMetricRead(
             episode=m.episode,

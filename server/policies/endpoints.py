@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
-from server.deps import DatabaseDep, JobID, SettingsDep
+from server.deps import DatabaseDep, JobID, PoliciesDep, PolicyDep, SettingsDep
 from server.figures import PNG, render
 from server.policies import service
 from server.policies.schemas import (
@@ -30,16 +30,10 @@ from server.problems import field_error, invalid
 router = APIRouter(prefix="/policies", tags=["policies"])
 
 
-async def _policy(request: Request, job_id: str):
-    cache: service.PolicyCache = request.app.state.policies
-    policy = cache.warm(job_id)  # warm: no thread hop, no database
-    return policy if policy is not None else await run_in_threadpool(cache.get, job_id)
-
-
 @router.post("/{job_id}/act", response_model=ActResponse, summary="Steering for a state")
-async def act(job_id: JobID, body: ActRequest, request: Request) -> Response:
+async def act(job_id: JobID, body: ActRequest, policy: PolicyDep) -> Response:
     # the body is the ActResponse's JSON already (response_model documents it)
-    content = service.act(await _policy(request, job_id), body)
+    content = service.act(policy, body)
     return Response(content, media_type="application/json")
 
 
@@ -49,20 +43,18 @@ async def act(job_id: JobID, body: ActRequest, request: Request) -> Response:
     summary="Steering for many states",
 )
 async def act_batch(
-    job_id: JobID, body: ActBatchRequest, request: Request, settings: SettingsDep
+    job_id: JobID, body: ActBatchRequest, policy: PolicyDep, settings: SettingsDep
 ) -> Response:
     """Each state's steering, as `act` answers it, in one compiled pass (for controllers:
     at most `MOFQL_MAX_BATCH_STATES` states a request)."""
-    policy = await _policy(request, job_id)
     content = await run_in_threadpool(service.act_batch, policy, body, settings.max_batch_states)
     return Response(content, media_type="application/json")
 
 
 @router.post("/{job_id}/rollout", response_model=RolloutResponse, summary="A greedy episode")
 async def rollout(
-    job_id: JobID, body: RolloutRequest, request: Request, settings: SettingsDep
+    job_id: JobID, body: RolloutRequest, policy: PolicyDep, settings: SettingsDep
 ) -> RolloutResponse:
-    policy = await _policy(request, job_id)
     return await run_in_threadpool(service.rollout, policy, body, settings.max_rollout_steps)
 
 
@@ -108,14 +100,11 @@ StateQuery = Annotated[GameState | None, Depends(state_query)]
 
 @router.get("/{job_id}/front", response_model=FrontResponse, summary="Global Q per ray")
 async def front(
-    job_id: JobID, request: Request, db: DatabaseDep, state: StateQuery
+    job_id: JobID, policy: PolicyDep, db: DatabaseDep, state: StateQuery
 ) -> FrontResponse:
     """At the given state, or else at the policy's default start state (the first of its
     fixed evaluation starts)."""
-    policy = await _policy(request, job_id)
-    if state is None:
-        return await run_in_threadpool(service.stored_front, db, policy, job_id)
-    return service.front_at(policy, state)
+    return await run_in_threadpool(service.front, db, policy, job_id, state)
 
 
 @router.get(
@@ -124,12 +113,14 @@ async def front(
     response_class=Response,
     responses=PNG,
 )
-async def trajectories_png(job_id: JobID, request: Request, state: StateQuery) -> Response:
+async def trajectories_png(
+    job_id: JobID, request: Request, policy: PolicyDep, state: StateQuery
+) -> Response:
     """Greedy rollouts from the state (default: the policy's default start) for theta in
     {pi/2, pi/4, 3pi/16, pi/8, pi/16, 0} (rows) and phi in {pi/2, 3pi/8, pi/4, pi/8, 0}
     (columns): the paper's grid and the axis preferences (theta = pi/2: phi = 0 evade
     only, phi = pi/2 target only; theta = 0 obstacle only)."""
-    start = service.start_of(await _policy(request, job_id), state)
+    start = service.start_of(policy, state)
     return await render(request, "trajectories_figure", start, policy_of=job_id)
 
 
@@ -147,6 +138,7 @@ PreferenceAngle = Annotated[
 async def front_png(
     job_id: JobID,
     request: Request,
+    policy: PolicyDep,
     state: StateQuery,
     theta: PreferenceAngle = math.pi / 4,
     phi: PreferenceAngle = math.pi / 4,
@@ -154,19 +146,18 @@ async def front_png(
     """The fired rules' front points at the state (default: the default start) as three
     2-D projections of the objectives, coloured by steering, each ray's global Q, and the
     points the preference (theta, phi) picks."""
-    start = service.start_of(await _policy(request, job_id), state)
+    start = service.start_of(policy, state)
     return await render(request, "front_figure", start, theta, phi, policy_of=job_id)
 
 
 @router.get("/{job_id}/q-sets", response_model=QSetsResponse, summary="A rule's Q-sets")
 def q_sets(
     job_id: JobID,
-    request: Request,
+    policy: PolicyDep,
     db: DatabaseDep,
     rule: Annotated[int, Query(description="rule index")],
     action: Annotated[int | None, Query(description="only this action")] = None,
 ) -> QSetsResponse:
-    policy = request.app.state.policies.get(job_id)
     return service.q_sets(db, policy, job_id, rule, action)
 
 
@@ -176,8 +167,8 @@ def q_sets(
     response_class=Response,
     responses={200: {"content": {"application/octet-stream": {}}}},
 )
-def download(job_id: JobID, request: Request) -> Response:
-    data = request.app.state.policies.data(job_id)
+def download(job_id: JobID, policies: PoliciesDep) -> Response:
+    data = policies.data(job_id)
     return Response(
         data,
         media_type="application/octet-stream",

@@ -14,9 +14,9 @@ from mofql.pareto import non_dominated
 from mofql.policy import Policy, game_state, state_dict
 from mofql.starts import evaluation_starts
 from server.db import Database
-from server.jobs import repository
 from server.jobs.service import job_or_404
 from server.jobs.states import JobStatus
+from server.policies import repository
 from server.policies.schemas import (
     ActBatchRequest,
     ActRequest,
@@ -223,13 +223,12 @@ def start_of(policy: Policy, state: GameState | None) -> np.ndarray:
     return start
 
 
-def front_at(policy: Policy, state: GameState) -> FrontResponse:
-    start = _state(state)
-    return _front(policy, start, policy.global_q(_observe(policy, start)))
-
-
-def stored_front(db: Database, policy: Policy, job_id: str) -> FrontResponse:
-    """The front at the default start state, as the worker stored it."""
+def front(db: Database, policy: Policy, job_id: str, state: GameState | None) -> FrontResponse:
+    """The global Q of every training ray at `state`, or at the default start state as the
+    worker stored it."""
+    if state is not None:
+        start = _state(state)
+        return _front(policy, start, policy.global_q(_observe(policy, start)))
     with db.read() as session:
         job = job_or_404(session, job_id)
         rows = repository.front_points(session, job.pk)

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
 from server.deps import DatabaseDep, SettingsDep, SweepID, TokenDep
 from server.figures import PNG, render
-from server.jobs.endpoints import Cursor, _limit
+from server.pagination import Cursor, SweepsLimit
 from server.sweeps import service
 from server.sweeps.schemas import SweepCreate, SweepList, SweepRead
 
@@ -25,13 +23,8 @@ def create_sweep(
 
 
 @router.get("", response_model=SweepList, summary="List sweeps, newest first")
-def list_sweeps(
-    db: DatabaseDep,
-    settings: SettingsDep,
-    cursor: Cursor = None,
-    limit: Annotated[int, Query(ge=1)] = 20,
-) -> SweepList:
-    return service.list_sweeps(db, cursor, _limit(limit, settings))
+def list_sweeps(db: DatabaseDep, limit: SweepsLimit, cursor: Cursor = None) -> SweepList:
+    return service.list_sweeps(db, cursor, limit)
 
 
 @router.get("/{sweep_id}", response_model=SweepRead, summary="Every cell's status and result")

@@ -18,12 +18,11 @@ from server.jobs.schemas import TrainConfigBody
 from server.jobs.service import (
     cancel_unfinished,
     check_quota,
-    decode_cursor,
-    encode_cursor,
     make_config,
 )
 from server.jobs.states import TERMINAL, JobStatus
 from server.models import Job, Sweep, aware
+from server.pagination import decode_cursor, encode_cursor, split_page
 from server.problems import conflict, field_error, invalid, not_found
 from server.settings import Settings
 from server.sweeps import repository
@@ -198,7 +197,7 @@ def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:
     before = decode_cursor(cursor)
     with db.read() as session:
         rows = repository.page(session, before, limit + 1)
-        page, more = rows[:limit], len(rows) > limit
+        page, more = split_page(rows, limit)
         items = [_read(session, s) for s in page]
     return SweepList(items=items, next_cursor=encode_cursor(page[-1].pk) if more else None)
 

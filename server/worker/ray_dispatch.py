@@ -24,7 +24,6 @@ import time
 from typing import Any
 
 from server.db import Database
-from server.jobs import repository as jobs
 from server.settings import Settings
 from server.worker import repository as workers
 from server.worker.runner import JobRunner, new_worker_id
@@ -81,7 +80,7 @@ class Dispatcher:
                 while len(running) < capacity and not stop.is_set():
                     owner = f"{self.id}-task-{os.urandom(4).hex()}"
                     job = self.db.transaction(
-                        lambda s, owner=owner: jobs.claim(s, owner, self.settings.lease_seconds)
+                        lambda s, owner=owner: workers.claim(s, owner, self.settings.lease_seconds)
                     )
                     if job is None:
                         break
@@ -102,7 +101,7 @@ class Dispatcher:
         the moment it is submitted. A task that dies is reported by Ray (`_collect`)."""
         workers.heartbeat(session, self.id, None)
         for job_pk, owner in running.values():
-            jobs.renew_lease(session, job_pk, owner, self.settings.lease_seconds)
+            workers.renew_lease(session, job_pk, owner, self.settings.lease_seconds)
 
     def _collect(self, ray: Any, running: dict[Any, tuple[int, str]]) -> None:
         """Forget finished tasks; a task that failed has its job's lease expired now."""
@@ -119,4 +118,4 @@ class Dispatcher:
                     job_pk,
                     type(error).__name__,
                 )
-                self.db.transaction(lambda s, p=job_pk, o=owner: jobs.expire_lease(s, p, o))
+                self.db.transaction(lambda s, p=job_pk, o=owner: workers.expire_lease(s, p, o))

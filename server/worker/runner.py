@@ -29,6 +29,7 @@ from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.states import JobStatus
 from server.models import Job
+from server.policies import repository as policies
 from server.settings import Settings
 from server.worker import repository as workers
 
@@ -91,7 +92,7 @@ class DatabaseReporter(Reporter):
 
     def write(self, session) -> None:
         """Write what is pending in `session`'s transaction; call `written` after commit."""
-        self.cancel = jobs.record_episodes(
+        self.cancel = workers.record_episodes(
             session,
             self.job_pk,
             self.worker_id,
@@ -124,12 +125,14 @@ class DatabaseReporter(Reporter):
 
     def checkpoint(self, checkpoint: Checkpoint) -> None:
         data = checkpoint.to_bytes()
-        self.commit(lambda s: jobs.save_checkpoint(s, self.job_pk, checkpoint.episodes_done, data))
+        self.commit(
+            lambda s: workers.save_checkpoint(s, self.job_pk, checkpoint.episodes_done, data)
+        )
 
     def should_stop(self) -> bool:
         if self.pending and not self.cancel:  # not written (and read) after this episode
             with self.db.read() as session:  # one row, and no lock on SQLite
-                self.cancel = jobs.cancel_requested(session, self.job_pk)
+                self.cancel = workers.cancel_requested(session, self.job_pk)
         return self.cancel or self.stop.is_set()
 
 
@@ -148,7 +151,7 @@ class LeaseKeeper:
         while not self._done.wait(period):
             try:
                 held = self.db.transaction(
-                    lambda s: jobs.renew_lease(
+                    lambda s: workers.renew_lease(
                         s, self.job_pk, self.worker_id, self.settings.lease_seconds
                     )
                 )
@@ -253,7 +256,7 @@ class JobRunner:
     def run_one(self) -> bool:
         """Claim and run one job; False when there was none."""
         job = self.db.transaction(
-            lambda s: jobs.claim(s, self.worker_id, self.settings.lease_seconds)
+            lambda s: workers.claim(s, self.worker_id, self.settings.lease_seconds)
         )
         if job is None:
             return False
@@ -263,11 +266,11 @@ class JobRunner:
     def _run_held(self, job: Job) -> None:
         try:
             self._run(job)
-        except jobs.LeaseLost:
+        except workers.LeaseLost:
             log.warning("worker %s lost the lease of job %s", self.worker_id, job.id)
 
     def _finish(self, job: Job, target: JobStatus, error: str | None = None) -> None:
-        self.db.transaction(lambda s: jobs.finish(s, job.pk, self.worker_id, target, error))
+        self.db.transaction(lambda s: workers.finish(s, job.pk, self.worker_id, target, error))
 
     def _run(self, job: Job) -> None:
         if job.cancel_requested:  # cancelled while its last worker was dead
@@ -281,7 +284,7 @@ class JobRunner:
         try:
             with LeaseKeeper(self.db, self.settings, job.pk, self.worker_id):
                 self._train(job)
-        except jobs.LeaseLost:
+        except workers.LeaseLost:
             raise
         except Exception as error:
             log.error("job %s failed: %s", job.id, traceback.format_exc())
@@ -294,7 +297,7 @@ class JobRunner:
         stored = self.db.transaction(lambda s: jobs.latest_checkpoint(s, job.pk))
         resume = None if stored is None else Checkpoint.from_bytes(stored.data)
         first = 0 if resume is None else resume.episodes_done
-        self.db.transaction(lambda s: jobs.begin_attempt(s, job, self.worker_id, first))
+        self.db.transaction(lambda s: workers.begin_attempt(s, job, self.worker_id, first))
         reporter = DatabaseReporter(self.db, self.settings, job, self.worker_id, self.stop)
         result = run(config, reporter, resume, threads=self.settings.worker_threads)
         if result.stopped:
@@ -311,8 +314,8 @@ class JobRunner:
             data = done.to_bytes()
 
             def stop(session) -> None:
-                jobs.save_checkpoint(session, job.pk, done.episodes_done, data)
-                jobs.finish(session, job.pk, self.worker_id, target)
+                workers.save_checkpoint(session, job.pk, done.episodes_done, data)
+                workers.finish(session, job.pk, self.worker_id, target)
 
             reporter.commit(stop)
         else:
@@ -325,7 +328,7 @@ class JobRunner:
             evaluation = evaluate_policy(policy)
 
             def succeed(session) -> None:
-                jobs.store_policy(
+                policies.store_policy(
                     session,
                     job.pk,
                     data,
@@ -334,6 +337,6 @@ class JobRunner:
                     shape,
                 )
                 jobs.store_evaluation(session, job.pk, evaluation)
-                jobs.finish(session, job.pk, self.worker_id, JobStatus.succeeded)
+                workers.finish(session, job.pk, self.worker_id, JobStatus.succeeded)
 
             reporter.commit(succeed)

@@ -173,12 +173,21 @@ def test_a_body_that_is_not_json_is_400_saying_why(client, body, why):
     assert problem["detail"] == f"the body is not valid JSON: {why}"
 
 
-def test_list_parameters_are_checked(client):
+def test_list_parameters_are_checked(client, finished_job):
     assert client.get("/v1/jobs", params={"limit": 0}).status_code == 422
-    over = client.get("/v1/jobs", params={"limit": 10_000})
-    assert over.status_code == 422 and over.json()["errors"][0]["field"] == "limit"
-    cursor = client.get("/v1/jobs", params={"cursor": "%%%"})
-    assert cursor.status_code == 422 and cursor.json()["errors"][0]["field"] == "cursor"
+    # every list refuses a page over its most, naming it (none cuts it silently)
+    for path, most in (
+        ("/v1/jobs", 200),
+        ("/v1/sweeps", 200),
+        (f"/v1/jobs/{finished_job['id']}/metrics", 10_000),
+    ):
+        assert client.get(path, params={"limit": most}).status_code == 200, path
+        over = client.get(path, params={"limit": most + 1})
+        assert over.status_code == 422, path
+        (error,) = over.json()["errors"]
+        assert (error["field"], error["message"]) == ("limit", f"at most {most}"), path
+        cursor = client.get(path, params={"cursor": "%%%"})
+        assert cursor.status_code == 422 and cursor.json()["errors"][0]["field"] == "cursor"
     status = client.get("/v1/jobs", params={"status": "sleeping"})
     assert status.status_code == 422 and status.json()["errors"][0]["field"] == "status"
 

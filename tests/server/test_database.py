@@ -20,6 +20,7 @@ from server.db import Base, Database, downgrade, head_revision, upgrade
 from server.jobs import repository
 from server.models import Job
 from server.settings import Settings
+from server.worker import repository as workers
 from tests.service import TINY, Service, submit, wait_for
 
 
@@ -71,7 +72,7 @@ def test_concurrent_claims_never_give_one_job_to_two_workers(database_url):
         mine = Database(settings)
         start.wait()
         while True:
-            job = mine.transaction(lambda s: repository.claim(s, name, 60))
+            job = mine.transaction(lambda s: workers.claim(s, name, 60))
             if job is None:
                 break
             with lock:
@@ -102,11 +103,11 @@ def test_a_claim_on_postgresql_passes_over_a_job_another_claim_holds(postgres_ur
             with other.session() as session:
                 # were `first` waited for, this would fail after 2 s instead of hanging
                 session.execute(text("SET LOCAL lock_timeout = '2s'"))
-                job = repository.claim(session, "w1", 60)
+                job = workers.claim(session, "w1", 60)
                 assert job is not None and job.pk == second and job.lease_owner == "w1"
-        job = other.transaction(lambda s: repository.claim(s, "w2", 60))  # released now
+        job = other.transaction(lambda s: workers.claim(s, "w2", 60))  # released now
         assert job is not None and job.pk == first and job.status == "running"
-        assert other.transaction(lambda s: repository.claim(s, "w3", 60)) is None
+        assert other.transaction(lambda s: workers.claim(s, "w3", 60)) is None
     finally:
         db.dispose()
         other.dispose()
