@@ -80,6 +80,60 @@ def should_retry(
     return response is None or response.status_code in RETRY_STATUSES
 
 
+@dataclass(frozen=True)
+class Retries:
+    limit: int
+    backoff_base: float
+    backoff_max: float
+
+    def __post_init__(self) -> None:
+        if self.limit < 0:
+            raise ValueError(f"max_retries must be at least 0, got {self.limit}")
+
+    def delay(
+        self,
+        call: Call[Any],
+        response: httpx.Response | None,
+        error: Exception | None,
+        attempt: int,
+    ) -> float | None:
+        """Seconds before trying `call` again, or None to stop. A connection that was never
+        made is retried for any call: the request did not reach the service."""
+        never_sent = isinstance(error, httpx.ConnectError) and attempt < self.limit
+        if not (never_sent or should_retry(call, response, attempt, self.limit)):
+            return None
+        retry_after = None if response is None else response.headers.get("retry-after")
+        return backoff(attempt, retry_after, self.backoff_base, self.backoff_max)
+
+
+class ClientBase:
+    """What `Client` and `AsyncClient` set up alike: the URL and token (given, else
+    `MOFQL_URL`, `MOFQL_TOKEN`), the retry policy, the httpx client of their kind
+    (`_http_class`) and their resources (`_resources`: jobs, policies, sweeps)."""
+
+    _http_class: type[httpx.Client] | type[httpx.AsyncClient]
+    _resources: tuple[type, type, type]
+
+    def __init__(
+        self,
+        base_url: str | None = None,
+        token: str | None = None,
+        timeout: float = 30.0,
+        max_retries: int = 3,
+        *,
+        backoff_base: float = 0.25,
+        backoff_max: float = 8.0,
+        transport: Any = None,  # an httpx.BaseTransport (Client) or AsyncBaseTransport
+    ) -> None:
+        self._retries = Retries(max_retries, backoff_base, backoff_max)
+        self.base_url, token = settings(base_url, token)
+        self._http = self._http_class(
+            base_url=self.base_url, headers=headers(token), timeout=timeout, transport=transport
+        )
+        jobs, policies, sweeps = self._resources
+        self.jobs, self.policies, self.sweeps = jobs(self), policies(self), sweeps(self)
+
+
 def result(call: Call[T], response: httpx.Response) -> T:
     """The parsed answer, or the `APIError` its problem document describes."""
     if response.is_success:

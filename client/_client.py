@@ -17,16 +17,10 @@ import httpx
 from client import _calls as calls
 from client import _flows as flows
 from client import _models as m
-from client._base import Call, headers, settings, timeout_of
+from client._base import Call, ClientBase, timeout_of
 from client._progress import Progress
 
 T = TypeVar("T")
-
-
-def _retries(max_retries: int, backoff_base: float, backoff_max: float) -> flows.Retries:
-    if max_retries < 0:
-        raise ValueError(f"max_retries must be at least 0, got {max_retries}")
-    return flows.Retries(max_retries, backoff_base, backoff_max)
 
 
 def _send(http: httpx.Client, call: Call[Any]) -> tuple[httpx.Response | None, Exception | None]:
@@ -59,7 +53,7 @@ async def _send_async(
         return None, error
 
 
-class Client:
+class Client(ClientBase):
     """A synchronous client of the mofql service.
 
     `base_url` and `token` default to `MOFQL_URL` (else http://127.0.0.1:8000) and
@@ -67,35 +61,25 @@ class Client:
     idempotency key, reused across retries) are retried `max_retries` times with
     exponential backoff and jitter on connection errors, 429 and 5xx."""
 
-    def __init__(
-        self,
-        base_url: str | None = None,
-        token: str | None = None,
-        timeout: float = 30.0,
-        max_retries: int = 3,
-        *,
-        backoff_base: float = 0.25,
-        backoff_max: float = 8.0,
-        transport: httpx.BaseTransport | None = None,
-    ) -> None:
-        self._retries = _retries(max_retries, backoff_base, backoff_max)
-        self.base_url, token = settings(base_url, token)
-        self._http = httpx.Client(
-            base_url=self.base_url, headers=headers(token), timeout=timeout, transport=transport
-        )
-        self.jobs = Jobs(self)
-        self.policies = Policies(self)
-        self.sweeps = Sweeps(self)
+    _http: httpx.Client
+    jobs: Jobs
+    policies: Policies
+    sweeps: Sweeps
+    _http_class = httpx.Client
+
+    def _answer(self, step: flows.Step) -> Any:
+        """What a flow's step is resumed with: a request's answer, or nothing after a sleep."""
+        if isinstance(step, flows.Sleep):
+            time.sleep(step.seconds)
+            return None
+        assert isinstance(step, flows.Send), step
+        return _send(self._http, step.call)
 
     def _drive(self, flow: flows.Flow[T]) -> T:
         try:
             step = next(flow)
             while True:
-                if isinstance(step, flows.Sleep):
-                    time.sleep(step.seconds)
-                    step = flow.send(None)
-                else:
-                    step = flow.send(_send(self._http, step.call))
+                step = flow.send(self._answer(step))
         except StopIteration as done:
             return done.value  # type: ignore[no-any-return]
 
@@ -103,15 +87,18 @@ class Client:
         return self._drive(flows.request(self._retries, call))
 
     def _every(self, page_of: Callable[[str | None], Call[Any]]) -> Iterator[Any]:
-        """Every item of a paged list (`page_of(cursor)`), page after page as the
-        iteration goes."""
-        cursor = None
-        while True:
-            page = self._call(page_of(cursor))
-            yield from page.items
-            if page.next_cursor is None:
-                return
-            cursor = page.next_cursor
+        """Every item of a paged list (`flows.every`), as the iteration goes."""
+        flow = flows.every(self._retries, page_of)
+        try:
+            step = next(flow)
+            while True:
+                if isinstance(step, flows.Item):
+                    yield step.value
+                    step = flow.send(None)
+                else:
+                    step = flow.send(self._answer(step))
+        except StopIteration:
+            return
 
     def version(self) -> m.Version:
         return self._call(calls.version())
@@ -313,38 +300,27 @@ class Sweeps:
         return self._client._drive(flow)
 
 
-class AsyncClient:
+class AsyncClient(ClientBase):
     """The asynchronous twin of `Client`: the same calls, awaited."""
 
-    def __init__(
-        self,
-        base_url: str | None = None,
-        token: str | None = None,
-        timeout: float = 30.0,
-        max_retries: int = 3,
-        *,
-        backoff_base: float = 0.25,
-        backoff_max: float = 8.0,
-        transport: httpx.AsyncBaseTransport | None = None,
-    ) -> None:
-        self._retries = _retries(max_retries, backoff_base, backoff_max)
-        self.base_url, token = settings(base_url, token)
-        self._http = httpx.AsyncClient(
-            base_url=self.base_url, headers=headers(token), timeout=timeout, transport=transport
-        )
-        self.jobs = AsyncJobs(self)
-        self.policies = AsyncPolicies(self)
-        self.sweeps = AsyncSweeps(self)
+    _http: httpx.AsyncClient
+    jobs: AsyncJobs
+    policies: AsyncPolicies
+    sweeps: AsyncSweeps
+    _http_class = httpx.AsyncClient
+
+    async def _answer(self, step: flows.Step) -> Any:
+        if isinstance(step, flows.Sleep):
+            await asyncio.sleep(step.seconds)
+            return None
+        assert isinstance(step, flows.Send), step
+        return await _send_async(self._http, step.call)
 
     async def _drive(self, flow: flows.Flow[T]) -> T:
         try:
             step = next(flow)
             while True:
-                if isinstance(step, flows.Sleep):
-                    await asyncio.sleep(step.seconds)
-                    step = flow.send(None)
-                else:
-                    step = flow.send(await _send_async(self._http, step.call))
+                step = flow.send(await self._answer(step))
         except StopIteration as done:
             return done.value  # type: ignore[no-any-return]
 
@@ -352,14 +328,17 @@ class AsyncClient:
         return await self._drive(flows.request(self._retries, call))
 
     async def _every(self, page_of: Callable[[str | None], Call[Any]]) -> AsyncIterator[Any]:
-        cursor = None
-        while True:
-            page = await self._call(page_of(cursor))
-            for item in page.items:
-                yield item
-            if page.next_cursor is None:
-                return
-            cursor = page.next_cursor
+        flow = flows.every(self._retries, page_of)
+        try:
+            step = next(flow)
+            while True:
+                if isinstance(step, flows.Item):
+                    yield step.value
+                    step = flow.send(None)
+                else:
+                    step = flow.send(await self._answer(step))
+        except StopIteration:
+            return
 
     async def version(self) -> m.Version:
         return await self._call(calls.version())
@@ -531,3 +510,8 @@ class AsyncSweeps:
             self._client._retries, sweep_id, timeout, poll, Progress(progress, file)
         )
         return await self._client._drive(flow)
+
+
+# each client's resources, once their classes exist (`ClientBase.__init__` makes them)
+Client._resources = (Jobs, Policies, Sweeps)
+AsyncClient._resources = (AsyncJobs, AsyncPolicies, AsyncSweeps)

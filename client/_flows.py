@@ -1,14 +1,15 @@
 """The logic of every call, written once for both clients as generators ("flows").
 
 A flow yields `Send(call)` when it needs an answer (the client sends the request and
-resumes the flow with `(response, error)`) and `Sleep(seconds)` when it waits; it returns
-its result. `Client` drives flows with httpx's sync API and `time.sleep`, `AsyncClient`
-with the async API and `asyncio.sleep`: retries, waits and paging live only here."""
+resumes the flow with `(response, error)`), `Sleep(seconds)` when it waits and, for a paged
+list, `Item(value)` for each item; it returns its result. `Client` drives flows with
+httpx's sync API and `time.sleep`, `AsyncClient` with the async API and `asyncio.sleep`:
+retries, waits and paging live only here."""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -16,7 +17,7 @@ import httpx
 
 from client import _calls as calls
 from client import _models as m
-from client._base import Call, backoff, result, should_retry
+from client._base import Call, Retries, result
 from client._exceptions import (
     ConnectionFailed,
     JobCancelled,
@@ -28,6 +29,7 @@ from client._exceptions import (
 from client._progress import Progress
 
 T = TypeVar("T")
+Waited = TypeVar("Waited", m.Job, m.Sweep)
 
 
 @dataclass(frozen=True)
@@ -40,30 +42,15 @@ class Sleep:
     seconds: float
 
 
-Step = Send | Sleep
-Flow = Generator[Step, Any, T]
-
-
 @dataclass(frozen=True)
-class Retries:
-    limit: int
-    backoff_base: float
-    backoff_max: float
+class Item:
+    """One item of a paged list, handed out as the iteration goes (`every`)."""
 
-    def delay(
-        self,
-        call: Call[Any],
-        response: httpx.Response | None,
-        error: Exception | None,
-        attempt: int,
-    ) -> float | None:
-        """Seconds before trying `call` again, or None to stop. A connection that was never
-        made is retried for any call: the request did not reach the service."""
-        never_sent = isinstance(error, httpx.ConnectError) and attempt < self.limit
-        if not (never_sent or should_retry(call, response, attempt, self.limit)):
-            return None
-        retry_after = None if response is None else response.headers.get("retry-after")
-        return backoff(attempt, retry_after, self.backoff_base, self.backoff_max)
+    value: Any
+
+
+Step = Send | Sleep | Item
+Flow = Generator[Step, Any, T]
 
 
 def _transport_error(error: Exception, call: Call[Any]) -> TransportError:
@@ -87,15 +74,37 @@ def request(retries: Retries, call: Call[T]) -> Flow[T]:
         attempt += 1
 
 
-def metrics(retries: Retries, job_id: str) -> Flow[list[m.EpisodeMetric]]:
-    items: list[m.EpisodeMetric] = []
+def every(retries: Retries, page_of: Callable[[str | None], Call[Any]]) -> Flow[None]:
+    """Every item of a paged list (`page_of(cursor)` a page's call), as `Item`s, page after
+    page as the iteration goes."""
     cursor = None
     while True:
-        page = yield from request(retries, calls.metrics(job_id, cursor))
-        items += page.items
+        page = yield from request(retries, page_of(cursor))
+        for item in page.items:
+            yield Item(item)
         if page.next_cursor is None:
-            return items
+            return
         cursor = page.next_cursor
+
+
+def collected(flow: Flow[None]) -> Flow[list[Any]]:
+    """The items `flow` hands out, as one list."""
+    items: list[Any] = []
+    reply = None
+    try:
+        while True:
+            step = flow.send(reply)
+            if isinstance(step, Item):
+                items.append(step.value)
+                reply = None
+            else:
+                reply = yield step
+    except StopIteration:
+        return items
+
+
+def metrics(retries: Retries, job_id: str) -> Flow[list[m.EpisodeMetric]]:
+    return collected(every(retries, lambda cursor: calls.metrics(job_id, cursor)))
 
 
 def _settled(job: m.Job) -> bool:
@@ -107,35 +116,40 @@ def _settled(job: m.Job) -> bool:
     return job.status == "succeeded"
 
 
-def wait_job(
-    retries: Retries, job_id: str, timeout: float | None, poll: float, bar: Progress
-) -> Flow[m.Job]:
+def _wait(
+    retries: Retries,
+    call: Call[Waited],
+    done: Callable[[Waited], bool],
+    show: Callable[[Waited], None],
+    kind: str,
+    timeout: float | None,
+    poll: float,
+    bar: Progress,
+) -> Flow[Waited]:
+    """Poll `call` every `poll` seconds, each answer drawn (`show`, on `bar`), until `done`
+    says so; `WaitTimedOut` after `timeout` seconds."""
     deadline = None if timeout is None else time.monotonic() + timeout
     try:
         while True:
-            job = yield from request(retries, calls.get_job(job_id))
-            bar.job(job)
-            if _settled(job):
-                return job
+            thing = yield from request(retries, call)
+            show(thing)
+            if done(thing):
+                return thing
             if deadline is not None and time.monotonic() >= deadline:
-                raise WaitTimedOut(job, timeout or 0.0, "job")
+                raise WaitTimedOut(thing, timeout or 0.0, kind)
             yield Sleep(poll)
     finally:
         bar.close()
+
+
+def wait_job(
+    retries: Retries, job_id: str, timeout: float | None, poll: float, bar: Progress
+) -> Flow[m.Job]:
+    return _wait(retries, calls.get_job(job_id), _settled, bar.job, "job", timeout, poll, bar)
 
 
 def wait_sweep(
     retries: Retries, sweep_id: str, timeout: float | None, poll: float, bar: Progress
 ) -> Flow[m.Sweep]:
-    deadline = None if timeout is None else time.monotonic() + timeout
-    try:
-        while True:
-            sweep = yield from request(retries, calls.get_sweep(sweep_id))
-            bar.sweep(sweep)
-            if sweep.done:
-                return sweep
-            if deadline is not None and time.monotonic() >= deadline:
-                raise WaitTimedOut(sweep, timeout or 0.0, "sweep")
-            yield Sleep(poll)
-    finally:
-        bar.close()
+    done = lambda sweep: sweep.done  # noqa: E731
+    return _wait(retries, calls.get_sweep(sweep_id), done, bar.sweep, "sweep", timeout, poll, bar)
