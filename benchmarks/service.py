@@ -26,18 +26,15 @@ import asyncio
 import contextlib
 import json
 import os
-import signal
-import socket
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import httpx
 
-MOFQL = str(Path(sys.executable).with_name("mofql"))
+from server.testing import ServeProcess
+
 CONCURRENCY = (1, 8, 32)
 ROUNDS = 3  # alternating rounds per endpoint and concurrency
 ROUND_SECONDS = 1.5
@@ -53,91 +50,8 @@ TARGET_ACT_P50_MS = 2.0
 TARGET_THROUGHPUT_RATIO = 0.5
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Service:
-    """One `mofql serve` process (API + workers) with its own SQLite file; `source` runs the
-    server of another source tree (for a before/after comparison)."""
-
-    def __init__(
-        self,
-        directory: Path,
-        workers: int = 2,
-        source: Path | None = None,
-        args: tuple[str, ...] = (),
-        env: dict[str, str] | None = None,
-    ) -> None:
-        self.directory = directory
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.workers = workers
-        self.env = {
-            **os.environ,
-            "MOFQL_DATABASE_URL": f"sqlite:///{directory / 'mofql.db'}",
-            **(env or {}),
-        }
-        self.args = args
-        self.command = [MOFQL]
-        if source is not None:
-            self.env["PYTHONPATH"] = str(source)
-            self.command = [
-                sys.executable,
-                "-c",
-                "import sys; from mofql.cli import main; sys.exit(main())",
-            ]
-        self.log = directory / "serve.log"
-        self.process: subprocess.Popen | None = None
-
-    def __enter__(self) -> Service:
-        self._log_file = self.log.open("ab")
-        self.process = subprocess.Popen(
-            [
-                *self.command,
-                "serve",
-                "--port",
-                str(self.port),
-                "--workers",
-                str(self.workers),
-                *self.args,
-            ],
-            env=self.env,
-            cwd=self.directory,
-            stdout=self._log_file,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline:
-            if self.process.poll() is not None:
-                raise RuntimeError(f"mofql serve exited:\n{self.log.read_text()[-3000:]}")
-            try:
-                if httpx.get(f"{self.url}/readyz", timeout=1).status_code == 200:
-                    return self
-            except httpx.TransportError:
-                pass
-            time.sleep(0.1)
-        raise RuntimeError(f"mofql serve not ready:\n{self.log.read_text()[-3000:]}")
-
-    def __exit__(self, *_) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-            try:
-                self.process.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait()
-        self.process = None
-        self._log_file.close()
-
-    def cpu_seconds(self) -> float:
-        """User + system CPU time of the API process so far (its workers not included)."""
-        assert self.process is not None
-        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+# the service as the tests start it: `server.testing.ServeProcess` (a context manager)
+Service = ServeProcess
 
 
 def _percentile(sorted_values: list[float], q: float) -> float:

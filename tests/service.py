@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Iterator
@@ -19,16 +17,10 @@ import httpx
 from sqlalchemy import create_engine, make_url, text
 from sqlalchemy.pool import NullPool
 
-MOFQL = str(Path(sys.executable).with_name("mofql"))  # the installed command line
+from server.testing import MOFQL, ServeProcess
 
 # a job that trains in well under a second once the kernels are loaded
 TINY = {"episodes": 20, "n_rays": 3, "eval_starts": 2, "max_steps": 150}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # the PostgreSQL server of the tests: a URL whose role may create databases (`.ci/run` sets it)
@@ -53,39 +45,28 @@ def fresh_postgres_database(admin_url: str) -> Iterator[str]:
         admin.dispose()
 
 
-class Service:
-    """One `mofql serve` process and the database it owns: `database_url` (or the setting
-    MOFQL_DATABASE_URL) if given, e.g. a fresh PostgreSQL database, else a SQLite file in
-    `directory`; `serve` migrates it."""
+class Service(ServeProcess):
+    """`server.testing.ServeProcess` with the tests' settings (a 3 s lease, fast polling,
+    checkpoints every 10 episodes, no token cache), any other setting as a keyword
+    (`MOFQL_...="..."`), and helpers to reach its database."""
 
     def __init__(
         self, directory: Path, workers: int = 2, *, database_url: str | None = None, **settings: str
     ) -> None:
-        self.directory = directory
-        self.database_url = (
-            database_url
-            or settings.pop("MOFQL_DATABASE_URL", None)
-            or f"sqlite:///{directory / 'mofql.db'}"
+        test_settings = {
+            "MOFQL_LEASE_SECONDS": "3",
+            "MOFQL_POLL_SECONDS": "0.1",
+            "MOFQL_CHECKPOINT_EVERY": "10",
+            "MOFQL_TOKEN_CACHE_SECONDS": "0",
+        }
+        super().__init__(
+            directory, workers, database_url=database_url, env={**test_settings, **settings}
         )
         url = make_url(self.database_url)
         # the SQLite file (for the tests that lock it), None on another database
         self.database = (
             Path(url.database) if url.get_backend_name() == "sqlite" and url.database else None
         )
-        self.workers = workers
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.env = {
-            **os.environ,
-            "MOFQL_DATABASE_URL": self.database_url,
-            "MOFQL_LEASE_SECONDS": "3",
-            "MOFQL_POLL_SECONDS": "0.1",
-            "MOFQL_CHECKPOINT_EVERY": "10",
-            "MOFQL_TOKEN_CACHE_SECONDS": "0",
-            **settings,
-        }
-        self.process: subprocess.Popen | None = None
-        self.log = directory / "serve.log"
 
     def command(self, *args: str, check: bool = True) -> subprocess.CompletedProcess:
         """`mofql <args>` against this service's database."""
@@ -98,41 +79,6 @@ class Service:
             check=check,
             timeout=120,
         )
-
-    def start(self, timeout: float = 180.0, wait: bool = True) -> None:
-        """Start `mofql serve`; with `wait`, until /readyz answers 200 (a worker has warmed
-        up: about a minute on a fresh install, whose kernels are compiled first)."""
-        self.process = subprocess.Popen(
-            [MOFQL, "serve", "--port", str(self.port), "--workers", str(self.workers)],
-            env=self.env,
-            cwd=self.directory,
-            stdout=self.log.open("ab"),
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        if not wait:
-            return
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.process.poll() is not None:
-                raise RuntimeError(f"mofql serve exited:\n{self.log.read_text()[-3000:]}")
-            try:
-                if httpx.get(f"{self.url}/readyz", timeout=1).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            time.sleep(0.1)
-        raise RuntimeError(f"mofql serve not ready:\n{self.log.read_text()[-3000:]}")
-
-    def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-            try:
-                self.process.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait()
-        self.process = None
 
     def sql(self, query: str, **params) -> list[tuple]:
         engine = create_engine(self.database_url, poolclass=NullPool)

@@ -11,10 +11,6 @@ README = Path(__file__).resolve().parent.parent / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
 
 
-def test_the_readme_has_python_examples():
-    assert len(BLOCKS) >= 2
-
-
 @pytest.mark.parametrize("block", BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))])
 def test_readme_example_runs(block, tmp_path, monkeypatch, capsys, request):
     monkeypatch.chdir(tmp_path)

@@ -17,11 +17,11 @@ import pytest
 
 import mofql
 from mofql.policy import Policy
+from server.testing import free_port
 from tests.service import (
     MOFQL,
     TINY,
     Service,
-    free_port,
     kill_worker_of,
     submit,
     wait_episode,
