@@ -5,7 +5,7 @@ import { ApiError, get } from "./api.js";
 import { bus } from "./app.js";
 import { curves, run } from "./charts.js";
 import { actions, configSchema } from "./jobs.js";
-import { badge, h, notice, number, progressBar, rate, seconds, throttle, when } from "./util.js";
+import { badge, h, notice, number, progressBar, rate, seconds, when } from "./util.js";
 
 const OUTCOMES = ["target", "captured", "collision", "out_of_bounds", "timeout"];
 
@@ -72,9 +72,20 @@ export function jobPage(main, { id }) {
   let job = null;
   let evaluation = null;
 
-  const drawCurves = throttle(async () => {
+  // while the job trains, every episode's metrics are read again: at most every 2 s, and
+  // less often as they grow (every 10 s at 20,000 episodes)
+  let wait = 2000;
+  let timer = null;
+  let last = 0;
+  const drawCurves = () => {
+    clearTimeout(timer);
+    timer = setTimeout(drawNow, Math.max(0, last + wait - Date.now()));
+  };
+  const drawNow = async () => {
+    last = Date.now();
     try {
       const r = await run(job);
+      wait = Math.max(2000, r.hypervolumes.length / 2);
       if (!r.hypervolumes.length) {
         chart.replaceChildren(h("p", { class: "empty" }, "No episode yet."));
         return;
@@ -84,7 +95,7 @@ export function jobPage(main, { id }) {
     } catch (error) {
       notice(`curves: ${error.message}`, "error");
     }
-  }, 2000);
+  };
 
   async function show(next, fresh) {
     const finishedNow = job && job.status !== "succeeded" && next.status === "succeeded";
@@ -124,6 +135,7 @@ export function jobPage(main, { id }) {
   if (bus.ready) load();
   return () => {
     off();
+    clearTimeout(timer);
     if (window.Plotly) Plotly.purge(chart);
   };
 }
