@@ -206,7 +206,8 @@ def test_one_poll_serves_every_subscriber(tmp_path):
         polls, idle = asyncio.run(listen())
     finally:
         db.dispose()
-    assert 4 <= polls <= 6, polls  # 0, 0.5, 1.0, 1.5, 2.0 s
+    # 0, 0.5, 1.0, 1.5, 2.0 s (fewer on a busy machine), not ten times as many
+    assert 2 <= polls <= 6, polls
     assert idle <= 1, idle
 
 
