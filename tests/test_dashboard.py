@@ -94,7 +94,8 @@ class Tab:
     def _route(self, route) -> None:
         url = route.request.url
         self.requests.append((route.request.method, url))
-        if url.startswith("data:") or urlsplit(url).netloc == self.netloc:
+        # data: and the page's own blob: URLs (a downloaded figure) stay in the browser
+        if url.startswith("data:") or urlsplit(url.removeprefix("blob:")).netloc == self.netloc:
             route.continue_()
         else:
             self.foreign.append(url)
@@ -244,7 +245,7 @@ def test_the_page_loads_from_the_service_alone_and_filters(tab, client, trained,
     assert _row(tab, trained["id"]).count() == 1
     tab.check()
     # every request went to the service, and the page itself forbids any other
-    assert all(urlsplit(url).netloc == tab.netloc for _, url in tab.requests)
+    assert all(urlsplit(url.removeprefix("blob:")).netloc == tab.netloc for _, url in tab.requests)
     policy = httpx.get(tab.service.url).headers["content-security-policy"]
     assert "connect-src 'self'" in policy
 

@@ -171,7 +171,7 @@ export function explorerPage(main, { id }) {
     layer.paths.replaceChildren(
       s("polyline", { id: "pursuer-path", class: "path pursuer", points: line(pursuerPoints), dataset: { points: JSON.stringify(pursuerPoints) } }),
       s("polyline", { id: "evader-path", class: "path evader", points: line(evaderPoints), dataset: { points: JSON.stringify(evaderPoints) } }),
-      end ? s("circle", { cx: end[0], cy: end[1], r: 0.12, class: "end" }) : null,
+      ...(end ? [s("circle", { cx: end[0], cy: end[1], r: 0.12, class: "end" })] : []),
     );
   }
 

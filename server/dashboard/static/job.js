@@ -100,7 +100,7 @@ export function jobPage(main, { id }) {
   async function show(next, fresh) {
     const finishedNow = job && job.status !== "succeeded" && next.status === "succeeded";
     job = next;
-    header.replaceChildren(h("h1", {}, job.name || job.id), job.name ? h("small", {}, job.id) : null, actions(job, (answer) => {
+    header.replaceChildren(h("h1", {}, job.name || job.id), h("small", {}, job.name ? job.id : ""), actions(job, (answer) => {
       if (answer?.deleted) location.hash = "#/";
       else if (answer?.id) show(answer, false);
     }));

@@ -255,10 +255,11 @@ export function jobsPage(main, { query }) {
       more.hidden = !cursor;
       loaded = true;
       for (const event of pending) apply(event);
-      pending = null;
       draw();
     } catch (error) {
       if (!(error instanceof ApiError && error.status === 401)) notice(`jobs: ${error.message}`, "error");
+    } finally {
+      pending = null;
     }
   }
 

@@ -43,7 +43,9 @@ export function sweepPage(main, { id }) {
   let figureUrl = null;
   let succeeded = -1;
 
-  async function drawFigure() {
+  // drawn by the service's figure processes: at most every 5 s, however fast cells succeed
+  const drawFigure = throttle(() => drawFigureNow(), 5000);
+  async function drawFigureNow() {
     try {
       const file = await blob(`sweeps/${id}/figure.png`);
       if (figureUrl) URL.revokeObjectURL(figureUrl);
@@ -56,7 +58,7 @@ export function sweepPage(main, { id }) {
 
   function draw() {
     header.replaceChildren(
-      h("h1", {}, sweep.name || sweep.id), sweep.name ? h("small", {}, sweep.id) : null,
+      h("h1", {}, sweep.name || sweep.id), h("small", {}, sweep.name ? sweep.id : ""),
       h("span", { class: "counts" }, Object.entries(sweep.counts).map(([status, n]) => [badge(status), ` ${n} `])),
       h("span", { class: "actions" },
         sweep.done ? null : h("button", { type: "button", dataset: { action: "cancel-sweep" }, onclick: async () => {
