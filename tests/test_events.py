@@ -15,9 +15,12 @@ from pathlib import Path
 import httpx
 import pytest
 
+from mofql.config import TrainConfig
 from server import db as database
 from server.db import Database
+from server.jobs import repository
 from server.jobs.events import JobEvents
+from server.models import Job
 from server.settings import Settings
 from tests.service import TINY, Service, submit, wait_for
 
@@ -237,3 +240,54 @@ def test_the_dashboard_and_its_assets_come_from_the_service(service):
             answer = client.get(f"/ui/static/{name}")
             assert answer.status_code == 200
             assert "javascript" in answer.headers["content-type"]
+
+
+def test_the_poll_finds_each_change_once_on_each_database(database_url):
+    """The poll itself, on SQLite and on PostgreSQL: new, changed, resumed and deleted jobs
+    are each one event, nothing is repeated, and a burst larger than one IN (...) chunk of
+    the query (a sweep's cells) is seen whole."""
+    database.upgrade(database_url)
+    db = Database(Settings(database_url=database_url))
+    config = TrainConfig(**TINY).to_dict()
+
+    def add(name: str) -> tuple[int, str]:
+        return db.transaction(
+            lambda s: (lambda j: (j.pk, j.id))(repository.add_job(s, config, name))
+        )
+
+    def seen(events: list[dict]) -> list[tuple[str, str, str | None]]:
+        return [
+            (e["type"], e["job"]["id"], e["job"]["status"])
+            if e["type"] == "changed"
+            else (e["type"], e["job_id"], None)
+            for e in events
+        ]
+
+    hub = JobEvents(db)
+    try:
+        first_pk, first = add("first")
+        assert hub.poll() == []  # the first poll learns the jobs
+        assert hub.poll() == []
+        _, second = add("second")
+        events = hub.poll()
+        assert seen(events) == [("changed", second, "queued")]
+        assert events[0]["job"]["name"] == "second" and events[0]["job"]["config"] == config
+        assert hub.poll() == []
+        db.transaction(lambda s: repository.cancel_queued(s, first_pk))
+        assert seen(hub.poll()) == [("changed", first, "cancelled")]
+        db.transaction(lambda s: repository.resume(s, first_pk))
+        assert seen(hub.poll()) == [("changed", first, "queued")]
+        db.transaction(lambda s: repository.cancel_queued(s, first_pk))
+        db.transaction(lambda s: repository.delete_finished(s, Job.pk == first_pk))
+        assert seen(hub.poll()) == [("deleted", first, None)]
+        assert hub.poll() == []
+        burst = [add(f"cell {i}") for i in range(1200)]
+        events = hub.poll()
+        assert [e["job"]["id"] for e in events] == [job_id for _, job_id in burst]
+        for pk, _ in burst:  # each finishes: found among the unfinished of the last poll
+            db.transaction(lambda s, pk=pk: repository.cancel_queued(s, pk))
+        events = hub.poll()
+        assert len(events) == 1200 and {e["job"]["status"] for e in events} == {"cancelled"}
+        assert hub.poll() == []
+    finally:
+        db.dispose()
