@@ -45,9 +45,9 @@ from mofql.game import (
     _pursuer_steering,
     _reward,
     _step,
+    game_state,
     max_step_reward,
 )
-from mofql.policy import game_state
 from mofql.starts import _start
 
 PursuerStrategy = Callable[[np.ndarray, GameParams], float]

@@ -183,6 +183,24 @@ def heading_toward(from_x: float, from_y: float, to_x: float, to_y: float) -> fl
     return math.atan2(to_y - from_y, to_x - from_x)
 
 
+def game_state(
+    evader: tuple[float, float, float],
+    pursuer: tuple[float, float] | tuple[float, float, float],
+) -> np.ndarray:
+    """A game state from `(x, y, heading)` of the evader and `(x, y[, heading])` of the
+    pursuer; without a heading the pursuer faces the evader."""
+    ex, ey, eh = (float(v) for v in evader)
+    if len(pursuer) == 2:
+        px, py = (float(v) for v in pursuer)
+        ph = heading_toward(px, py, ex, ey)
+    else:
+        px, py, ph = (float(v) for v in pursuer)
+    state = np.array([ex, ey, eh, px, py, ph])
+    if not np.all(np.isfinite(state)):
+        raise ValueError("a game state must be finite: found NaN or infinite values")
+    return state
+
+
 def random_start(
     rng: np.random.Generator,
     p: GameParams,

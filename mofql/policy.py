@@ -42,11 +42,8 @@ from mofql.agent import (
 )
 from mofql.config import TrainConfig
 from mofql.fuzzy import _fire, fire
-from mofql.game import (
-    OUTCOMES,
-    _observation,
-    heading_toward,
-)
+from mofql.game import OUTCOMES, _observation
+from mofql.game import game_state as game_state  # its home is mofql.game; README imports it here
 from mofql.pareto import ray_direction
 from mofql.rollouts import RULE_TABLE, _play
 
@@ -153,24 +150,6 @@ def state_dict(state) -> dict:
         "evader": {"x": ex, "y": ey, "heading": eh},
         "pursuer": {"x": px, "y": py, "heading": ph},
     }
-
-
-def game_state(
-    evader: tuple[float, float, float],
-    pursuer: tuple[float, float] | tuple[float, float, float],
-) -> np.ndarray:
-    """A game state from `(x, y, heading)` of the evader and `(x, y[, heading])` of the
-    pursuer; without a heading the pursuer faces the evader."""
-    ex, ey, eh = (float(v) for v in evader)
-    if len(pursuer) == 2:
-        px, py = (float(v) for v in pursuer)
-        ph = heading_toward(px, py, ex, ey)
-    else:
-        px, py, ph = (float(v) for v in pursuer)
-    state = np.array([ex, ey, eh, px, py, ph])
-    if not np.all(np.isfinite(state)):
-        raise ValueError("a game state must be finite: found NaN or infinite values")
-    return state
 
 
 def _directions(thetas: np.ndarray, phis: np.ndarray) -> np.ndarray:
