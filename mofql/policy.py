@@ -46,6 +46,7 @@ from mofql.game import OUTCOMES, _observation
 from mofql.game import game_state as game_state  # its home is mofql.game; README imports it here
 from mofql.pareto import ray_direction
 from mofql.rollouts import RULE_TABLE, _play
+from mofql.starts import evaluation_starts
 
 FORMAT = "mofql-policy"
 FORMAT_VERSION = 1
@@ -305,6 +306,24 @@ class Policy:
         out = np.empty((self._agent.directions.shape[0], 3))
         _global_q(self.tables, rules, strengths, rules.shape[0], out)
         return out
+
+    def default_start(self) -> np.ndarray:
+        """The policy's default start state: the first of its fixed evaluation starts
+        (`mofql.starts.evaluation_starts`), where training measures the global
+        hypervolume. A `(6,)` game state."""
+        return evaluation_starts(self.config)[0]
+
+    def front_at(self, state=None) -> list[dict[str, float]]:
+        """The global Q of every training ray at the game state `state` (by default
+        `default_start()`): one `{"ray", "theta", "phi", "q_ep", "q_et", "q_eo"}` per ray,
+        in ray order, `q_*` the components of `Q*_i(x)` (`global_q` of the state's
+        input). A state the policy cannot observe is a `ValueError` (`observe`)."""
+        start = self.default_start() if state is None else state
+        q = self.global_q(self.observe(start))
+        return [
+            {"ray": i, "theta": float(t), "phi": float(p), "q_ep": a, "q_et": b, "q_eo": c}
+            for i, ((t, p), (a, b, c)) in enumerate(zip(self.ray_angles, q.tolist(), strict=True))
+        ]
 
     def q_sets(self, rule: int) -> list[np.ndarray]:
         """The Q-set of each action of `rule`."""

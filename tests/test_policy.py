@@ -56,6 +56,27 @@ def test_rollout_ends_with_an_outcome_and_its_return(small_result):
     assert short.steps <= 3
 
 
+def test_the_front_at_a_state_is_the_global_q_of_every_ray_there(small_result):
+    """What the service stores and answers as a policy's front: the default start is the
+    first fixed evaluation start (where training measures the global hypervolume), and the
+    front there, or at any state, holds each training ray's angles and `Q*_i(x)`."""
+    from mofql.starts import evaluation_starts
+
+    policy = small_result.policy
+    start = policy.default_start()
+    np.testing.assert_array_equal(start, evaluation_starts(policy.config)[0])
+    other = game_state((1.0, 5.0, 0.0), (3.0, 1.0))
+    for state, rows in ((start, policy.front_at()), (other, policy.front_at(other))):
+        q = policy.global_q(policy.observe(state))
+        assert [r["ray"] for r in rows] == list(range(policy.config.n_rays))
+        assert [[r["theta"], r["phi"]] for r in rows] == policy.ray_angles.tolist()
+        assert [[r["q_ep"], r["q_et"], r["q_eo"]] for r in rows] == q.tolist()
+        assert json.loads(json.dumps(rows)) == rows  # plain numbers, as stored and served
+    assert policy.front_at(start) == policy.front_at()
+    with pytest.raises(ValueError, match="game state"):
+        policy.front_at([1.0, 5.0, 0.0])
+
+
 def test_save_and_load_round_trip(small_result, tmp_path):
     policy = small_result.policy
     path = tmp_path / "p.npz"
