@@ -1,58 +1,15 @@
-"""The paper's table "Simulation time of PEGs" (seconds for 1000 training episodes).
-
-Keys are `(H, tau, gamma)`. The paper labels the second gamma row of the H = 10 block
-"0.2"; every other block has 0.3 there, so it is taken as 0.3. All 125 cells sum to
-1,069,255 s, as the paper says (12.4 days)."""
+"""The paper's protocol and its table "Simulation time of PEGs", for the benchmarks: they
+are the core's reproduction data, kept in `mofql.paper` (with the paper's preference grid)
+and read from there by the experiments too."""
 
 from __future__ import annotations
 
-H_VALUES = (5, 10, 20, 30, 50)
-TAU_VALUES = (1.0, 2.0, 5.0, 10.0, 20.0)
-GAMMA_VALUES = (0.1, 0.3, 0.5, 0.7, 0.9)
+from mofql.paper import (
+    GAMMA_VALUES,
+    H_VALUES,
+    PAPER_SECONDS,
+    PAPER_TOTAL_SECONDS,
+    TAU_VALUES,
+)
 
-_ROWS = {
-    5: [
-        [1002, 884, 1082, 1090, 1113],
-        [1122, 944, 1256, 1309, 1425],
-        [1368, 1023, 1407, 1543, 1613],
-        [1595, 1149, 1628, 1772, 1846],
-        [1702, 1395, 1821, 1931, 2061],
-    ],
-    10: [
-        [1552, 1374, 1646, 1671, 1714],
-        [1684, 1458, 1901, 1973, 2157],
-        [2091, 1581, 2119, 2347, 2463],
-        [2395, 1753, 2492, 2692, 2817],
-        [2560, 2103, 2756, 2940, 3101],
-    ],
-    20: [
-        [5038, 4454, 5443, 5464, 5598],
-        [5657, 4738, 6328, 6580, 7133],
-        [6879, 5136, 7059, 7753, 8079],
-        [8021, 5763, 8165, 8889, 9238],
-        [8557, 7010, 9152, 9663, 10330],
-    ],
-    30: [
-        [8049, 7114, 8665, 8763, 5597],
-        [8988, 7577, 10067, 10485, 11427],
-        [10952, 8187, 11265, 12380, 12948],
-        [12776, 9220, 13036, 14219, 14786],
-        [13653, 11199, 14590, 15489, 16504],
-    ],
-    50: [
-        [15044, 13292, 16232, 16356, 16699],
-        [16839, 14184, 18865, 19638, 21409],
-        [20521, 15355, 21123, 23161, 24225],
-        [23969, 17242, 24421, 26618, 27736],
-        [25551, 20945, 27358, 28994, 30994],
-    ],
-}
-
-PAPER_SECONDS = {
-    (h, tau, gamma): float(_ROWS[h][g][t])
-    for h in H_VALUES
-    for g, gamma in enumerate(GAMMA_VALUES)
-    for t, tau in enumerate(TAU_VALUES)
-}
-PAPER_TOTAL_SECONDS = sum(PAPER_SECONDS.values())
-assert PAPER_TOTAL_SECONDS == 1_069_255
+__all__ = ["GAMMA_VALUES", "H_VALUES", "PAPER_SECONDS", "PAPER_TOTAL_SECONDS", "TAU_VALUES"]

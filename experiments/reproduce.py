@@ -46,10 +46,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES  # noqa: E402
 from client import Client  # noqa: E402
 from mofql import Policy, plots  # noqa: E402
 from mofql.agent import QTables, agent_params, refresh_all  # noqa: E402
+from mofql.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES  # noqa: E402
 from mofql.selection import action_probabilities  # noqa: E402
 
 # evader west of the obstacle, heading east at it and the target behind it; pursuer north
