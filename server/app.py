@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -20,7 +21,8 @@ from server.jobs.events import JobEvents
 from server.jobs.events import router as events_router
 from server.jobs.retention import Retention
 from server.policies.endpoints import router as policies_router
-from server.policies.service import PolicyCache
+from server.policies.service import policy_file
+from server.policy_cache import PolicyCache
 from server.settings import Settings
 from server.sweeps.endpoints import router as sweeps_router
 
@@ -109,11 +111,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         db = Database(settings)
         db.check_schema()  # refuse to serve a schema this code was not written for
         app.state.db = db
-        app.state.policies = PolicyCache(db, settings.policy_cache_bytes)
+        app.state.policies = PolicyCache(
+            functools.partial(policy_file, db), settings.policy_cache_bytes
+        )
         app.state.tokens = TokenCache(db, settings.token_cache_seconds, settings.token_required)
         retention = Retention(db, settings, app.state.policies.forget)
         retention.start()
-        app.state.figures = Figures(settings)
+        app.state.figures = Figures(settings, policy_file)
         app.state.events = JobEvents(db)  # GET /v1/events: one poll for every listener
         yield
         await app.state.events.close()

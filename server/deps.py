@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 from fastapi import Depends, Path, Request
 from fastapi.concurrency import run_in_threadpool
@@ -10,10 +10,8 @@ from fastapi.concurrency import run_in_threadpool
 from mofql.policy import Policy
 from server.auth import TokenIdentity, current_token
 from server.db import Database
+from server.policy_cache import PolicyCache
 from server.settings import Settings
-
-if TYPE_CHECKING:  # the policy service's modules import this one (pagination)
-    from server.policies.service import PolicyCache
 
 
 def get_db(request: Request) -> Database:
@@ -35,7 +33,7 @@ def get_policies(request: Request) -> PolicyCache:
     return request.app.state.policies
 
 
-PoliciesDep = Annotated["PolicyCache", Depends(get_policies)]
+PoliciesDep = Annotated[PolicyCache, Depends(get_policies)]
 
 
 async def get_policy(job_id: JobID, policies: PoliciesDep) -> Policy:

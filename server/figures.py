@@ -21,11 +21,13 @@ to install it."""
 from __future__ import annotations
 
 import asyncio
+import functools
 import math
 import multiprocessing
 import os
 import signal
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -33,6 +35,9 @@ from typing import Any
 from fastapi import Request
 from fastapi.responses import Response
 
+from server.db import Database
+from server.lifeline import signal_on_parent_death
+from server.policy_cache import PolicyCache
 from server.problems import Problem
 from server.settings import Settings
 
@@ -42,8 +47,10 @@ PNG: dict[int | str, dict[str, Any]] = {200: {"content": {"image/png": {}}}}
 class Figures:
     """The figure processes of one API process, and the count of figures given to them."""
 
-    def __init__(self, settings: Settings) -> None:
-        self.settings = settings
+    def __init__(self, settings: Settings, load: Callable[[Database, str], bytes]) -> None:
+        """`load(db, job_id)`: a job's policy file (`server.policies.service.policy_file`,
+        handed in: the policies domain stands above this module)."""
+        self.settings, self.load = settings, load
         self.processes = settings.figure_processes
         self.capacity = settings.figure_processes + settings.figure_queue
         self._given = 0  # figures drawing or waiting (counted on the event loop alone)
@@ -79,7 +86,7 @@ class Figures:
                 self.processes,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_start,
-                initargs=(self.settings.model_dump(), os.getpid()),
+                initargs=(self.settings.model_dump(), os.getpid(), self.load),
             )
         return self._pool
 
@@ -117,20 +124,20 @@ async def render(
 _policies: Any = None  # the process's PolicyCache
 
 
-def _start(settings_values: dict[str, Any], parent: int) -> None:
-    from server.worker.executor import _signal_on_parent_death
-
-    _signal_on_parent_death(signal.SIGKILL)
+def _start(
+    settings_values: dict[str, Any], parent: int, load: Callable[[Database, str], bytes]
+) -> None:
+    signal_on_parent_death(signal.SIGKILL)
     if os.getppid() != parent:  # the API died before the signal was asked for
         os._exit(0)
-    from server.db import Database
-    from server.policies.service import PolicyCache
 
     global _policies
     settings = Settings(**settings_values)
     if settings.figure_niceness and hasattr(os, "nice"):
         os.nice(settings.figure_niceness)  # on a busy machine the API is served first
-    _policies = PolicyCache(Database(settings), settings.figure_cache_bytes)
+    _policies = PolicyCache(
+        functools.partial(load, Database(settings)), settings.figure_cache_bytes
+    )
 
 
 def _figure_png(figure: str, job_id: str | None, args: tuple) -> tuple[bytes, float]:

@@ -11,9 +11,8 @@ import binascii
 from collections.abc import Callable, Sequence
 from typing import Annotated, Any, TypeVar
 
-from fastapi import Depends, Query
+from fastapi import Depends, Query, Request
 
-from server.deps import SettingsDep
 from server.problems import field_error, invalid
 from server.settings import Settings
 
@@ -53,10 +52,12 @@ def page_limit(
     at least 1, at most `most(settings)`."""
 
     def limit_of(
-        settings: SettingsDep,
+        request: Request,
         limit: Annotated[int, Query(ge=1, description=description)] = default,
     ) -> int:
-        top = most(settings)
+        # the settings from the app itself: server.deps imports the services, which import
+        # this module for its cursors
+        top = most(request.app.state.settings)
         if limit > top:
             raise invalid([field_error(["query", "limit"], f"at most {top}", "limit")])
         return limit

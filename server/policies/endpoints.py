@@ -168,7 +168,7 @@ def q_sets(
     responses={200: {"content": {"application/octet-stream": {}}}},
 )
 def download(job_id: JobID, policies: PoliciesDep) -> Response:
-    data = policies.data(job_id)
+    data = policies.load(job_id)
     return Response(
         data,
         media_type="application/octet-stream",

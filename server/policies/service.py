@@ -1,10 +1,8 @@
-"""Policy queries. A policy is loaded from the database once and kept in memory (LRU), so
-act, rollout and front do no database work once it is warm."""
+"""Policy queries. A policy is loaded from the database once (`policy_file`) and kept in
+memory (`server.policy_cache`), so act, rollout and front do no database work once it is
+warm."""
 
 from __future__ import annotations
-
-import threading
-from collections import OrderedDict
 
 import numpy as np
 from pydantic_core import to_json
@@ -36,61 +34,15 @@ def _no_policy(job_id: str, status: str) -> Problem:
     return conflict(f"job {job_id} is {status}: only a succeeded job has a policy")
 
 
-class PolicyCache:
-    """The policies of recent queries, least recently used dropped first, holding at most
-    `budget` bytes of Q-tables (a policy larger than the budget is answered, not kept)."""
-
-    def __init__(self, db: Database, budget: int) -> None:
-        self.db, self.budget = db, budget
-        self._policies: OrderedDict[str, Policy] = OrderedDict()
-        self._held = 0
-        self._lock = threading.Lock()
-
-    def warm(self, job_id: str) -> Policy | None:
-        """The policy if it is in memory (no lock: a dict read is atomic)."""
-        return self._policies.get(job_id)
-
-    def get(self, job_id: str) -> Policy:
-        with self._lock:
-            policy = self._policies.get(job_id)
-            if policy is not None:
-                self._policies.move_to_end(job_id)
-                return policy
-        policy = Policy.from_bytes(self.data(job_id), source=f"the policy of job {job_id}")
-        size = policy_bytes(policy)
-        with self._lock:
-            if size <= self.budget and job_id not in self._policies:
-                self._policies[job_id] = policy
-                self._held += size
-                while self._held > self.budget:
-                    _, dropped = self._policies.popitem(last=False)
-                    self._held -= policy_bytes(dropped)
-        return policy
-
-    def forget(self, job_id: str) -> None:
-        """Drop the policy of a deleted job, so no query answers it from memory."""
-        with self._lock:
-            policy = self._policies.pop(job_id, None)
-            if policy is not None:
-                self._held -= policy_bytes(policy)
-
-    @property
-    def held_bytes(self) -> int:
-        return self._held
-
-    def data(self, job_id: str) -> bytes:
-        """The policy file of a succeeded job, from the database."""
-        with self.db.read() as session:
-            job = job_or_404(session, job_id)
-            data = repository.policy_data(session, job.pk)
-            if job.status != JobStatus.succeeded or data is None:
-                raise _no_policy(job_id, job.status)
-        return data
-
-
-def policy_bytes(policy: Policy) -> int:
-    """The memory a loaded policy holds: its Q-tables and their caches."""
-    return sum(array.nbytes for array in policy.tables)
+def policy_file(db: Database, job_id: str) -> bytes:
+    """The policy file of a succeeded job, from the database (what the API's and the figure
+    processes' `PolicyCache` load); 404 for an unknown job, 409 for one without a policy."""
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        data = repository.policy_data(session, job.pk)
+        if job.status != JobStatus.succeeded or data is None:
+            raise _no_policy(job_id, job.status)
+    return data
 
 
 def _state(state: GameState) -> np.ndarray:

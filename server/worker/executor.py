@@ -10,17 +10,16 @@ a job whose process or task died is found by its expired lease and resumed."""
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
+from server.lifeline import signal_on_parent_death
 from server.settings import Settings
 
 log = logging.getLogger("server.worker")
@@ -32,20 +31,6 @@ class Executor(Protocol):
     def alive(self) -> int: ...
 
     def stop(self, timeout: float = 30.0) -> None: ...
-
-
-_PR_SET_PDEATHSIG = 1  # prctl(2): the signal this process gets when its parent dies
-
-
-def _signal_on_parent_death(sig: int) -> None:
-    """Ask Linux to send `sig` to this process when its parent dies (nothing elsewhere)."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
-    except (OSError, AttributeError):  # no prctl: the polling thread still watches
-        log.warning("prctl(PR_SET_PDEATHSIG) is not available; polling the parent instead")
 
 
 def _stop_event(parent: int) -> threading.Event:
@@ -60,7 +45,7 @@ def _stop_event(parent: int) -> threading.Event:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    _signal_on_parent_death(signal.SIGKILL)
+    signal_on_parent_death(signal.SIGKILL)
     if os.getppid() != parent:  # died before the signal was asked for
         stop.set()
     threading.Thread(target=_stop_when_orphaned, args=(stop, parent), daemon=True).start()

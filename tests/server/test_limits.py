@@ -4,6 +4,7 @@ holds at most its budget of bytes."""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 
 import httpx
@@ -11,7 +12,8 @@ import pytest
 
 from mofql.starts import evaluation_starts
 from server.db import Database
-from server.policies.service import PolicyCache, policy_bytes
+from server.policies.service import policy_file
+from server.policy_cache import PolicyCache, policy_bytes
 from server.settings import Settings
 from tests.service import TINY, Service, submit, wait_for
 
@@ -109,14 +111,14 @@ def test_the_policy_cache_holds_at_most_its_budget_in_bytes(service: Service):
         ids = [wait_for(http, submit(http, {**TINY, "seed": s})["id"])["id"] for s in range(3)]
     db = Database(Settings(database_url=service.database_url))
     try:
-        one = policy_bytes(PolicyCache(db, 0).get(ids[0]))
-        cache = PolicyCache(db, 2 * one)  # room for two
+        one = policy_bytes(PolicyCache(functools.partial(policy_file, db), 0).get(ids[0]))
+        cache = PolicyCache(functools.partial(policy_file, db), 2 * one)  # room for two
         policies = [cache.get(i) for i in ids]
         assert cache.held_bytes == 2 * one
         assert cache.warm(ids[0]) is None  # the least recently used went
         assert cache.warm(ids[2]) is policies[2]
         # a policy larger than the whole budget is answered, and not kept
-        small = PolicyCache(db, one - 1)
+        small = PolicyCache(functools.partial(policy_file, db), one - 1)
         observation = policies[1].observe(evaluation_starts(policies[1].config)[0])
         served = small.get(ids[1])
         assert served.act(observation, 0.5, 0.5) == policies[1].act(observation, 0.5, 0.5)
