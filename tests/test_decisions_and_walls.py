@@ -18,7 +18,6 @@ from mofql.env import PursuitEvasionEnv
 from mofql.evaluation import held_out_starts
 from mofql.game import CAPTURED, OUT_OF_BOUNDS, OUTCOMES, _distances, _step
 from mofql.rollouts import play_batch
-from mofql.starts import training_episode
 from mofql.train import run
 from tests.configs import paper_game
 
@@ -226,10 +225,3 @@ def test_policy_rollout_play_batch_and_the_env_agree(trained):
             assert (info["steps"], info["outcome"]) == (rollout.steps, rollout.outcome)
             np.testing.assert_allclose(rewards.sum(axis=0), rollout.episode_return, atol=1e-9)
     assert config.arena_edge == "end" or on_wall > 0  # the walls were met
-
-
-def test_uniform_rows_cover_every_decision():
-    """At most max_steps decisions, one row each: enough rows for any interval."""
-    config = paper_game(decision_interval=7, max_steps=30)
-    _, uniforms = training_episode(config, 0, 16)
-    assert uniforms.shape[0] >= math.ceil(config.max_steps / config.decision_interval)

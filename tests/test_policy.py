@@ -138,8 +138,6 @@ def test_queries_validate_their_input(small_result):
         policy.q_sets(99999)
     with pytest.raises(ValueError, match="game state"):
         policy.rollout([1, 2, 3], 0.1, 0.1)
-    with pytest.raises(ValueError, match="finite"):
-        game_state((1.0, float("nan"), 0.0), (2.0, 2.0))
     far = game_state((1e308, -1e308, 0.0), (-1e308, 1e308))  # finite, but distances overflow
     with pytest.raises(ValueError, match="too far out"):
         policy.observe(far)

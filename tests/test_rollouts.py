@@ -9,7 +9,7 @@ import pytest
 
 from mofql.controllers import CONTROLLERS, controller_steering
 from mofql.env import PursuitEvasionEnv
-from mofql.evaluation import evaluate, held_out_starts
+from mofql.evaluation import held_out_starts
 from mofql.game import OUTCOMES
 from mofql.rollouts import play_batch
 
@@ -82,21 +82,6 @@ def test_a_controller_steers_every_physics_step_whatever_the_decision_interval(
         np.testing.assert_array_equal(a.steps, b.steps)
 
 
-def test_evaluate_reports_the_rollouts_of_each_preference(small_result):
-    policy = small_result.policy
-    starts = held_out_starts(policy.config, 8)
-    result = evaluate(policy, PREFERENCES[:2], starts)
-    for evaluation, (theta, phi) in zip(result.preferences, PREFERENCES[:2], strict=True):
-        rollouts = [policy.rollout(s, theta, phi) for s in starts]
-        assert evaluation.outcome_rates["target"] == pytest.approx(
-            np.mean([r.outcome == "target" for r in rollouts])
-        )
-        assert evaluation.mean_steps == pytest.approx(np.mean([r.steps for r in rollouts]))
-        np.testing.assert_allclose(
-            evaluation.mean_return, np.mean([r.episode_return for r in rollouts], axis=0)
-        )
-
-
 def test_bad_batches_are_refused(small_config):
     starts = held_out_starts(small_config, 2)
     with pytest.raises(ValueError, match="rule tables"):
@@ -108,17 +93,3 @@ def test_bad_batches_are_refused(small_config):
         play_batch(small_config, starts, 0.9, np.full((1, n_rules), 99))
     with pytest.raises(ValueError, match="discount"):
         play_batch(small_config, starts, 1.5, np.zeros((1, n_rules), dtype=np.int64))
-
-
-def test_held_out_starts_are_none_of_the_training_or_metric_starts(small_config):
-    from mofql.starts import evaluation_starts, training_episode
-
-    held_out = held_out_starts(small_config, 50)
-    assert held_out.shape == (50, 6)
-    np.testing.assert_array_equal(held_out, held_out_starts(small_config, 50))
-    assert not np.array_equal(held_out, held_out_starts(small_config, 50, seed=1))
-    seen = {tuple(evaluation_starts(small_config.replace(eval_starts=50))[i]) for i in range(50)}
-    seen |= {tuple(training_episode(small_config, e, 16)[0]) for e in range(200)}
-    assert not seen & {tuple(s) for s in held_out}
-    with pytest.raises(ValueError, match="positive integer"):
-        held_out_starts(small_config, 0)

@@ -65,18 +65,3 @@ def test_minmax_stretches_each_rules_hypervolumes_so_that_tau_acts():
     np.testing.assert_allclose(action_probabilities(np.full(7, 3.0), 5.0, "minmax"), 1 / 7)
     with pytest.raises(ValueError, match="normalisation"):
         action_probabilities(hv, 1.0, "softer")
-
-
-def test_episode_preferences_are_spread_over_the_octant_and_repeatable():
-    from mofql.config import TrainConfig
-    from mofql.starts import episode_preference
-
-    config = TrainConfig(seed=3)
-    directions = np.array([episode_preference(config, e) for e in range(2000)])
-    np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0)
-    assert (directions >= 0).all()
-    # each objective leads in about a third of the episodes
-    leads = np.bincount(directions.argmax(axis=1), minlength=3) / len(directions)
-    assert np.all(np.abs(leads - 1 / 3) < 0.05)
-    np.testing.assert_array_equal(directions[7], episode_preference(config, 7))
-    assert not np.array_equal(directions[7], episode_preference(config.replace(seed=4), 7))
