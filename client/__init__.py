@@ -11,6 +11,7 @@
 `AsyncClient` offers the same calls, awaited. Errors are the exceptions of
 `client._exceptions` (all `MofqlError`)."""
 
+from client._base import VERSION
 from client._client import (
     AsyncClient,
     AsyncJobs,
@@ -60,7 +61,7 @@ from client._models import (
     Version,
 )
 
-__version__ = "0.1.0"
+__version__ = VERSION
 
 __all__ = [
     "APIError",

@@ -17,6 +17,7 @@ from client._exceptions import ServerError, error_for
 from client._models import GameState, Problem
 
 T = TypeVar("T")
+VERSION = "0.1.0"  # the client's (`client.__version__`), sent as its User-Agent
 DEFAULT_URL = "http://127.0.0.1:8000"
 RETRY_STATUSES = frozenset({429, 500, 502, 503, 504})
 
@@ -53,9 +54,7 @@ def settings(base_url: str | None, token: str | None) -> tuple[str, str | None]:
 
 
 def headers(token: str | None) -> dict[str, str]:
-    from client import __version__
-
-    out = {"User-Agent": f"mofql-client/{__version__}", "Accept": "application/json"}
+    out = {"User-Agent": f"mofql-client/{VERSION}", "Accept": "application/json"}
     if token:
         out["Authorization"] = f"Bearer {token}"
     return out
