@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "experiments" / "reproduce.py"
 
 
 def _reproduce():
@@ -22,23 +23,20 @@ def _reproduce():
     return reproduce
 
 
-def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path):
-    out = tmp_path / "reproduction"
-    done = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "experiments" / "reproduce.py"),
-            "--quick",
-            "--out",
-            str(out),
-            "--url",
-            service.url,
-        ],
+def _script(service, out, *args: str) -> subprocess.CompletedProcess:
+    """experiments/reproduce.py `args` against the service, writing into `out`."""
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), *args, "--out", str(out), "--url", service.url],
         env=os.environ,
         capture_output=True,
         text=True,
         timeout=300,
     )
+
+
+def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path):
+    out = tmp_path / "reproduction"
+    done = _script(service, out, "--quick")
     assert done.returncode == 0, done.stderr
     for name in ("sweep", "trajectories", "trajectories_obstacle", "front", "curve", "synthetic"):
         assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG", name
@@ -69,21 +67,7 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
     selection_before = (out / "selection.md").read_text()
     for name in drawn:
         (out / name).unlink()
-    redone = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "experiments" / "reproduce.py"),
-            "--redraw",
-            "--out",
-            str(out),
-            "--url",
-            service.url,
-        ],
-        env=os.environ,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    redone = _script(service, out, "--redraw")
     assert redone.returncode == 0, redone.stderr
     assert "the representative cell's policy again as job_" in redone.stdout
     for name, before in drawn.items():
