@@ -10,7 +10,6 @@ from pydantic_core import to_json
 from mofql.fuzzy import input_kind
 from mofql.pareto import non_dominated
 from mofql.policy import Policy, game_state, state_dict
-from mofql.starts import evaluation_starts
 from server.db import Database
 from server.jobs.service import job_or_404
 from server.jobs.states import JobStatus
@@ -169,7 +168,7 @@ def start_of(policy: Policy, state: GameState | None) -> np.ndarray:
     """The game state given (a 422 when the core refuses it, as every policy route
     answers), or the policy's default start state."""
     if state is None:
-        return evaluation_starts(policy.config)[0]
+        return policy.default_start()
     start = _state(state)
     _observe(policy, start)
     return start
@@ -178,14 +177,16 @@ def start_of(policy: Policy, state: GameState | None) -> np.ndarray:
 def front(db: Database, policy: Policy, job_id: str, state: GameState | None) -> FrontResponse:
     """The global Q of every training ray at `state`, or at the default start state as the
     worker stored it."""
+    start = start_of(policy, state)
     if state is not None:
-        start = _state(state)
-        return _front(policy, start, policy.global_q(_observe(policy, start)))
-    with db.read() as session:
-        job = job_or_404(session, job_id)
-        rows = repository.front_points(session, job.pk)
-    q = np.array([[r.q_ep, r.q_et, r.q_eo] for r in rows], dtype=np.float64).reshape(-1, 3)
-    return _front(policy, evaluation_starts(policy.config)[0], q)
+        rows = policy.front_at(start)
+    else:
+        with db.read() as session:
+            job = job_or_404(session, job_id)
+            stored = repository.front_points(session, job.pk)
+        rows = [{"q_ep": r.q_ep, "q_et": r.q_et, "q_eo": r.q_eo} for r in stored]
+    q = np.array([[r["q_ep"], r["q_et"], r["q_eo"]] for r in rows], dtype=np.float64)
+    return _front(policy, start, q.reshape(-1, 3))
 
 
 def q_sets(

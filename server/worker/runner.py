@@ -22,8 +22,6 @@ from typing import Any
 
 from mofql.benchmark.harness import evaluate_policy
 from mofql.config import TrainConfig
-from mofql.policy import Policy
-from mofql.starts import evaluation_starts
 from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
 from server.db import Database
 from server.jobs import repository as jobs
@@ -52,17 +50,6 @@ def metric_row(metrics: EpisodeMetrics) -> dict[str, Any]:
     }
 
 
-def default_front(policy: Policy) -> list[dict[str, float]]:
-    """The global Q of every training ray at the policy's default start state (the first of
-    its fixed evaluation starts)."""
-    start = evaluation_starts(policy.config)[0]
-    q = policy.global_q(policy.observe(start))
-    return [
-        {"ray": i, "theta": float(t), "phi": float(p), "q_ep": a, "q_et": b, "q_eo": c}
-        for i, ((t, p), (a, b, c)) in enumerate(zip(policy.ray_angles, q.tolist(), strict=True))
-    ]
-
-
 def warm_up(threads: int = 1) -> None:
     """Run every compiled kernel a job runs once, on a tiny job, so that a worker's first job
     does not wait for them: a few episodes of the defaults with probes and evaluation starts,
@@ -71,7 +58,7 @@ def warm_up(threads: int = 1) -> None:
     config = TrainConfig(episodes=2, max_steps=5, probe_every=1, probe_starts=1, eval_starts=1)
     policy = run(config, threads=threads).policy
     policy.to_bytes()
-    default_front(policy)
+    policy.front_at()
     evaluate_policy(policy, starts=1)
 
 
@@ -321,7 +308,7 @@ class JobRunner:
         else:
             policy = result.policy
             data = policy.to_bytes()
-            front = default_front(policy)
+            front = policy.front_at()  # at its default start state
             shape = (policy.n_rules, config.n_actions, config.n_rays)
             # measured before the transaction that records success, stored in it: a job is
             # never succeeded without its evaluation (the lease keeper holds the job meanwhile)

@@ -13,7 +13,6 @@ import pytest
 
 from mofql import plots
 from mofql.policy import Policy, game_state
-from mofql.starts import evaluation_starts
 from tests.service import TINY, Service, submit, wait_for
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -34,7 +33,7 @@ def _png(answer) -> bytes:
 
 def test_trajectories_png_is_the_paper_grid_of_the_policy(client, finished_job, policy):
     served = _png(client.get(f"/v1/policies/{finished_job['id']}/trajectories.png"))
-    start = evaluation_starts(policy.config)[0]
+    start = policy.default_start()
     assert served == plots.png(plots.trajectories_figure(policy, start))
     params = {"evader_x": 1, "evader_y": 5, "evader_heading": 0, "pursuer_x": 3, "pursuer_y": 1}
     at_state = _png(
@@ -47,7 +46,7 @@ def test_trajectories_png_is_the_paper_grid_of_the_policy(client, finished_job, 
 def test_front_png_marks_the_queried_preference(client, finished_job, policy):
     url = f"/v1/policies/{finished_job['id']}/front.png"
     served = _png(client.get(url))
-    start = evaluation_starts(policy.config)[0]
+    start = policy.default_start()
     assert served == plots.png(plots.front_figure(policy, start))  # theta = phi = pi/4
     target_only = _png(client.get(url, params={"theta": math.pi / 2, "phi": math.pi / 2}))
     assert target_only == plots.png(plots.front_figure(policy, start, math.pi / 2, math.pi / 2))
@@ -135,7 +134,7 @@ def small_queue(tmp_path_factory):
         yield (
             service,
             job,
-            plots.png(plots.trajectories_figure(policy, evaluation_starts(policy.config)[0])),
+            plots.png(plots.trajectories_figure(policy, policy.default_start())),
         )
     finally:
         service.stop()

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from mofql.policy import Policy, game_state
-from mofql.starts import evaluation_starts
 from tests.service import TINY, submit
 
 STATE = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 3.0, "y": 1.0}}
@@ -102,7 +101,7 @@ def test_rollout_returns_the_greedy_episode(client, finished_job, policy):
 
 def test_front_at_the_default_and_at_a_given_state(client, finished_job, policy):
     stored = client.get(f"/v1/policies/{finished_job['id']}/front").json()
-    start = evaluation_starts(policy.config)[0]
+    start = policy.default_start()
     assert [stored["state"]["evader"]["y"], stored["state"]["pursuer"]["x"]] == pytest.approx(
         [start[1], start[3]]
     )
