@@ -37,8 +37,8 @@ def test_the_docs_pages_load_only_from_the_service(service, client, page):
         assert '"validatorUrl": null' in html
 
 
-def test_the_front_door_leads_to_the_docs(client):
+def test_the_front_door_is_the_dashboard_and_it_links_the_docs(client):
     answer = client.get("/", follow_redirects=False)
-    assert answer.status_code == 307 and answer.headers["location"] == "/docs"
-    followed = client.get("/", follow_redirects=True)
-    assert followed.status_code == 200 and "Swagger UI" in followed.text
+    assert answer.status_code == 200 and answer.headers["content-type"].startswith("text/html")
+    assert 'src="ui/static/app.js"' in answer.text
+    assert 'href="docs"' in answer.text or 'href="/docs"' in answer.text

@@ -1,6 +1,7 @@
 // The dashboard's shell: the token prompt, the one event stream, the pages by URL hash.
 
 import { ApiError, auth, get, onUnauthorized, subscribe } from "./api.js";
+import { bus, emit } from "./bus.js";
 import { comparePage } from "./compare.js";
 import { explorerPage } from "./explorer.js";
 import { jobPage } from "./job.js";
@@ -17,29 +18,9 @@ const ROUTES = [
   [/^#\/compare(\?.*)?$/, comparePage, "compare"],
 ];
 
-// The pages listen to the one event stream through this.
-const listeners = new Set();
-export const bus = {
-  on(listener) {
-    listeners.add(listener);
-    return () => listeners.delete(listener);
-  },
-  ready: false,
-};
-
 let stream = null;
 let cleanup = null;
 const main = document.getElementById("main");
-
-function emit(kind, payload) {
-  for (const listener of [...listeners]) {
-    try {
-      listener(kind, payload);
-    } catch (error) {
-      console.warn("a page's event handler failed", error);
-    }
-  }
-}
 
 function showPage() {
   const hash = location.hash || "#/";

@@ -5,7 +5,7 @@
 // requests of the one before it, so only the latest is drawn.
 
 import { ApiError, get, post } from "./api.js";
-import { bus } from "./app.js";
+import { bus } from "./bus.js";
 import { h, notice, number, s } from "./util.js";
 
 const HALF_PI = Math.PI / 2;

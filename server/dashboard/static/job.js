@@ -2,7 +2,7 @@
 // (drawn as mofql.plots.curve_figure draws them) and its config beside the defaults.
 
 import { ApiError, get } from "./api.js";
-import { bus } from "./app.js";
+import { bus } from "./bus.js";
 import { curves, run } from "./charts.js";
 import { actions, configSchema } from "./jobs.js";
 import { badge, h, notice, number, progressBar, rate, seconds, when } from "./util.js";

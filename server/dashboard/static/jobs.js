@@ -2,7 +2,7 @@
 // buttons of each job (the routes of the API).
 
 import { ApiError, del, download, get, post } from "./api.js";
-import { bus } from "./app.js";
+import { bus } from "./bus.js";
 import { badge, h, notice, number, progressBar, rate, when } from "./util.js";
 
 const STATUSES = ["queued", "running", "succeeded", "failed", "cancelled"];

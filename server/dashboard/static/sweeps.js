@@ -2,7 +2,7 @@
 // /v1/sweeps/{id}/figure.png), live through the job events of its cells.
 
 import { ApiError, blob, del, get, post } from "./api.js";
-import { bus } from "./app.js";
+import { bus } from "./bus.js";
 import { badge, h, notice, number, seconds, throttle, when } from "./util.js";
 
 const value = (v) => (typeof v === "number" ? String(v) : JSON.stringify(v));
