@@ -42,12 +42,10 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
-from sqlalchemy import func, or_, select
 
 from server.db import Database
 from server.jobs import repository
 from server.jobs.service import to_read
-from server.jobs.states import JobStatus
 from server.models import Job
 from server.problems import Problem
 
@@ -58,7 +56,6 @@ KEEPALIVE_SECONDS = 15.0
 RECHECK_SECONDS = 2.0
 QUEUE_SIZE = 2000  # events a slow subscriber may fall behind before its stream is closed
 _CHUNK = 500  # primary keys per IN (...) of a query
-_UNFINISHED = (JobStatus.queued.value, JobStatus.running.value)
 
 Signature = tuple[str, int, datetime, bool, int]
 
@@ -167,44 +164,35 @@ class JobEvents:
     def poll(self) -> list[dict[str, Any]]:
         """The events since the previous poll (none at the first, which learns the jobs)."""
         self.polls += 1
-        columns = (Job.pk, Job.id, Job.status, Job.episodes_done, Job.updated_at)
-        extra = (Job.cancel_requested, Job.attempts)
         with self.db.read() as session:
             seen = self._seen
             if seen is None:
                 seen = _Seen()
-                for pk, job_id, *signature in session.execute(select(*columns, *extra)):
-                    self._remember(seen, pk, job_id, tuple(signature))  # type: ignore[arg-type]
+                for pk, job_id, signature in repository.signatures(session):
+                    self._remember(seen, pk, job_id, signature)  # type: ignore[arg-type]
                 self._seen = seen
                 return []
             rows: dict[int, tuple[str, Signature]] = {}
-            conditions = [Job.status.in_(_UNFINISHED), Job.pk > seen.max_pk]
-            for pk, job_id, *signature in session.execute(
-                select(*columns, *extra).where(or_(*conditions))
-            ):
-                rows[pk] = (job_id, tuple(signature))  # type: ignore[assignment]
-            for chunk in _chunks(seen.unfinished - set(rows)):
-                for pk, job_id, *signature in session.execute(
-                    select(*columns, *extra).where(Job.pk.in_(chunk))
-                ):
-                    rows[pk] = (job_id, tuple(signature))  # type: ignore[assignment]
+            found = repository.signatures(session, unfinished_or_after=seen.max_pk)
+            for chunk in _chunks(seen.unfinished - {pk for pk, _, _ in found}):
+                found += repository.signatures(session, pks=chunk)
+            for pk, job_id, signature in found:
+                rows[pk] = (job_id, signature)  # type: ignore[assignment]
             deleted: list[int] = []
-            count = session.scalar(select(func.count()).select_from(Job)) or 0
+            count = repository.count_jobs(session)
             expected = len(seen.signatures) + sum(1 for pk in rows if pk not in seen.signatures)
             if count != expected:  # a job was deleted (or appeared out of key order)
-                present = set(session.scalars(select(Job.pk)))
+                present = repository.job_pks(session)
                 deleted = [pk for pk in seen.signatures if pk not in present]
                 for chunk in _chunks(present - seen.signatures.keys() - rows.keys()):
-                    for pk, job_id, *signature in session.execute(
-                        select(*columns, *extra).where(Job.pk.in_(chunk))
-                    ):
-                        rows[pk] = (job_id, tuple(signature))  # type: ignore[assignment]
+                    for pk, job_id, signature in repository.signatures(session, pks=chunk):
+                        rows[pk] = (job_id, signature)  # type: ignore[assignment]
             changed = [pk for pk, (_, sig) in rows.items() if seen.signatures.get(pk) != sig]
             events: list[dict[str, Any]] = []
             if changed:
                 jobs: list[Job] = []
                 for chunk in _chunks(changed):
-                    jobs.extend(session.scalars(select(Job).where(Job.pk.in_(chunk))))
+                    jobs.extend(repository.jobs_by_pk(session, chunk))
                 sweeps = repository.sweep_ids(session, {j.sweep_pk for j in jobs if j.sweep_pk})
                 for job in sorted(jobs, key=lambda j: j.pk):
                     read = to_read(job, sweeps.get(job.sweep_pk) if job.sweep_pk else None)
@@ -222,7 +210,7 @@ class JobEvents:
         seen.signatures[pk] = signature
         seen.ids[pk] = job_id
         seen.max_pk = max(seen.max_pk, pk)
-        if signature[0] in _UNFINISHED:
+        if signature[0] in repository.UNFINISHED:
             seen.unfinished.add(pk)
         else:
             seen.unfinished.discard(pk)

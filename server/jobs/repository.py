@@ -4,10 +4,11 @@ whose allowed source states come from `states.SOURCES`, so no path can break the
 from __future__ import annotations
 
 import uuid
+from collections.abc import Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import delete, exists, func, select, update
+from sqlalchemy import delete, exists, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from server.jobs.states import RESUMABLE, SOURCES, TERMINAL, JobStatus
@@ -234,3 +235,34 @@ def attempts(session: Session, job_pk: int) -> list[JobAttempt]:
             select(JobAttempt).where(JobAttempt.job_pk == job_pk).order_by(JobAttempt.attempt)
         )
     )
+
+
+# --- what the job events poll reads (server/jobs/events.py) ---
+# the columns that change whenever a job does, as the poll compares them
+SIGNATURE = (Job.status, Job.episodes_done, Job.updated_at, Job.cancel_requested, Job.attempts)
+UNFINISHED = (JobStatus.queued.value, JobStatus.running.value)
+
+
+def signatures(
+    session: Session, *, unfinished_or_after: int | None = None, pks: Sequence[int] | None = None
+) -> list[tuple[int, str, tuple[Any, ...]]]:
+    """(pk, id, signature) of every job; or of those queued, running or with a primary key
+    above `unfinished_or_after`; or of those of `pks`."""
+    query = select(Job.pk, Job.id, *SIGNATURE)
+    if unfinished_or_after is not None:
+        query = query.where(or_(Job.status.in_(UNFINISHED), Job.pk > unfinished_or_after))
+    if pks is not None:
+        query = query.where(Job.pk.in_(pks))
+    return [(pk, job_id, tuple(rest)) for pk, job_id, *rest in session.execute(query)]
+
+
+def count_jobs(session: Session) -> int:
+    return int(session.scalar(select(func.count()).select_from(Job)) or 0)
+
+
+def job_pks(session: Session) -> set[int]:
+    return set(session.scalars(select(Job.pk)))
+
+
+def jobs_by_pk(session: Session, pks: Sequence[int]) -> list[Job]:
+    return list(session.scalars(select(Job).where(Job.pk.in_(pks))))
