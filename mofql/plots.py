@@ -32,10 +32,8 @@ from typing import Any
 import numpy as np
 
 from mofql.config import TrainConfig
+from mofql.paper import PAPER_PHIS, PAPER_THETAS  # the paper's grid, rows theta
 
-# the paper's grid of preferences (rows theta, columns phi, as its figure)
-PAPER_PHIS = (math.pi / 2, 3 * math.pi / 8, math.pi / 4, math.pi / 8, 0.0)
-PAPER_THETAS = (math.pi / 4, 3 * math.pi / 16, math.pi / 8, math.pi / 16, 0.0)
 # the trajectory grid's rows: above the paper's, theta = pi/2, the row that holds evade
 # only (phi = 0) and target only (phi = pi/2); its last row, theta = 0, is obstacle only
 GRID_THETAS = (math.pi / 2, *PAPER_THETAS)

@@ -46,8 +46,9 @@ from mofql.evaluation import (
     play_preferences,
 )
 from mofql.game import OUTCOMES
+from mofql.paper import PAPER_PHIS, PAPER_THETAS
 from mofql.pareto import directions_of
-from mofql.plots import PAPER_PHIS, PAPER_THETAS, _angle
+from mofql.plots import _angle
 from mofql.rollouts import RULE_TABLE, Episodes, play_batch
 from mofql.train import run
 
