@@ -90,6 +90,29 @@ def bench_dashboard() -> dict:
     }
 
 
+def dashboard_section(result: dict) -> list[str]:
+    """The report's section (docs/performance.md)."""
+    return [
+        "## The dashboard's policy explorer",
+        "",
+        "`benchmarks/dashboard.py`: the explorer page (`GET /#/explore/{id}`) of a default "
+        f"H = 10 job ({result['config']}) in Debian's chromium driven by Playwright (headless, "
+        f"software WebGL), on the same 2-core machine as the service; {result['changes']} "
+        "changes of the theta or phi slider a quarter second apart, each timed by the page "
+        "from the input event to the frame after the rollout's path is drawn (the path "
+        "first; the fired rules and the 3-D front follow). Measured "
+        f"{result['when'][:10]}. Target: {result['target_ms']:.0f} ms a change.",
+        "",
+        "| | median (ms) | p95 (ms) | max (ms) | within the target |",
+        "|---|---:|---:|---:|---:|",
+        f"| slider -> path drawn | {result['median_ms']:.1f} | {result['p95_ms']:.1f} | "
+        f"{result['max_ms']:.1f} | {result['within_target']} of {result['changes']} |",
+        f"| slider -> path, rules and 3-D front drawn | {result['complete_median_ms']:.1f} | "
+        f"{result['complete_p95_ms']:.1f} | {max(result['complete_ms']):.1f} | |",
+        "",
+    ]
+
+
 def main() -> None:
     result = bench_dashboard()
     RESULTS.mkdir(exist_ok=True)

@@ -21,7 +21,9 @@ Sections (each saves its results under benchmarks/results/ so the report can be 
    (`benchmarks/figures.py`);
 8. cost: `mofql.cost.estimate` beside measured runs of the same configs
    (`benchmarks/cost.py`);
-9. act_batch: `POST /v1/policies/{id}/act-batch` end to end (`benchmarks/act_batch.py`).
+9. act_batch: `POST /v1/policies/{id}/act-batch` end to end (`benchmarks/act_batch.py`);
+10. dashboard: the policy explorer's slider-to-path latency in chromium
+   (`benchmarks/dashboard.py`; needs Debian's chromium).
 """
 
 from __future__ import annotations
@@ -293,6 +295,12 @@ def bench_act_batch() -> dict:
     return run()
 
 
+def bench_dashboard() -> dict:
+    from benchmarks.dashboard import bench_dashboard as run
+
+    return run()
+
+
 def bench_cost() -> dict:
     from benchmarks.cost import bench_cost as run
 
@@ -534,6 +542,7 @@ def write_report() -> None:
     figures = _load("figures")
     cost = _load("cost")
     act_batch = _load("act_batch")
+    dashboard = _load("dashboard")
     executors = _load("executors")
     evaluation = _load("evaluation")
     cells = _protocol_cells()
@@ -668,6 +677,10 @@ def write_report() -> None:
         from benchmarks.act_batch import act_batch_section
 
         out += act_batch_section(act_batch)
+    if dashboard:
+        from benchmarks.dashboard import dashboard_section
+
+        out += dashboard_section(dashboard)
     if executors:
         out += executors_section(executors)
     table, totals = protocol_tables(cells, training)
@@ -733,6 +746,7 @@ SECTIONS = (
     "figures",
     "cost",
     "act_batch",
+    "dashboard",
     "executors",
     "report",
 )
@@ -759,6 +773,7 @@ def main() -> None:
         "figures": bench_figures,
         "cost": bench_cost,
         "act_batch": bench_act_batch,
+        "dashboard": bench_dashboard,
         "executors": bench_executors,
     }
     for name in args.only:
