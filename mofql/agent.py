@@ -32,13 +32,17 @@ from mofql.game import (
 from mofql.pareto import (
     PREFERENCE_MEASURES,
     RAY,
+    SetScratch,
     _hypervolume,
     _hypervolume_sorted,
-    _nd_columns,
+    _keep_marked,
+    _kept_rows,
+    _non_dominated_columns,
     _order_desc_small,
     _preferred_per_ray,
     _preferred_point,
     _set_bounds,
+    new_set_scratch,
 )
 from mofql.selection import (
     EPSILON,
@@ -140,63 +144,12 @@ def initial_tables(config) -> QTables:
     return tables
 
 
-class Scratch(NamedTuple):
-    """Work buffers of one update, allocated once per episode (no allocation per step).
-    Candidate sets are kept as three columns so that distance loops vectorise."""
-
-    xs: np.ndarray
-    ys: np.ndarray
-    zs: np.ndarray
-    kept_x: np.ndarray
-    kept_y: np.ndarray
-    kept_z: np.ndarray
-    keep: np.ndarray
-    order_x: np.ndarray
-    order_y: np.ndarray
-    work_order: np.ndarray
-    keys: np.ndarray
-    work_keys: np.ndarray
-    histogram: np.ndarray
-    rank: np.ndarray
-    tree: np.ndarray
-    distance: np.ndarray
-    projection: np.ndarray
-    bounds: np.ndarray
-    union_actions: np.ndarray
-    chosen: np.ndarray
-    hv_order: np.ndarray
-    hv_x: np.ndarray
-    hv_y: np.ndarray
-
-
 @njit(cache=True)
-def new_scratch(n_actions: int, n_rays: int) -> Scratch:
-    size = max(n_rays * n_rays, n_actions * n_rays)
-    return Scratch(
-        xs=np.empty(size),
-        ys=np.empty(size),
-        zs=np.empty(size),
-        kept_x=np.empty(size),
-        kept_y=np.empty(size),
-        kept_z=np.empty(size),
-        keep=np.empty(size, dtype=np.bool_),
-        order_x=np.empty(size, dtype=np.int64),
-        order_y=np.empty(size, dtype=np.int64),
-        work_order=np.empty(size, dtype=np.int64),
-        keys=np.empty(size, dtype=np.uint64),
-        work_keys=np.empty(size, dtype=np.uint64),
-        histogram=np.empty((8, 256), dtype=np.int64),
-        rank=np.empty(size, dtype=np.int64),
-        tree=np.empty(size + 1),
-        distance=np.empty(size),
-        projection=np.empty(size),
-        bounds=np.empty((2, 3)),
-        union_actions=np.empty(size, dtype=np.int64),
-        chosen=np.empty(n_rays, dtype=np.int64),
-        hv_order=np.empty(n_rays, dtype=np.int64),
-        hv_x=np.empty(n_rays),
-        hv_y=np.empty(n_rays),
-    )
+def new_scratch(n_actions: int, n_rays: int) -> SetScratch:
+    """The work buffers of one update and of a rule's front (`mofql.pareto.SetScratch`),
+    allocated once per episode (no allocation per step), for the largest set either
+    handles: the k*H <= H*H candidates of an update, the m*H points of a rule's union."""
+    return new_set_scratch(max(n_rays * n_rays, n_actions * n_rays), n_rays)
 
 
 @njit(cache=True)
@@ -212,39 +165,7 @@ def refresh_all(q: QTables, agent: AgentParams) -> None:
 
 
 @njit(cache=True)
-def _non_dominated_columns(work: Scratch, n: int) -> int:
-    """ND of the set `work.xs/ys/zs[:n]`, compacted in order into `work.kept_*`; returns
-    its size (`work.keep[:n]` tells which points stayed)."""
-    _nd_columns(
-        work.xs,
-        work.ys,
-        work.zs,
-        n,
-        work.keep,
-        work.order_x,
-        work.order_y,
-        work.rank,
-        work.tree,
-        work.keys,
-        work.work_order,
-        work.work_keys,
-        work.histogram,
-        work.kept_x,
-        work.kept_y,
-        work.kept_z,
-    )
-    m = 0
-    for j in range(n):
-        if work.keep[j]:
-            work.kept_x[m] = work.xs[j]
-            work.kept_y[m] = work.ys[j]
-            work.kept_z[m] = work.zs[j]
-            m += 1
-    return m
-
-
-@njit(cache=True)
-def _preferred_kept_per_ray(work: Scratch, agent: AgentParams, m: int) -> None:
+def _preferred_kept_per_ray(work: SetScratch, agent: AgentParams, m: int) -> None:
     """`work.chosen[i]`: the point of `work.kept_*[:m]` that training ray i picks under the
     preference measure (under "ray", the closest to the ray)."""
     _preferred_per_ray(
@@ -263,7 +184,7 @@ def _preferred_kept_per_ray(work: Scratch, agent: AgentParams, m: int) -> None:
 
 
 @njit(cache=True)
-def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: Scratch) -> None:
+def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: SetScratch) -> None:
     """`Q*_l = ND(union_a q(l, a))` (paper eq. globle-Q), then `G*_l(i)`, `A*_l(i)`: the
     front point training ray i picks under the preference measure, and its action."""
     n = 0
@@ -273,19 +194,13 @@ def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: Scratch) -> 
             work.xs[n] = q.points[rule, action, j, 0]
             work.ys[n] = q.points[rule, action, j, 1]
             work.zs[n] = q.points[rule, action, j, 2]
-            work.union_actions[n] = action
+            work.labels[n] = action
             n += 1
     m = _non_dominated_columns(work, n)
     front = q.front_points[rule]
     actions = q.front_actions[rule]
-    f = 0
-    for j in range(n):
-        if work.keep[j]:
-            front[f, 0] = work.xs[j]
-            front[f, 1] = work.ys[j]
-            front[f, 2] = work.zs[j]
-            actions[f] = work.union_actions[j]
-            f += 1
+    _kept_rows(work, m, front)
+    actions[:m] = work.kept_labels[:m]
     q.front_counts[rule] = m
     _preferred_kept_per_ray(work, agent, m)
     for i in range(agent.directions.shape[0]):
@@ -368,7 +283,7 @@ def _select_action(
 
 @njit(cache=True)
 def _candidates(
-    q_set, k: int, step: float, gamma: float, reward, q_next, bootstrap: bool, work: Scratch
+    q_set, k: int, step: float, gamma: float, reward, q_next, bootstrap: bool, work: SetScratch
 ) -> int:
     """Paper eqs. (wu-cha, update-q) before the filter: for every ray `i` the target
     `T_i = r + gamma Q*_i(x')` (`T_i = r` at a terminal outcome) and the TD errors
@@ -388,33 +303,28 @@ def _candidates(
 
 
 @njit(cache=True)
-def _prune_to_rays(work: Scratch, agent: AgentParams, m: int) -> None:
+def _prune_to_rays(work: SetScratch, agent: AgentParams, m: int) -> int:
     """The paper's "uniform sampling to retain H representative Q-values": of the `m`
     non-dominated candidates `work.kept_*[:m]`, each training ray keeps the point it picks
-    (under the preference measure; under "ray" the closest), each point once: marks them
-    in `work.keep[:m]`."""
+    (under the preference measure; under "ray" the closest), each point once; the kept
+    points are compacted in order at the front of `work.kept_*`. Returns how many."""
     _preferred_kept_per_ray(work, agent, m)
     work.keep[:m] = False
     for i in range(agent.directions.shape[0]):
         work.keep[work.chosen[i]] = True
+    return _keep_marked(work, m, work.kept_x, work.kept_y, work.kept_z, work.kept_labels)
 
 
 @njit(cache=True)
-def _store(q: QTables, agent: AgentParams, rule: int, action: int, work: Scratch, m, pruned):
-    """`q(l, a) <-` the kept points (all `m` of `work.kept_*`, or those `work.keep` marks
-    when `pruned`), in candidate order; then `HV(l, a)` and the rule's front refreshed."""
+def _store(q: QTables, agent: AgentParams, rule: int, action: int, work: SetScratch, m):
+    """`q(l, a) <-` the `m` points `work.kept_*[:m]`, in candidate order; then `HV(l, a)`
+    and the rule's front refreshed."""
     q_set = q.points[rule, action]
-    kept = 0
-    for j in range(m):
-        if not pruned or work.keep[j]:
-            q_set[kept, 0] = work.kept_x[j]
-            q_set[kept, 1] = work.kept_y[j]
-            q_set[kept, 2] = work.kept_z[j]
-            kept += 1
-    q.counts[rule, action] = kept
-    _order_desc_small(q_set[:, 2], kept, work.hv_order)
+    _kept_rows(work, m, q_set)
+    q.counts[rule, action] = m
+    _order_desc_small(q_set[:, 2], m, work.hv_order)
     q.hypervolumes[rule, action] = _hypervolume_sorted(
-        q_set, kept, agent.reference, work.hv_order, work.hv_x, work.hv_y
+        q_set, m, agent.reference, work.hv_order, work.hv_x, work.hv_y
     )
     _refresh_front(q, agent, rule, work)
 
@@ -429,7 +339,7 @@ def _update_rule(
     reward,
     q_next,
     bootstrap: bool,
-    work: Scratch,
+    work: SetScratch,
 ) -> None:
     """The update of one fired rule `l` and its chosen action `a` (paper section 3.4, eqs.
     wu-cha and update-q; docs/algorithm.md "Update"), in the paper's steps:
@@ -452,10 +362,9 @@ def _update_rule(
         work,
     )
     m = _non_dominated_columns(work, n)
-    pruned = m > agent.directions.shape[0]
-    if pruned:
-        _prune_to_rays(work, agent, m)
-    _store(q, agent, rule, action, work, m, pruned)
+    if m > agent.directions.shape[0]:
+        m = _prune_to_rays(work, agent, m)
+    _store(q, agent, rule, action, work, m)
 
 
 @njit(cache=True)

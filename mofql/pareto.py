@@ -16,6 +16,7 @@ functions below); the training loop calls the same kernels directly, without the
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -103,15 +104,24 @@ def _fenwick_max_query(tree, r) -> float:
 
 
 @njit(cache=True)
-def _nd_sweep(
-    xs, ys, zs, n, order_x, order_y, keep, rank, tree, keys, work_order, work_keys, histogram
-) -> None:
-    """`keep[:n]` as `_nd_online`, in O(n log n). `order_x` lists the points by x
-    descending, `order_y` by y descending, ties by index ascending; `rank` (n ints) and
-    `tree` (n + 1 floats) are scratch, and so are the radix sort's. A point is dominated when
-    a point of larger x has y and z at least its own: the tree answers "largest z among
-    processed points with y >= y0". Points of equal x are settled among themselves as a 2-D
-    problem: by y, then z, descending, each against the largest z before it."""
+def _nd_sweep(work, n) -> None:
+    """`work.keep[:n]` of the set `work.xs, ys, zs[:n]` as `_nd_online`, in O(n log n).
+    `order_x` lists the points by x descending, `order_y` by y descending, ties by index
+    ascending (radix-sorted); `rank` (n ints) and `tree` (n + 1 floats) are scratch. A
+    point is dominated when a point of larger x has y and z at least its own: the tree
+    answers "largest z among processed points with y >= y0". Points of equal x are settled
+    among themselves as a 2-D problem: by y, then z, descending, each against the largest
+    z before it."""
+    xs, ys, zs, keep, rank = work.xs, work.ys, work.zs, work.keep, work.rank
+    order_x, order_y = work.order_x, work.order_y
+    keys, work_order, work_keys, histogram = (
+        work.keys,
+        work.work_order,
+        work.work_keys,
+        work.histogram,
+    )
+    _radix_order_desc(xs, n, order_x, keys, work_order, work_keys, histogram)
+    _radix_order_desc(ys, n, order_y, keys, work_order, work_keys, histogram)
     r = -1
     previous = np.nan
     for t in range(n):
@@ -120,7 +130,7 @@ def _nd_sweep(
             r += 1
             previous = ys[i]
         rank[i] = r
-    tree = tree[: r + 2]
+    tree = work.tree[: r + 2]
     tree[:] = -np.inf
     t = 0
     while t < n:
@@ -212,35 +222,115 @@ def _radix_order_desc(values, n, order, keys, work_order, work_keys, histogram) 
     _radix_sort(values, n, order, True, keys, work_order, work_keys, histogram)
 
 
+class SetScratch(NamedTuple):
+    """Work buffers of the set kernels, allocated once (`new_set_scratch`) and reused, so
+    that a training step allocates nothing. A set of up to `size` points is held as three
+    columns (`xs, ys, zs`, so that distance loops vectorise) with an integer label per
+    point (the action of each point of a rule's union); `_non_dominated_columns` marks its
+    ND points in `keep` and compacts them, labels along, into `kept_*`. The rest is what
+    the ND filter, the choice of every ray (`_preferred_per_ray`) and the hypervolume of a
+    set of up to `n_rays` points (`_hypervolume_sorted`) need."""
+
+    xs: np.ndarray  # (size,) the set
+    ys: np.ndarray
+    zs: np.ndarray
+    labels: np.ndarray  # (size,) int64, carried along by the compaction
+    keep: np.ndarray  # (size,) bool: the points that stay
+    kept_x: np.ndarray  # (size,) the points that stay, compacted in order
+    kept_y: np.ndarray
+    kept_z: np.ndarray
+    kept_labels: np.ndarray
+    order_x: np.ndarray  # (size,) int64: sort orders and the radix sort's scratch
+    order_y: np.ndarray
+    work_order: np.ndarray
+    keys: np.ndarray  # (size,) uint64
+    work_keys: np.ndarray
+    histogram: np.ndarray  # (8, 256) int64
+    rank: np.ndarray  # (size,) int64, and the Fenwick tree (size + 1,) of the ND sweep
+    tree: np.ndarray
+    distance: np.ndarray  # per ray: the running best of `_closest_per_ray`
+    projection: np.ndarray
+    bounds: np.ndarray  # (2, 3): a set's ideal and nadir
+    chosen: np.ndarray  # (n_rays,) int64: the point each ray picks
+    hv_order: np.ndarray  # (n_rays,) int64 and two (n_rays,): `_hypervolume_sorted`'s
+    hv_x: np.ndarray
+    hv_y: np.ndarray
+
+
 @njit(cache=True)
-def _nd_columns(
-    xs,
-    ys,
-    zs,
-    n,
-    keep,
-    order_x,
-    order_y,
-    rank,
-    tree,
-    keys,
-    work_order,
-    work_keys,
-    histogram,
-    kept_x,
-    kept_y,
-    kept_z,
-) -> None:
-    """`keep[:n]` of the set in columns: online below `SMALL_ND` points, else the sweep
-    with radix-sorted orders (the other arguments are scratch of n entries)."""
-    if n < SMALL_ND:
-        _nd_online(xs, ys, zs, n, keep, order_x, kept_x, kept_y, kept_z)
-        return
-    _radix_order_desc(xs, n, order_x, keys, work_order, work_keys, histogram)
-    _radix_order_desc(ys, n, order_y, keys, work_order, work_keys, histogram)
-    _nd_sweep(
-        xs, ys, zs, n, order_x, order_y, keep, rank, tree, keys, work_order, work_keys, histogram
+def new_set_scratch(size: int, n_rays: int) -> SetScratch:
+    """Buffers for sets of up to `size` points and for `n_rays` rays (`size >= n_rays`)."""
+    return SetScratch(
+        xs=np.empty(size),
+        ys=np.empty(size),
+        zs=np.empty(size),
+        labels=np.empty(size, dtype=np.int64),
+        keep=np.empty(size, dtype=np.bool_),
+        kept_x=np.empty(size),
+        kept_y=np.empty(size),
+        kept_z=np.empty(size),
+        kept_labels=np.empty(size, dtype=np.int64),
+        order_x=np.empty(size, dtype=np.int64),
+        order_y=np.empty(size, dtype=np.int64),
+        work_order=np.empty(size, dtype=np.int64),
+        keys=np.empty(size, dtype=np.uint64),
+        work_keys=np.empty(size, dtype=np.uint64),
+        histogram=np.empty((8, 256), dtype=np.int64),
+        rank=np.empty(size, dtype=np.int64),
+        tree=np.empty(size + 1),
+        distance=np.empty(size),
+        projection=np.empty(size),
+        bounds=np.empty((2, 3)),
+        chosen=np.empty(n_rays, dtype=np.int64),
+        hv_order=np.empty(n_rays, dtype=np.int64),
+        hv_x=np.empty(n_rays),
+        hv_y=np.empty(n_rays),
     )
+
+
+@njit(cache=True, inline="always")
+def _nd_columns(work: SetScratch, n: int) -> None:
+    """`work.keep[:n]` of the set `work.xs, ys, zs[:n]`: online below `SMALL_ND` points,
+    else the sweep."""
+    xs, ys, zs = work.xs, work.ys, work.zs
+    if n < SMALL_ND:
+        _nd_online(xs, ys, zs, n, work.keep, work.order_x, work.kept_x, work.kept_y, work.kept_z)
+        return
+    _nd_sweep(work, n)
+
+
+@njit(cache=True, inline="always")
+def _keep_marked(work: SetScratch, n: int, xs, ys, zs, labels) -> int:
+    """Compact the points `j < n` of the columns `xs, ys, zs` (and their `labels`) that
+    `work.keep[j]` marks, in order, into `work.kept_*`; returns how many. The columns may
+    be `work.kept_*` themselves: the copy runs forward."""
+    m = 0
+    for j in range(n):
+        if work.keep[j]:
+            work.kept_x[m] = xs[j]
+            work.kept_y[m] = ys[j]
+            work.kept_z[m] = zs[j]
+            work.kept_labels[m] = labels[j]
+            m += 1
+    return m
+
+
+@njit(cache=True, inline="always")
+def _non_dominated_columns(work: SetScratch, n: int) -> int:
+    """ND of the set `work.xs, ys, zs[:n]` (the ND operator), compacted in order, labels
+    along, into `work.kept_*`; returns its size (`work.keep[:n]` tells which points
+    stayed)."""
+    _nd_columns(work, n)
+    return _keep_marked(work, n, work.xs, work.ys, work.zs, work.labels)
+
+
+@njit(cache=True, inline="always")
+def _kept_rows(work: SetScratch, m: int, out) -> None:
+    """`out[:m]` (rows of 3) <- the compacted set `work.kept_*[:m]`."""
+    for j in range(m):
+        out[j, 0] = work.kept_x[j]
+        out[j, 1] = work.kept_y[j]
+        out[j, 2] = work.kept_z[j]
 
 
 @njit(cache=True)
@@ -409,32 +499,20 @@ def _all_finite(points, n) -> bool:
 @njit(cache=True)
 def _non_dominated_of(points, n):
     """The ND rows of `points[:n]` (an (n, 3) array), in order, by the kernel that suits n."""
-    keep = np.empty(n, dtype=np.bool_)
-    order = np.empty(n, dtype=np.int64)
-    kept_x = np.empty(n)
-    kept_y = np.empty(n)
-    kept_z = np.empty(n)
     if n < SMALL_ND:
+        keep = np.empty(n, dtype=np.bool_)
+        order = np.empty(n, dtype=np.int64)
+        kept_x = np.empty(n)
+        kept_y = np.empty(n)
+        kept_z = np.empty(n)
         _nd_online(points[:, 0], points[:, 1], points[:, 2], n, keep, order, kept_x, kept_y, kept_z)
     else:
-        _nd_columns(
-            np.ascontiguousarray(points[:n, 0]),
-            np.ascontiguousarray(points[:n, 1]),
-            np.ascontiguousarray(points[:n, 2]),
-            n,
-            keep,
-            order,
-            np.empty(n, dtype=np.int64),
-            np.empty(n, dtype=np.int64),
-            np.empty(n + 1),
-            np.empty(n, dtype=np.uint64),
-            np.empty(n, dtype=np.int64),
-            np.empty(n, dtype=np.uint64),
-            np.empty((8, 256), dtype=np.int64),
-            kept_x,
-            kept_y,
-            kept_z,
-        )
+        work = new_set_scratch(n, 0)
+        work.xs[:] = points[:n, 0]
+        work.ys[:] = points[:n, 1]
+        work.zs[:] = points[:n, 2]
+        _nd_columns(work, n)
+        keep = work.keep
     out = np.empty((keep[:n].sum(), 3))
     m = 0
     for i in range(n):
