@@ -1,7 +1,8 @@
 """The MO-FQL agent: Q-sets, hypervolume action selection, per-rule fronts, the global
-Q-function per ray and the update with pruning to H (SPEC sections 3-6).
+Q-function per ray and the update with pruning to H (docs/algorithm.md, "Q-sets,
+selection, fronts, update"; the equations cited are its).
 
-Data layout (DESIGN.md, "Core data layout"): the ragged Q-sets live in one fixed array
+Data layout (docs/algorithm.md, "Data layout"): the ragged Q-sets live in one fixed array
 `points[rule, action, :H]` with `counts[rule, action]` rows in use. What changes only when
 a rule is updated is cached per rule: each action's hypervolume, the rule's front
 `Q*_l = ND(union_a q(l, a))` with the action of each point, and per training ray `i` the
@@ -124,7 +125,7 @@ def grid_params(config) -> GridParams:
 
 
 def new_tables(n_rules: int, n_actions: int, n_rays: int) -> QTables:
-    """Q-sets initialised to `{(0, 0, 0)}` (paper eq. QQ); caches left for `refresh_all`."""
+    """Q-sets initialised to `{(0, 0, 0)}` (eq. 6); caches left for `refresh_all`."""
     return QTables(
         points=np.zeros((n_rules, n_actions, n_rays, 3)),
         counts=np.ones((n_rules, n_actions), dtype=np.int64),
@@ -185,7 +186,7 @@ def _preferred_kept_per_ray(work: SetScratch, agent: AgentParams, m: int) -> Non
 
 @njit(cache=True)
 def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: SetScratch) -> None:
-    """`Q*_l = ND(union_a q(l, a))` (paper eq. globle-Q), then `G*_l(i)`, `A*_l(i)`: the
+    """`Q*_l = ND(union_a q(l, a))` (eq. 13), then `G*_l(i)`, `A*_l(i)`: the
     front point training ray i picks under the preference measure, and its action."""
     n = 0
     for o in range(q.points.shape[1]):
@@ -211,7 +212,7 @@ def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: SetScratch) 
 
 @njit(cache=True)
 def _global_q(q: QTables, rules, strengths, n_fired: int, out) -> None:
-    """`Q*_i(x) = sum_l Phi^l(x) G*_l(i)` for every ray `i` (paper eq. quanju-Q)."""
+    """`Q*_i(x) = sum_l Phi^l(x) G*_l(i)` for every ray `i` (eq. 14)."""
     out[:, :] = 0.0
     for c in range(n_fired):
         best = q.best_points[rules[c]]
@@ -224,7 +225,7 @@ def _global_q(q: QTables, rules, strengths, n_fired: int, out) -> None:
 @njit(cache=True)
 def _rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction, bounds) -> int:
     """The action of the point of the rule's front `Q*_l` that the preference of the unit
-    `direction` picks under the agent's preference measure (SPEC section 7; under "ray" the
+    `direction` picks under the agent's preference measure (eq. 17; under "ray" the
     point closest to the ray): what rule `l` does for that preference. `bounds`: scratch
     (2, 3) for the front's ideal and nadir."""
     front = q.front_points[rule]
@@ -251,7 +252,7 @@ def _select_action(
     q: QTables, agent: AgentParams, rule: int, uniform: float, probs, direction, bounds
 ) -> int:
     """A fired rule's action during training, from one uniform number `uniform`:
-    - boltzmann (paper section 3.2): sample `Pr(. | l) = softmax(tau * HV / sum HV)`;
+    - boltzmann (eq. 11): sample `Pr(. | l) = softmax(tau * HV / sum HV)`;
     - minmax: sample `softmax(tau * (HV - min HV) / (max HV - min HV))`, the rule's
       hypervolumes stretched to [0, 1] so that tau acts;
     - greedy: the most probable action of boltzmann (ties to the straighter one);
@@ -285,7 +286,7 @@ def _select_action(
 def _candidates(
     q_set, k: int, step: float, gamma: float, reward, q_next, bootstrap: bool, work: SetScratch
 ) -> int:
-    """Paper eqs. (wu-cha, update-q) before the filter: for every ray `i` the target
+    """Eqs. 15 and 16 before the filter: for every ray `i` the target
     `T_i = r + gamma Q*_i(x')` (`T_i = r` at a terminal outcome) and the TD errors
     `eps_i = T_i (-) q`; then `C = union_i {q_j + alpha Phi^l eps_ij : j = 1..k}` into the
     columns `work.xs/ys/zs`, ray-major and row-minor (`step = alpha Phi^l`). Returns `|C|`."""
@@ -341,8 +342,8 @@ def _update_rule(
     bootstrap: bool,
     work: SetScratch,
 ) -> None:
-    """The update of one fired rule `l` and its chosen action `a` (paper section 3.4, eqs.
-    wu-cha and update-q; docs/algorithm.md "Update"), in the paper's steps:
+    """The update of one fired rule `l` and its chosen action `a` (eqs. 15 and 16,
+    docs/algorithm.md "Update"), in the paper's steps:
 
         C = union_i { q_j + alpha Phi^l (T_i - q_j) },  T_i = r + gamma Q*_i(x')
         q(l, a) <- prune_H( ND(C) )
@@ -513,7 +514,7 @@ _run_episode_threads = _episode_kernel("_run_episode_threads", _update_fired_thr
 
 @njit(cache=True)
 def _mean_global_hypervolume(q: QTables, agent: AgentParams, rules, strengths, counts) -> float:
-    """Global hypervolume (SPEC section 8): the hypervolume of `{Q*_i(x0)}` over the rays,
+    """Global hypervolume (eq. 18): the hypervolume of `{Q*_i(x0)}` over the rays,
     averaged over the starts whose fired rules are `rules[s, :counts[s]]`."""
     q_star = np.empty((agent.directions.shape[0], 3))
     total = 0.0

@@ -56,9 +56,9 @@ def _setting(default: Any, doc: str, kind: str, low=None, high=None, **extra) ->
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Settings of one MO-FQL training run (SPEC sections 1-8)."""
+    """Settings of one MO-FQL training run (docs/algorithm.md, "Settings")."""
 
-    # --- scenario (SPEC section 1) ---
+    # --- scenario (docs/algorithm.md, "The game") ---
     arena_width: float = _setting(
         10.0, "arena width (m); x in [0, width]", "float", 0, None, open_low=True
     )
@@ -123,7 +123,7 @@ class TrainConfig:
         3.0, "least start distance pursuer-evader (m)", "float", 0, None
     )
 
-    # --- fuzzy inference (SPEC section 2) ---
+    # --- fuzzy inference (docs/algorithm.md, "Fuzzy inference") ---
     membership: str = _setting(
         "triangular", "membership functions", "choice", choices=tuple(MEMBERSHIP_KINDS)
     )
@@ -158,7 +158,7 @@ class TrainConfig:
         20,
     )
 
-    # --- agent (SPEC sections 3-6) ---
+    # --- agent (docs/algorithm.md, "Q-sets, selection, fronts, update") ---
     n_actions: int = _setting(7, "steering actions evenly spaced in [-max, max]", "int", 2, 101)
     n_rays: int = _setting(10, "H: rays, and the most points a Q-set keeps", "int", 1, 200)
     rays: tuple | None = _setting(
@@ -197,7 +197,7 @@ class TrainConfig:
         choices=PREFERENCE_MEASURES,
     )
 
-    # --- training and evaluation (SPEC section 8) ---
+    # --- training and evaluation (docs/algorithm.md, "Evaluation") ---
     episodes: int = _setting(5000, "training episodes", "int", 1, 10_000_000)
     seed: int = _setting(0, "seed of training starts and exploration", "int", 0, 2**63 - 1)
     eval_starts: int = _setting(10, "fixed evaluation starts", "int", 1, 100_000)
@@ -286,7 +286,7 @@ class TrainConfig:
 
     @property
     def reference_point(self) -> np.ndarray:
-        """The reference point R of all rays and hypervolumes (SPEC section 3): by default
+        """The reference point R of all rays and hypervolumes (docs/algorithm.md eq. 9): by default
         `R_i = -(k rmax_i + worst bonus_i) / (1 - gamma)`, with `k` the decision interval (a
         decision's reward sums k steps' rewards), dominated by every reachable Q."""
         if self.reference is not None:

@@ -54,9 +54,10 @@ PursuerStrategy = Callable[[np.ndarray, GameParams], float]
 
 
 class PursuitEvasionEnv(gym.Env):
-    """The game of SPEC section 1. Every constant comes from `config` (a `TrainConfig`,
-    default the SPEC values). `pursuer` is a strategy name (`pure_pursuit`, `straight`) or
-    a callable `(state, params) -> steering` deciding the pursuer's steering each step."""
+    """The game of docs/algorithm.md, "The game". Every constant comes from `config` (a
+    `TrainConfig`, default its defaults). `pursuer` is a strategy name (`pure_pursuit`,
+    `straight`) or a callable `(state, params) -> steering` deciding the pursuer's steering
+    each step."""
 
     metadata = {"render_modes": []}  # noqa: RUF012  (Gymnasium declares it so)
 
@@ -115,8 +116,9 @@ class PursuitEvasionEnv(gym.Env):
         return x
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """A seeded random start (SPEC section 1), or `options["state"]`: a game state of
-        6 numbers, or `{"evader": (x, y, heading), "pursuer": (x, y[, heading])}`."""
+        """A seeded random start (docs/algorithm.md, "The game": starts), or
+        `options["state"]`: a game state of 6 numbers, or
+        `{"evader": (x, y, heading), "pursuer": (x, y[, heading])}`."""
         super().reset(seed=seed)
         state = (options or {}).get("state")
         if state is None:

@@ -1,4 +1,5 @@
-"""Evaluation of a policy (SPEC section 8).
+"""Evaluation of a policy (docs/algorithm.md, "Evaluation"; the global hypervolume is its
+eq. 18).
 
 - Global hypervolume: the hypervolume w.r.t. `R` of `{Q*_i(x0)}` over the training rays,
   averaged over the fixed evaluation starts.

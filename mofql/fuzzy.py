@@ -1,4 +1,4 @@
-"""Fuzzy inference of the state (SPEC section 2; paper eqs. firing strength, global action).
+"""Fuzzy inference of the state (docs/algorithm.md, "Fuzzy inference": eqs. 3-5).
 
 The input `x` is one of the input sets of `INPUT_NAMES` (`TrainConfig.inputs`): the paper's
 `[d_ET, d_EP, d_EO, b_E]`, or the three distances with the bearings of the target and the
@@ -116,8 +116,9 @@ def make_rule_grid(
     inputs: str = "paper",
     bearing_sets: int = 6,
 ) -> RuleGrid:
-    """The grid of SPEC section 2 for the input set `inputs`: the distance inputs over
-    `distance_range`, the heading over `angle_range`, each bearing over `[-pi, pi]`."""
+    """The rule grid (docs/algorithm.md, "Fuzzy inference") of the input set `inputs`: the
+    distance inputs over `distance_range`, the heading over `angle_range`, each bearing
+    over `[-pi, pi]`."""
     if membership not in MEMBERSHIP_KINDS:
         raise ValueError(
             f"membership must be one of {sorted(MEMBERSHIP_KINDS)}, got {membership!r}"

@@ -1,7 +1,7 @@
-"""The pursuit-evasion game of SPEC section 1, as compiled kernels.
+"""The pursuit-evasion game (docs/algorithm.md, "The game"), as compiled kernels.
 
 A game state is six numbers `[evader x, y, heading, pursuer x, y, heading]`. Both players
-follow the paper's kinematic model (eq. model-MOFQL) `x' = v cos b`, `y' = v sin b`,
+follow the paper's kinematic model (docs/algorithm.md eq. 1) `x' = v cos b`, `y' = v sin b`,
 `b' = v psi / L`, integrated by explicit Euler with step `dt`. The Gymnasium environment
 (`mofql.env`), training and rollouts all step the game through `_step`.
 
@@ -162,7 +162,7 @@ def _outcome(state, steps: int, p: GameParams) -> int:
 
 @njit(cache=True)
 def _reward(before, after, outcome: int, p: GameParams, out) -> None:
-    """The vector reward of eq. (mo-reward) plus the outcome's terminal bonus."""
+    """The vector reward (docs/algorithm.md eq. 2) plus the outcome's terminal bonus."""
     et0, ep0, eo0 = _distances(before, p)
     et1, ep1, eo1 = _distances(after, p)
     out[0] = ep1 - ep0 + p.terminal_bonus[outcome, 0]
@@ -208,7 +208,7 @@ def random_start(
     evader_y_range: tuple[float, float],
     min_distance: float,
 ) -> np.ndarray:
-    """A start of SPEC section 1: the evader at `x = evader_x`, `y` uniform in
+    """A start (docs/algorithm.md, "The game": starts): the evader at `x = evader_x`, `y` uniform in
     `evader_y_range`, heading 0; the pursuer uniform in the left half of the arena at least
     `min_distance` from the evader, heading toward it."""
     ey = rng.uniform(*evader_y_range)

@@ -1,16 +1,17 @@
-"""Pareto operators of the paper, for three maximised objectives.
+"""Pareto operators of the paper, for three maximised objectives (the equations cited are
+docs/algorithm.md's).
 
 The public functions validate their input and call compiled kernels (the `_`-prefixed
 functions below); the training loop calls the same kernels directly, without the checks.
 
-- `non_dominated(points)`: the ND operator (duplicates collapse to one row).
-- `hypervolume(points, reference)`: the exact 3-D hypervolume (volume of the union of the
+- `non_dominated(points)`: the ND operator, eq. 8 (duplicates collapse to one row).
+- `hypervolume(points, reference)`: the exact 3-D hypervolume, eq. 10 (volume of the union of the
   boxes `[reference, q]`).
-- `ray_direction(theta, phi)`, `ray_directions(H)`: the sampling rays of section 3.3.
+- `ray_direction(theta, phi)`, `ray_directions(H)`: the sampling rays (docs/algorithm.md eq. 12).
 - `closest_to_ray(points, reference, theta, phi)`: the point a ray selects.
 - `preferred_point(points, reference, theta, phi, measure)`: the point a preference picks
   under each of `PREFERENCE_MEASURES` ("ray" is `closest_to_ray`).
-- `oplus(U, V)`, `ominus(U, V)`: the set operators of eqs. (suanzi) and (oplus2).
+- `oplus(U, V)`, `ominus(U, V)`: the set operators (docs/algorithm.md eq. 7).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""A learned MO-FQL policy: steering for any preference (SPEC section 7), rollouts, and the
-policy file.
+"""A learned MO-FQL policy: steering for any preference (docs/algorithm.md eq. 17),
+rollouts, and the policy file.
 
 For a preference `(theta, phi)` and an input `x`, each fired rule takes the action of the
 point of its front `Q*_l` that the preference picks under the config's
@@ -301,7 +301,7 @@ class Policy:
         return table
 
     def global_q(self, observation) -> np.ndarray:
-        """`Q*_i(x)` for every training ray: an `(H, 3)` array (paper eq. quanju-Q)."""
+        """`Q*_i(x)` for every training ray: an `(H, 3)` array (docs/algorithm.md eq. 14)."""
         rules, strengths = fire(self.grid, self._input(observation))
         out = np.empty((self._agent.directions.shape[0], 3))
         _global_q(self.tables, rules, strengths, rules.shape[0], out)

@@ -1,5 +1,5 @@
-"""Hypervolume action selection (SPEC section 4; paper eqs. HV-computer, HV-normalize,
-Pr-softmax): each action's hypervolume is normalised over the rule's actions and passed
+"""Hypervolume action selection (docs/algorithm.md, "Action selection": eqs. 10 and 11):
+each action's hypervolume is normalised over the rule's actions and passed
 through a softmax with temperature `tau`.
 
 The exploration settings (`TrainConfig.exploration`, docs/algorithm.md "Exploration"):
@@ -51,8 +51,8 @@ def _minmax_probabilities(hypervolumes, tau: float, out) -> None:
 
 @njit(cache=True)
 def _action_probabilities(hypervolumes, tau: float, out) -> None:
-    """`Pr(a | l) = softmax(tau * HV(l, a) / sum_b HV(l, b))` (paper eqs. HV-normalize,
-    Pr-softmax); uniform when every hypervolume is zero."""
+    """`Pr(a | l) = softmax(tau * HV(l, a) / sum_b HV(l, b))` (docs/algorithm.md eq. 11);
+    uniform when every hypervolume is zero."""
     total = 0.0
     for a in range(hypervolumes.shape[0]):
         total += hypervolumes[a]

@@ -1,6 +1,7 @@
 """The synthetic fronts of the paper's figure "Hypervolume and Pareto front of different
-data types" (SPEC section 9): points on a convex surface, a plane or a concave surface,
-mixed with points below it. Non-dominated filtering must return exactly the surface part."""
+data types" (docs/algorithm.md, "Where each equation lives"): points on a convex surface,
+a plane or a concave surface, mixed with points below it. Non-dominated filtering must
+return exactly the surface part."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A plain-numpy MO-FQL, written from SPEC sections 2-6 with the public functions of the
+"""A plain-numpy MO-FQL, written from docs/algorithm.md (eqs. 3-16) with the public functions of the
 paper's operators, one Python statement per equation: the reference that the compiled
 training episode must reproduce exactly. Each preference measure is written here again from
 its definition (docs/algorithm.md), elementwise in the kernels' order of operations."""
@@ -62,7 +62,7 @@ class ReferenceAgent:
         self.angles = config.ray_angles
         self.actions = config.actions
         self.order = centre_out_order(config.n_actions)
-        # q(l, a) = {(0, 0, 0)} (eq. QQ)
+        # q(l, a) = {(0, 0, 0)} (eq. 6)
         self.q = {
             (rule, a): np.zeros((1, 3))
             for rule in range(self.grid.n_rules)
@@ -70,7 +70,7 @@ class ReferenceAgent:
         }
 
     def front(self, rule: int) -> tuple[np.ndarray, np.ndarray]:
-        """Q*_l = ND(union_a q(l, a)) (eq. globle-Q), with the action of each point."""
+        """Q*_l = ND(union_a q(l, a)) (eq. 13), with the action of each point."""
         union = np.vstack([self.q[rule, a] for a in self.order])
         union_actions = np.concatenate([[a] * len(self.q[rule, a]) for a in self.order])
         front = non_dominated(union)
@@ -87,7 +87,7 @@ class ReferenceAgent:
         return front[self.pick(front, theta, phi)]
 
     def global_q(self, rules, strengths) -> np.ndarray:
-        """Q*_i(x) = sum_l Phi^l G*_l(i) (eq. quanju-Q)."""
+        """Q*_i(x) = sum_l Phi^l G*_l(i) (eq. 14)."""
         out = np.zeros((len(self.angles), 3))
         for rule, strength in zip(rules, strengths, strict=True):
             for i in range(len(self.angles)):
@@ -117,7 +117,7 @@ class ReferenceAgent:
         return int(np.searchsorted(np.cumsum(probabilities), uniform, side="right"))
 
     def update(self, rule, action, strength, reward, q_next, terminated) -> None:
-        """Eqs. (wu-cha, update-q): C = union_i {q_j + alpha Phi (T_i - q_j)}, ND, prune."""
+        """Eqs. 15, 16: C = union_i {q_j + alpha Phi (T_i - q_j)}, ND, prune."""
         c = self.config
         q = self.q[rule, action]
         candidates = []

@@ -252,7 +252,7 @@ def test_an_adversarial_staircase_front_stays_exact():
     )
 
 
-# --- synthetic fronts of the paper (SPEC section 9) ---
+# --- synthetic fronts of the paper's figure "different data types" ---
 
 
 @pytest.mark.parametrize("kind", KINDS)
