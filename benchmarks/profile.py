@@ -50,10 +50,10 @@ def _closest(work, agent, m, reps):
 
 
 @njit(cache=False)
-def _selects(q, agent, rule, probs, reps):
+def _selects(q, agent, rule, probs, direction, bounds, reps):
     total = 0
     for _ in range(reps):
-        total += _select_action(q, agent, rule, 0.5, probs)
+        total += _select_action(q, agent, rule, 0.5, probs, direction, bounds)
     return total
 
 
@@ -83,7 +83,9 @@ def profile(h: int, episodes: int = 30) -> dict:
     closest = reps(lambda r: _closest(work, agent, m, r))
     refresh = reps(lambda r: _refreshes(q, agent, rule, work, r))
     probs = np.empty(config.n_actions)
-    select = reps(lambda r: _selects(q, agent, rule, probs, r))
+    direction = np.full(3, 1 / np.sqrt(3))  # the episode's preference (epsilon exploration)
+    bounds = np.empty((2, 3))
+    select = reps(lambda r: _selects(q, agent, rule, probs, direction, bounds, r))
     return {
         "H": h,
         "q_set_size": count,

@@ -13,7 +13,7 @@ import multiprocessing
 import time
 from pathlib import Path
 
-from benchmarks.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES
+from mofql.paper import GAMMA_VALUES, H_VALUES, PAPER_SECONDS, TAU_VALUES
 
 DEFAULT_OUT = Path(__file__).parent / "results" / "protocol.jsonl"
 

@@ -42,14 +42,14 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.paper import (
+from benchmarks.timing import median_seconds
+from mofql.paper import (
     GAMMA_VALUES,
     H_VALUES,
     PAPER_SECONDS,
     PAPER_TOTAL_SECONDS,
     TAU_VALUES,
 )
-from benchmarks.timing import median_seconds
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"

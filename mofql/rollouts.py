@@ -3,7 +3,7 @@
 An evader here is one of two kinds, both fixed for the episode:
 - a **rule table**: each fuzzy rule's action (`rule_actions[rule]`), as a learned policy
   gives it for one preference; the steering is `psi = sum_l Phi^l(x) a^l` over the rules
-  the input `x` fires (paper eq. global continuous action). MO-FQL for a preference
+  the input `x` fires (docs/algorithm.md, equation (5)). MO-FQL for a preference
   (`Policy.rule_actions`) and a scalarised FQL run are both rule tables.
 - a **controller** of `mofql.controllers`, which reads the whole game state.
 

@@ -1,4 +1,5 @@
-"""`run(config, reporter)`: the one entry point of training (DESIGN.md).
+"""`run(config, reporter)`: the one entry point of training (`mofql train`, the library and
+the service's workers all call it).
 
 Each episode runs in compiled code; between episodes Python records the metrics, tells the
 reporter, offers it a checkpoint, and asks whether to stop. A run resumed from a

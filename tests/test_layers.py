@@ -1,4 +1,5 @@
-"""The one direction of dependency (DESIGN.md): client -HTTP-> server -> mofql."""
+"""The one direction of dependency: client -HTTP-> server -> mofql (the client never imports
+the server, the core neither)."""
 
 from __future__ import annotations
 

@@ -113,7 +113,7 @@ def test_trends_pair_cells_that_differ_in_one_setting_only():
 
 def test_time_table_gives_each_cells_mean_over_seeds_and_the_totals_beside_the_paper():
     reproduce = _reproduce()
-    from benchmarks.paper import PAPER_SECONDS
+    from mofql.paper import PAPER_SECONDS
 
     def row(h, tau, seed, wall, status="succeeded"):
         return {
