@@ -40,6 +40,7 @@ from client._exceptions import (
 )
 from client._models import (
     Action,
+    Attempt,
     CheckpointPolicy,
     EpisodeMetric,
     Evaluation,
@@ -70,6 +71,7 @@ __all__ = [
     "AsyncJobs",
     "AsyncPolicies",
     "AsyncSweeps",
+    "Attempt",
     "BadRequest",
     "CheckpointPolicy",
     "Client",

@@ -84,6 +84,14 @@ def _text(response: httpx.Response) -> str:
     return response.text
 
 
+def attempts(job_id: str) -> Call[list[m.Attempt]]:
+    return Call(
+        "GET",
+        f"/v1/jobs/{job_id}/attempts",
+        lambda response: m.AttemptList.model_validate(response.json()).items,
+    )
+
+
 def evaluation(job_id: str) -> Call[m.Evaluation]:
     return Call("GET", f"/v1/jobs/{job_id}/evaluation", model(m.Evaluation))
 

@@ -178,6 +178,11 @@ class Jobs:
         in a column of its own (empty on an episode without a probe)."""
         return self._client._call(calls.metrics_csv(job_id))
 
+    def attempts(self, job_id: str) -> builtins.list[m.Attempt]:
+        """Every claim of the job by a worker, the first first: from which episode, when,
+        and how it ended."""
+        return self._client._call(calls.attempts(job_id))
+
     def evaluation(self, job_id: str) -> m.Evaluation:
         """The stored evaluation of a succeeded job's policy (`Conflict` before it succeeded):
         every preference from the held-out starts, the return front, the headline."""
@@ -407,6 +412,9 @@ class AsyncJobs:
 
     async def metrics_csv(self, job_id: str) -> str:
         return await self._client._call(calls.metrics_csv(job_id))
+
+    async def attempts(self, job_id: str) -> builtins.list[m.Attempt]:
+        return await self._client._call(calls.attempts(job_id))
 
     async def evaluation(self, job_id: str) -> m.Evaluation:
         return await self._client._call(calls.evaluation(job_id))

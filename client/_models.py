@@ -153,6 +153,23 @@ class MetricList(_Model):
     next_cursor: str | None
 
 
+class Attempt(_Model):
+    """One claim of a job by a worker, and how it ended (`result`: succeeded, failed,
+    cancelled, released, lost; None while it runs)."""
+
+    attempt: int
+    worker_id: str
+    resumed_from: int
+    started_at: datetime
+    ended_at: datetime | None
+    result: str | None
+    error: str | None
+
+
+class AttemptList(_Model):
+    items: list[Attempt]
+
+
 class PreferenceEvaluation(_Model):
     """Greedy episodes of one preference from every held-out start."""
 

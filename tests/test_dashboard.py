@@ -261,6 +261,14 @@ def test_the_job_page_draws_its_learning_curves(tab, client, trained, shots):
     assert "10" in config.inner_text()
     tab.page.wait_for_selector("table.evaluation", state="attached")
     assert tab.page.locator("table.evaluation tbody tr").count() == 28
+    # its attempts, as the API lists them: the worker, the episode it began at, the result
+    attempts = client.get(f"/v1/jobs/{job['id']}/attempts").json()["items"]
+    tab.page.wait_for_selector("#attempts tbody tr", state="attached")
+    rows = tab.page.locator("#attempts tbody tr")
+    assert rows.count() == len(attempts) == job["attempts"]
+    for row, attempt in zip(rows.all(), attempts, strict=True):
+        assert row.get_attribute("data-result") == attempt["result"] == "succeeded"
+        assert attempt["worker_id"] in row.inner_text()
     tab.shot(shots, "job")
     tab.check()
 

@@ -11,7 +11,7 @@ from fastapi.responses import JSONResponse, Response, StreamingResponse
 from server.deps import DatabaseDep, JobID, SettingsDep, TokenDep
 from server.figures import PNG, render
 from server.jobs import service
-from server.jobs.schemas import EvaluationRead, JobCreate, JobList, JobRead, MetricList
+from server.jobs.schemas import AttemptList, EvaluationRead, JobCreate, JobList, JobRead, MetricList
 from server.jobs.states import JobStatus
 from server.pagination import Cursor, JobsLimit, MetricsLimit
 
@@ -126,6 +126,14 @@ def job_metrics_csv(job_id: JobID, db: DatabaseDep) -> StreamingResponse:
         media_type="text/csv; charset=utf-8",
         headers={"Content-Disposition": f'attachment; filename="metrics-{job_id}.csv"'},
     )
+
+
+@router.get("/{job_id}/attempts", response_model=AttemptList, summary="Every claim of the job")
+def job_attempts(job_id: JobID, db: DatabaseDep) -> AttemptList:
+    """Each time a worker claimed the job: which worker, from which episode (its checkpoint),
+    when, and how it ended (succeeded, failed with its error, cancelled, released to another
+    worker, lost when the worker's lease expired)."""
+    return service.attempts(db, job_id)
 
 
 @router.get(

@@ -145,6 +145,25 @@ class EpisodeMetricRead(BaseModel):
     )
 
 
+class AttemptRead(BaseModel):
+    """One claim of the job by a worker, and how it ended."""
+
+    attempt: int = Field(description="1 for the first claim, counting every claim")
+    worker_id: str = Field(description="the worker (host-pid-random) that held the job")
+    resumed_from: int = Field(description="episodes done at its start (its checkpoint's)")
+    started_at: datetime
+    ended_at: datetime | None = Field(description="null while it runs")
+    result: str | None = Field(
+        description="succeeded, failed, cancelled, released (its worker stopped and handed "
+        "the job back), lost (its lease expired), or null while it runs"
+    )
+    error: str | None = Field(description="what went wrong, when it failed")
+
+
+class AttemptList(BaseModel):
+    items: list[AttemptRead] = Field(description="in order, the first claim first")
+
+
 class MetricList(BaseModel):
     items: list[EpisodeMetricRead]
     next_cursor: str | None = Field(description="pass as `cursor` for the next page")

@@ -22,6 +22,8 @@ from mofql.train import Checkpoint
 from server.db import Database
 from server.jobs import repository
 from server.jobs.schemas import (
+    AttemptList,
+    AttemptRead,
     EpisodeMetricRead,
     EvaluationRead,
     JobCreate,
@@ -419,6 +421,26 @@ def metrics_csv(db: Database, job_id: str) -> Iterator[str]:
             start = rows[-1].episode + 1
 
     return pages()
+
+
+def attempts(db: Database, job_id: str) -> AttemptList:
+    """Every claim of the job by a worker, the first first."""
+    with db.read() as session:
+        job = job_or_404(session, job_id)
+        rows = repository.attempts(session, job.pk)
+        items = [
+            AttemptRead(
+                attempt=a.attempt,
+                worker_id=a.worker_id,
+                resumed_from=a.resumed_from,
+                started_at=aware(a.started_at),
+                ended_at=aware(a.ended_at),
+                result=a.result,
+                error=a.error,
+            )
+            for a in rows
+        ]
+    return AttemptList(items=items)
 
 
 def evaluation(db: Database, job_id: str) -> EvaluationRead:

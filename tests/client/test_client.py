@@ -41,6 +41,13 @@ def test_submit_wait_and_read_a_job(mofql, trained):
     assert all(e.probe is None for e in metrics)  # 20 episodes, a probe every 50
 
 
+def test_a_jobs_attempts_say_who_trained_it_and_how_it_ended(mofql, trained):
+    (attempt,) = mofql.jobs.attempts(trained.id)
+    assert (attempt.attempt, attempt.resumed_from, attempt.result) == (1, 0, "succeeded")
+    assert attempt.error is None and attempt.started_at <= attempt.ended_at
+    assert attempt.worker_id  # host-pid-random of the worker process
+
+
 def test_the_evaluation_is_what_mofql_compare_measures_of_the_policy(mofql, trained, tmp_path):
     evaluation = mofql.jobs.evaluation(trained.id)
     assert trained.quality == evaluation.headline
@@ -193,6 +200,8 @@ def test_the_async_client_has_every_verb(service, tmp_path):
             csv_lines = (await mofql.jobs.metrics_csv(job.id)).splitlines()
             assert csv_lines[0].startswith("episode,") and len(csv_lines) == 1 + 4
             assert (await mofql.jobs.evaluation(job.id)).headline == job.quality
+            (attempt,) = await mofql.jobs.attempts(job.id)
+            assert (attempt.attempt, attempt.result, attempt.error) == (1, "succeeded", None)
             ids = [j.id async for j in mofql.jobs.list(page_size=3)]
             assert job.id in ids
             action = await mofql.policies.act(job.id, STATE, theta=0.2, phi=1.0)

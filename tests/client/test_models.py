@@ -20,6 +20,8 @@ PAIRS: dict[type[BaseModel], str] = {
     m.Progress: "Progress",
     m.EpisodeMetric: "EpisodeMetricRead",
     m.MetricList: "MetricList",
+    m.Attempt: "AttemptRead",
+    m.AttemptList: "AttemptList",
     m.Action: "ActResponse",
     m.FiredRule: "FiredRule",
     m.Rollout: "RolloutResponse",

@@ -45,13 +45,14 @@ def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_se
         assert done["status"] == "succeeded", done["error"]
         assert done["attempts"] == 2
         assert _episodes(client, job["id"]) == list(range(150))  # contiguous: none lost, none twice
-        attempts = service.sql(
-            "SELECT a.result, a.resumed_from FROM job_attempts a JOIN jobs j ON j.pk = a.job_pk "
-            "WHERE j.id = :id ORDER BY a.attempt",
-            id=job["id"],
-        )
-        assert attempts[0][0] == "lost" and attempts[1][0] == "succeeded"
-        assert attempts[1][1] >= 20 and attempts[1][1] % 10 == 0  # from its last checkpoint
+        # GET /v1/jobs/{id}/attempts: the killed worker's claim lost, another's from the
+        # last checkpoint succeeded
+        lost, resumed = client.get(f"/v1/jobs/{job['id']}/attempts").json()["items"]
+        assert (lost["attempt"], lost["result"], lost["resumed_from"]) == (1, "lost", 0)
+        assert (resumed["attempt"], resumed["result"]) == (2, "succeeded")
+        assert resumed["resumed_from"] >= 20 and resumed["resumed_from"] % 10 == 0
+        assert lost["worker_id"] != resumed["worker_id"] and lost["error"]
+        assert lost["ended_at"] <= resumed["started_at"] <= resumed["ended_at"]
 
         served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
         uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"]))

@@ -28,6 +28,21 @@ function facts(job) {
   );
 }
 
+// each claim of the job by a worker (GET /v1/jobs/{id}/attempts)
+function attemptsTable(attempts) {
+  if (!attempts.length) return h("p", { class: "empty" }, "No worker has claimed it yet.");
+  return h(
+    "table",
+    { id: "attempts", class: "attempts" },
+    h("thead", {}, h("tr", {}, ["#", "worker", "from episode", "started", "ended", "result", "error"].map((t) => h("th", {}, t)))),
+    h("tbody", {}, attempts.map((a) =>
+      h("tr", { dataset: { attempt: a.attempt, result: a.result || "running" } },
+        h("td", { class: "num" }, a.attempt), h("td", {}, a.worker_id), h("td", { class: "num" }, number(a.resumed_from)),
+        h("td", {}, when(a.started_at)), h("td", {}, when(a.ended_at)), h("td", {}, a.result ? badge(a.result) : "running"),
+        h("td", {}, a.error ? h("pre", { class: "error" }, a.error) : "")))),
+  );
+}
+
 function quality(job, evaluation) {
   const q = job.quality;
   if (!q) return h("p", { class: "empty" }, "The evaluation (200 held-out starts, 28 preferences) is measured once the job has succeeded.");
@@ -71,6 +86,8 @@ export function jobPage(main, { id }) {
   main.append(header, factsSlot, h("section", { class: "panel" }, h("h2", {}, "Quality"), qualitySlot), h("section", { class: "panel" }, h("h2", {}, "Learning curves"), chart), h("section", { class: "panel" }, h("h2", {}, "Config"), configSlot));
   let job = null;
   let evaluation = null;
+  const attemptsSlot = h("div", {});
+  let shownAttempts = null;
 
   // while the job trains, every episode's metrics are read again: at most every 2 s, and
   // less often as they grow (every 10 s at 20,000 episodes)
@@ -105,7 +122,12 @@ export function jobPage(main, { id }) {
       else if (answer?.id) show(answer, false);
     }));
     header.dataset.status = job.status;
-    factsSlot.replaceChildren(h("h2", {}, "State"), facts(job));
+    factsSlot.replaceChildren(h("h2", {}, "State"), facts(job), h("h3", {}, "Attempts"), attemptsSlot);
+    const attemptsKey = `${job.attempts}/${job.status}`;
+    if (attemptsKey !== shownAttempts) {  // a claim began or ended: read them again
+      shownAttempts = attemptsKey;
+      attemptsSlot.replaceChildren(attemptsTable((await get(`jobs/${job.id}/attempts`)).items));
+    }
     if (job.status === "succeeded" && (fresh || finishedNow || !evaluation)) {
       try {
         evaluation = await get(`jobs/${job.id}/evaluation`);
