@@ -22,7 +22,7 @@ from sqlalchemy import (
 from sqlalchemy.orm import Mapped, mapped_column
 
 from server.db import Base
-from server.jobs.states import JobStatus
+from server.states import JobStatus
 
 
 def utcnow() -> datetime:

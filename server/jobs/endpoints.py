@@ -12,8 +12,8 @@ from server.deps import DatabaseDep, JobID, SettingsDep, TokenDep
 from server.figures import PNG, render
 from server.jobs import service
 from server.jobs.schemas import AttemptList, EvaluationRead, JobCreate, JobList, JobRead, MetricList
-from server.jobs.states import JobStatus
 from server.pagination import Cursor, JobsLimit, MetricsLimit
+from server.states import JobStatus
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 

@@ -11,7 +11,6 @@ from typing import Any
 from sqlalchemy import delete, exists, func, or_, select, update
 from sqlalchemy.orm import Session
 
-from server.jobs.states import RESUMABLE, SOURCES, TERMINAL, JobStatus
 from server.models import (
     Checkpoint,
     EpisodeMetric,
@@ -22,6 +21,7 @@ from server.models import (
     Sweep,
     utcnow,
 )
+from server.states import RESUMABLE, SOURCES, TERMINAL, JobStatus
 
 
 def new_id(prefix: str) -> str:

@@ -31,11 +31,11 @@ from server.jobs.schemas import (
     Progress,
     Quality,
 )
-from server.jobs.states import RESUMABLE, TERMINAL, JobStatus
 from server.models import Job, aware, utcnow
 from server.pagination import decode_cursor, encode_cursor, split_page
 from server.problems import Problem, conflict, field_error, invalid, not_found
 from server.settings import Settings
+from server.states import RESUMABLE, TERMINAL, JobStatus
 
 
 def make_config(

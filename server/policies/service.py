@@ -12,7 +12,6 @@ from mofql.pareto import non_dominated
 from mofql.policy import Policy, game_state, state_dict
 from server.db import Database
 from server.jobs.service import job_or_404
-from server.jobs.states import JobStatus
 from server.policies import repository
 from server.policies.schemas import (
     ActBatchRequest,
@@ -27,6 +26,7 @@ from server.policies.schemas import (
     RolloutResponse,
 )
 from server.problems import Problem, conflict, field_error, invalid
+from server.states import JobStatus
 
 
 def _no_policy(job_id: str, status: str) -> Problem:

@@ -20,11 +20,11 @@ from server.jobs.service import (
     check_quota,
     make_config,
 )
-from server.jobs.states import TERMINAL, JobStatus
 from server.models import Job, Sweep, aware
 from server.pagination import decode_cursor, encode_cursor, split_page
 from server.problems import conflict, field_error, invalid, not_found
 from server.settings import Settings
+from server.states import TERMINAL, JobStatus
 from server.sweeps import repository
 from server.sweeps.schemas import SweepCell, SweepCreate, SweepList, SweepRead
 

@@ -11,8 +11,8 @@ from sqlalchemy import delete, func, insert, or_, select, update
 from sqlalchemy.orm import Session
 
 from server.jobs.repository import move
-from server.jobs.states import JobStatus
 from server.models import Checkpoint, EpisodeMetric, Job, JobAttempt, Worker, utcnow
+from server.states import JobStatus
 
 
 def register(session: Session, worker_id: str, host: str, pid: int, ready: bool = True) -> None:

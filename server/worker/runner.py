@@ -25,10 +25,10 @@ from mofql.config import TrainConfig
 from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
 from server.db import Database
 from server.jobs import repository as jobs
-from server.jobs.states import JobStatus
 from server.models import Job
 from server.policies import repository as policies
 from server.settings import Settings
+from server.states import JobStatus
 from server.worker import repository as workers
 
 log = logging.getLogger("server.worker")
