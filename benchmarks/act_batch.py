@@ -19,7 +19,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from benchmarks.service import Service, _wait_for
+from benchmarks.service import Service, trained_job
 from mofql.policy import Policy
 
 BATCHES = (100, 1000, 5000)  # 5000: the server's default most (MOFQL_MAX_BATCH_STATES)
@@ -40,10 +40,7 @@ def bench_act_batch() -> dict:
     with tempfile.TemporaryDirectory() as folder:
         service = Service(Path(folder), workers=1)
         with service, httpx.Client(base_url=service.url, timeout=120) as client:
-            answer = client.post("/v1/jobs", json={"config": CONFIG, "name": "bench-batch"})
-            answer.raise_for_status()
-            job = _wait_for(client, answer.json()["id"], timeout=600)
-            assert job["status"] == "succeeded", job
+            job = trained_job(client, CONFIG, "bench-batch", timeout=600)
             url = f"/v1/policies/{job['id']}"
             policy = Policy.from_bytes(client.get(f"{url}/download").content)
             rows = []

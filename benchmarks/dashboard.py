@@ -23,7 +23,7 @@ from pathlib import Path
 
 import httpx
 
-from benchmarks.service import Service, _wait_for
+from benchmarks.service import Service, trained_job
 
 CONFIG = {"episodes": 200, "seed": 3, "probe_every": 0}  # the defaults otherwise: H = 10
 CHANGES = 80
@@ -47,10 +47,7 @@ def bench_dashboard() -> dict:
     with tempfile.TemporaryDirectory() as folder:
         service = Service(Path(folder), workers=1)
         with service, httpx.Client(base_url=service.url, timeout=120) as client:
-            answer = client.post("/v1/jobs", json={"config": CONFIG, "name": "bench-explorer"})
-            answer.raise_for_status()
-            job = _wait_for(client, answer.json()["id"], timeout=600)
-            assert job["status"] == "succeeded", job
+            job = trained_job(client, CONFIG, "bench-explorer", timeout=600)
             with sync_playwright() as playwright:
                 browser = playwright.chromium.launch(
                     executable_path=chromium, args=["--no-sandbox", "--enable-unsafe-swiftshader"]

@@ -29,6 +29,7 @@ Sections (each saves its results under benchmarks/results/ so the report can be 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import platform
@@ -37,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -235,6 +237,7 @@ def bench_defaults() -> list[dict]:
 
 _COLD_CHILD = """
 import time
+from collections.abc import Callable
 began = time.perf_counter()
 from mofql.config import TrainConfig
 from mofql.train import run
@@ -283,46 +286,10 @@ def bench_profile() -> list[dict]:
 # --- 6. the service under load --------------------------------------------------------
 
 
-def bench_service() -> dict:
-    from benchmarks.service import bench_service as run
-
-    return run()
-
-
-def bench_act_batch() -> dict:
-    from benchmarks.act_batch import bench_act_batch as run
-
-    return run()
-
-
-def bench_dashboard() -> dict:
-    from benchmarks.dashboard import bench_dashboard as run
-
-    return run()
-
-
-def bench_cost() -> dict:
-    from benchmarks.cost import bench_cost as run
-
-    return run()
-
-
-def bench_figures() -> dict:
-    from benchmarks.figures import bench_figures as run
-
-    return run()
-
-
-def bench_evaluation() -> dict:
-    from benchmarks.evaluation import bench_evaluation as run
-
-    return run()
-
-
-def bench_executors() -> dict:
-    from benchmarks.executors import bench_executors as run
-
-    return run()
+def _from(module: str) -> Callable[[], dict]:
+    """The section `bench_<name>` of `benchmarks/<module>.py`, imported only when it runs
+    (these start services, Ray, a browser)."""
+    return lambda: getattr(importlib.import_module(f"benchmarks.{module}"), f"bench_{module}")()
 
 
 def executors_section(result: dict) -> list[str]:
@@ -768,13 +735,13 @@ def main() -> None:
         "defaults": bench_defaults,
         "cold_start": bench_cold_start,
         "profile": bench_profile,
-        "evaluation": bench_evaluation,
-        "service": bench_service,
-        "figures": bench_figures,
-        "cost": bench_cost,
-        "act_batch": bench_act_batch,
-        "dashboard": bench_dashboard,
-        "executors": bench_executors,
+        "evaluation": _from("evaluation"),
+        "service": _from("service"),
+        "figures": _from("figures"),
+        "cost": _from("cost"),
+        "act_batch": _from("act_batch"),
+        "dashboard": _from("dashboard"),
+        "executors": _from("executors"),
     }
     for name in args.only:
         if name in sections:

@@ -164,13 +164,19 @@ def _wait_for(client: httpx.Client, job_id: str, timeout: float = 180.0) -> dict
     raise RuntimeError(f"job {job_id} not finished after {timeout} s")
 
 
+def trained_job(client: httpx.Client, config: dict, name: str, timeout: float = 180.0) -> dict:
+    """A job of `config` submitted and trained by the service's workers, once succeeded."""
+    answer = client.post("/v1/jobs", json={"config": config, "name": name})
+    answer.raise_for_status()
+    job = _wait_for(client, answer.json()["id"], timeout)
+    assert job["status"] == "succeeded", job
+    return job
+
+
 def succeeded_job(service: Service) -> str:
     """The id of a tiny job trained by the service's workers, its act route checked."""
     with httpx.Client(base_url=service.url, timeout=30) as client:
-        answer = client.post("/v1/jobs", json={"config": TINY, "name": "bench-act"})
-        answer.raise_for_status()
-        job = _wait_for(client, answer.json()["id"])
-        assert job["status"] == "succeeded", job
+        job = trained_job(client, TINY, "bench-act")
         check = client.post(f"/v1/policies/{job['id']}/act", json=ACT_BODY)
         check.raise_for_status()
         assert isinstance(check.json()["steering"], float), check.text

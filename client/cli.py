@@ -10,6 +10,7 @@ line naming the field that was wrong; the exit status is then 2."""
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -117,11 +118,7 @@ def _waited(client: Client, job: m.Job, args: argparse.Namespace) -> m.Job:
 
 def _list(args: argparse.Namespace) -> int:
     with _client(args) as client:
-        jobs = []
-        for job in client.jobs.list(status=args.status):
-            jobs.append(job)
-            if len(jobs) >= args.limit:
-                break
+        jobs = list(itertools.islice(client.jobs.list(status=args.status), args.limit))
     if args.json:
         _print_json(jobs)
     else:
@@ -417,11 +414,7 @@ def _sweep_list(sweeps: list[m.Sweep], as_json: bool) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     with _client(args) as client:
         if args.sweep_command == "list":
-            sweeps = []
-            for listed in client.sweeps.list():
-                sweeps.append(listed)
-                if len(sweeps) >= args.limit:
-                    break
+            sweeps = list(itertools.islice(client.sweeps.list(), args.limit))
             _sweep_list(sweeps, args.json)
             return 0
         if args.sweep_command == "delete":
