@@ -728,17 +728,27 @@ def synthetic_figure(seed: int = 9) -> Any:
     from mofql.synthetic import KINDS, synthetic_points
 
     plt = _pyplot()
-    figure = plt.figure(figsize=(13, 4.5))
+    figure = plt.figure(figsize=(13, 5.2))
     for i, kind in enumerate(KINDS):
-        points, _ = synthetic_points(kind, seed=seed)
+        points, surface = synthetic_points(kind, seed=seed)
         front = non_dominated(points)
         ax = figure.add_subplot(1, 3, i + 1, projection="3d")
-        ax.scatter(*points.T, s=4, color="lightgrey")
-        ax.scatter(*front.T, s=8, color="tab:red")
+        ax.scatter(*points.T, s=4, color="lightgrey", label="dominated")
+        ax.scatter(*front.T, s=8, color="tab:red", label="non-dominated (found by ND)")
         ax.set_title(
             f"{kind}: {len(front)} of {len(points)} on the front, "
             f"HV {hypervolume(front, [0, 0, 0]):.4f}",
             fontsize=9,
         )
-    figure.tight_layout()
+        ax.set_xlabel("objective x", fontsize=8)
+        ax.set_ylabel("objective y", fontsize=8)
+        ax.set_zlabel("objective z", fontsize=8)
+    handles, labels = figure.axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    figure.suptitle(
+        f"Synthetic sets (seed {seed}): {len(points)} points each, {len(surface)} on the "
+        "surface and the rest below it; HV from the origin",
+        fontsize=10,
+    )
+    figure.tight_layout(rect=(0, 0.06, 1, 0.97))
     return figure

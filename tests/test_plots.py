@@ -312,6 +312,14 @@ def test_the_synthetic_figure_finds_each_surface():
     titles = [ax.get_title() for ax in figure.axes]
     assert [t.split(":")[0] for t in titles] == ["convex", "plane", "concave"]
     assert all("150 of 500 on the front" in t for t in titles)
+    for ax in figure.axes:
+        assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == (
+            "objective x",
+            "objective y",
+            "objective z",
+        )
+    (legend,) = figure.legends
+    assert _texts(legend) == ["dominated", "non-dominated (found by ND)"]
 
 
 def test_the_comparison_overlays_each_job_in_every_panel():
