@@ -9,7 +9,22 @@ The arena's edge (`GameParams.arena_edge`) is one of `ARENA_EDGES`: `end` (leavi
 ends the episode, outcome out_of_bounds) or `wall` (the evader's position is clamped to the
 arena after each step, its heading unchanged, so it slides along the wall until it turns
 away; out_of_bounds never happens). The pursuer is never clamped: pure pursuit always heads
-for the evader, so it stays within reach of the arena.
+for the evader, so it stays within reach of the arena; lead and proportional navigation
+aim where the evader is going and may overshoot a wall by a few metres before turning back.
+
+The pursuer's strategy (`GameParams.pursuer`) is one of `PURSUERS`, each decided from the
+present state alone (`_pursuer_steering`, docs/algorithm.md "The game"):
+- `pure_pursuit`: turns its heading onto the line of sight to the evader within one step;
+- `straight`: never steers;
+- `lead` (predictive pursuit): aims, with the same law, at the point where it would
+  intercept an evader that keeps its present velocity: `r + v_E t`, `r` the evader's
+  position relative to the pursuer, `v_E` its velocity, `t` the smallest positive root of
+  `|r + v_E t| = v_P t` (without one, `t = d_EP / v_P`);
+- `proportional_navigation`: turns at `NAVIGATION_CONSTANT` times the rate of rotation of
+  the line of sight, `lambda' = (r_x v_y - r_y v_x) / |r|^2` with `v = v_E - v_P` the
+  relative velocity, that is steers `psi_P = N lambda' L / v_P`; it turns so that the line
+  of sight stops rotating, which puts it on a collision course.
+Every steering is clipped to the steering limit.
 """
 
 from __future__ import annotations
@@ -30,7 +45,17 @@ TERMINAL_OUTCOMES = OUTCOMES[TARGET:TIMEOUT]
 # pursuer strategies
 PURE_PURSUIT = 0
 STRAIGHT = 1
-PURSUERS = {"pure_pursuit": PURE_PURSUIT, "straight": STRAIGHT}
+LEAD = 2
+PROPORTIONAL_NAVIGATION = 3
+PURSUERS = {
+    "pure_pursuit": PURE_PURSUIT,
+    "straight": STRAIGHT,
+    "lead": LEAD,
+    "proportional_navigation": PROPORTIONAL_NAVIGATION,
+}
+# N of proportional navigation: the pursuer's turn rate per unit of line-of-sight rate (3,
+# the usual choice of guidance: larger corrects sooner, smaller saturates the steering less)
+NAVIGATION_CONSTANT = 3.0
 
 # what the arena's edge does to the evader
 EDGE_END = 0
@@ -111,14 +136,62 @@ def _clip(value: float, bound: float) -> float:
 
 
 @njit(cache=True)
+def _intercept_time(rx: float, ry: float, vx: float, vy: float, speed: float) -> float:
+    """The time-to-go `t` of a pursuer of speed `speed` at the origin to an evader at
+    `(rx, ry)` moving at `(vx, vy)`: the smallest positive root of `|r + v t| = speed t`,
+    that is of `(|v|^2 - speed^2) t^2 + 2 (r.v) t + |r|^2 = 0`; without a positive root
+    (a slower pursuer that cannot intercept), `|r| / speed`."""
+    a = vx * vx + vy * vy - speed * speed
+    half_b = rx * vx + ry * vy
+    c = rx * rx + ry * ry
+    best = math.inf
+    discriminant = half_b * half_b - a * c
+    if discriminant >= 0.0:
+        # the roots as q / a and c / q, which loses no precision when a is near 0
+        q = -(half_b + math.copysign(math.sqrt(discriminant), half_b))
+        if a != 0.0 and q / a > 0.0:
+            best = q / a
+        if q != 0.0 and 0.0 < c / q < best:
+            best = c / q
+    if best == math.inf:
+        return math.sqrt(c) / speed
+    return best
+
+
+@njit(cache=True)
+def _steering_toward(state, x: float, y: float, p: GameParams) -> float:
+    """The steering that turns the pursuer's heading onto the direction of `(x, y)` (a
+    vector from the pursuer) within one step, clipped to the steering limit."""
+    error = _wrap_angle(math.atan2(y, x) - state[5])
+    return _clip(error * p.wheelbase / (p.pursuer_speed * p.dt), p.max_steering)
+
+
+@njit(cache=True)
 def _pursuer_steering(state, p: GameParams) -> float:
-    """Pure pursuit: the steering that turns the pursuer's heading onto the line of sight
-    to the evader within one step, clipped to the steering limit."""
+    """The steering of the pursuer's strategy `p.pursuer` in `state` (the module's
+    docstring): pure pursuit and lead turn onto the line of sight or onto the intercept
+    point within one step, proportional navigation turns at N times the line of sight's
+    rate; every steering clipped to the steering limit."""
     if p.pursuer == STRAIGHT:
         return 0.0
-    line_of_sight = math.atan2(state[1] - state[4], state[0] - state[3])
-    error = _wrap_angle(line_of_sight - state[5])
-    return _clip(error * p.wheelbase / (p.pursuer_speed * p.dt), p.max_steering)
+    rx = state[0] - state[3]
+    ry = state[1] - state[4]
+    if p.pursuer == PURE_PURSUIT:
+        return _steering_toward(state, rx, ry, p)
+    evader_vx = p.evader_speed * math.cos(state[2])
+    evader_vy = p.evader_speed * math.sin(state[2])
+    if p.pursuer == LEAD:
+        t = _intercept_time(rx, ry, evader_vx, evader_vy, p.pursuer_speed)
+        return _steering_toward(state, rx + evader_vx * t, ry + evader_vy * t, p)
+    # proportional navigation
+    distance_squared = rx * rx + ry * ry
+    if distance_squared == 0.0:
+        return 0.0  # no line of sight
+    vx = evader_vx - p.pursuer_speed * math.cos(state[5])
+    vy = evader_vy - p.pursuer_speed * math.sin(state[5])
+    line_of_sight_rate = (rx * vy - ry * vx) / distance_squared
+    turn_rate = NAVIGATION_CONSTANT * line_of_sight_rate
+    return _clip(turn_rate * p.wheelbase / p.pursuer_speed, p.max_steering)
 
 
 @njit(cache=True)
