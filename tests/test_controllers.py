@@ -82,7 +82,7 @@ def test_go_to_target_from_the_standard_starts_never_collides_nor_leaves_the_are
 
 def test_the_controllers_are_checked_by_name_and_state():
     state = [1.0, 5.0, 0.0, 0.5, 0.5, 0.0]
-    assert set(CONTROLLERS) == {"straight", "go_to_target", "flee"}
+    assert set(CONTROLLERS) == {"straight", "go_to_target", "flee", "evade_to_target"}
     with pytest.raises(ValueError, match="unknown controller"):
         controller_steering("chase", state, GAME)
     for bad in ([1.0, 2.0], [1.0, 5.0, 0.0, 0.5, np.nan, 0.0]):
@@ -91,3 +91,32 @@ def test_the_controllers_are_checked_by_name_and_state():
     # steering stays within the limit even for a target right behind
     behind = controller_steering("go_to_target", [8.0, 5.0, math.pi, 0.5, 0.5, 0.0], GAME)
     assert abs(behind) == pytest.approx(GAME.max_steering)
+
+
+def test_evade_to_target_swerves_round_a_pursuer_that_catches_go_to_target():
+    # the pursuer 3 m below the evader, heading up at it: go_to_target's turn toward the
+    # target lets the faster pursuer close in; evade_to_target's lookahead sees the capture
+    start = [1.0, 8.0, 0.0, 1.0, 5.0, math.pi / 2]
+    assert rollout("go_to_target", start)[-1]["outcome"] == "captured"
+    infos = rollout("evade_to_target", start)
+    assert infos[-1]["outcome"] == "target"
+    assert min(info["d_EP"] for info in infos) > GAME.capture_radius
+    assert min(info["d_EO"] for info in infos) > 0.0
+
+
+def test_evade_to_target_on_a_clear_path_goes_as_go_to_target_does():
+    # nothing threatens it: the first candidate direction, go_to_target's own, wins every step
+    start = [3.0, 8.5, 0.0, 1.0, 7.0, 0.0]
+    ahead, plain = rollout("evade_to_target", start), rollout("go_to_target", start)
+    assert ahead[-1]["outcome"] == plain[-1]["outcome"] == "target"
+    assert len(ahead) == len(plain)
+
+
+def test_evade_to_target_from_the_standard_starts_is_captured_less_than_go_to_target():
+    config = paper_game(eval_starts=100, eval_seed=4242)
+    starts = evaluation_starts(config)
+    plain = Counter(rollout("go_to_target", s, config)[-1]["outcome"] for s in starts)
+    ahead = Counter(rollout("evade_to_target", s, config)[-1]["outcome"] for s in starts)
+    assert ahead["captured"] < plain["captured"] / 2
+    assert ahead["target"] > plain["target"]
+    assert ahead["collision"] == 0 and ahead["out_of_bounds"] == 0
