@@ -32,11 +32,19 @@ from typing import Any
 
 import numpy as np
 
-from mofql.benchmark.harness import Comparison, Preference, Row, Settings, _rows, preferences
+from mofql.benchmark.harness import (
+    Comparison,
+    Preference,
+    Row,
+    Settings,
+    _rows,
+    check_stream,
+    preferences,
+)
 from mofql.benchmark.report import Summary, csv_text, summarise, verdict
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
-from mofql.evaluation import DISCOUNT, held_out_starts, measurement_config
+from mofql.evaluation import DISCOUNT, START_STREAMS, held_out_starts, measurement_config
 from mofql.policy import Policy
 from mofql.rollouts import play_batch
 from mofql.train import Checkpoint, Reporter, run
@@ -57,14 +65,16 @@ VARIANTS: dict[str, dict[str, Any]] = {
 GAMES = {"edge ends": {"arena_edge": "end"}, "walled": {"arena_edge": "wall"}}
 
 
-def _measure(name: str, config: TrainConfig, policy: Policy, seed: int, budget, starts: int):
+def _measure(
+    name: str, config: TrainConfig, policy: Policy, seed: int, budget, starts: int, stream: str
+):
     """One policy at the harness's preferences, in every game of GAMES: its rows per game."""
     prefs = preferences()
     tables = np.array([policy.rule_actions(p.theta, p.phi) for p in prefs])
     out = {}
     for game_name, game_overrides in GAMES.items():
         game = measurement_config(TrainConfig.from_dict(game_overrides))
-        held_out = held_out_starts(game, starts, 0)
+        held_out = held_out_starts(game, starts, 0, stream)
         episodes_played = play_batch(config, held_out, DISCOUNT, tables, game=game.game_params())
         out[game_name] = _rows(name, seed, prefs, episodes_played, [budget] * len(prefs))
     return out
@@ -73,8 +83,11 @@ def _measure(name: str, config: TrainConfig, policy: Policy, seed: int, budget, 
 class _Snapshots(Reporter):
     """Measures the policy after each episode count of `at` (a learning curve)."""
 
-    def __init__(self, name: str, config: TrainConfig, at: list[int], starts: int) -> None:
+    def __init__(
+        self, name: str, config: TrainConfig, at: list[int], starts: int, stream: str
+    ) -> None:
         self.name, self.config, self.at, self.starts = name, config, at, starts
+        self.stream = stream
         self.checkpoint_every = math.gcd(*at)
         self.began = time.perf_counter()
         self.rows: dict[str, list[Row]] = {game: [] for game in GAMES}
@@ -86,7 +99,9 @@ class _Snapshots(Reporter):
         budget = (checkpoint.episodes_done, checkpoint.total_steps, seconds)
         label = f"{self.name} @{checkpoint.episodes_done}"
         policy = Policy(self.config, checkpoint.tables)
-        measured = _measure(label, self.config, policy, self.config.seed, budget, self.starts)
+        measured = _measure(
+            label, self.config, policy, self.config.seed, budget, self.starts, self.stream
+        )
         for game, rows in measured.items():
             self.rows[game] += rows
 
@@ -99,24 +114,32 @@ def base_config(base: str, overrides: dict[str, Any]) -> TrainConfig:
     return TrainConfig.from_dict(overrides)
 
 
-def _train(name: str, overrides: dict[str, Any], base: str, seed: int, at: list[int], starts: int):
+def _train(
+    name: str,
+    overrides: dict[str, Any],
+    base: str,
+    seed: int,
+    at: list[int],
+    starts: int,
+    stream: str,
+):
     """One variant and seed: train to the last of `at` episodes, measuring the policy after
     each of them (the label `name @episodes`; only `name` when `at` has one entry)."""
     config = base_config(base, {**overrides, "episodes": at[-1], "probe_every": 0, "seed": seed})
     if len(at) == 1:
         result = run(config)
         budget = (result.episodes_done, result.steps, result.wall_time)
-        return _measure(name, config, result.policy, seed, budget, starts)
-    snapshots = _Snapshots(name, config, at, starts)
+        return _measure(name, config, result.policy, seed, budget, starts, stream)
+    snapshots = _Snapshots(name, config, at, starts, stream)
     run(config, snapshots)
     return snapshots.rows
 
 
-def _controller_rows(starts: int) -> dict[str, list[Row]]:
+def _controller_rows(starts: int, stream: str) -> dict[str, list[Row]]:
     out = {}
     for game_name, game_overrides in GAMES.items():
         game = measurement_config(TrainConfig.from_dict(game_overrides))
-        held_out = held_out_starts(game, starts, 0)
+        held_out = held_out_starts(game, starts, 0, stream)
         episodes = play_batch(game, held_out, DISCOUNT, controller=CONTROLLERS["go_to_target"])
         pref = Preference("full state", math.nan, math.nan)
         out[game_name] = _rows("go_to_target", 0, [pref], episodes, [(0, 0, 0.0)])
@@ -269,7 +292,21 @@ def main() -> None:
     parser.add_argument("--starts", type=int, default=200)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="docs/quality")
+    parser.add_argument(
+        "--stream",
+        choices=tuple(START_STREAMS),
+        default="selection",
+        help="the held-out starts: selection (an ablation chooses: the default) or test "
+        "(only with --final)",
+    )
+    parser.add_argument(
+        "--final", action="store_true", help="a final report, which may read the test stream"
+    )
     args = parser.parse_args()
+    try:
+        check_stream(args.stream, args.final)
+    except ValueError as error:
+        sys.exit(f"ablation: {error}")
     variants = {name: VARIANTS[name] for name in args.variants if name in VARIANTS}
     unknown = [name for name in args.variants if name not in VARIANTS]
     if unknown:
@@ -280,7 +317,7 @@ def main() -> None:
             sys.exit(f"ablation: a variant's name may not begin with 'paper ', got {name!r}")
         variants[name] = json.loads(text)
     began = time.perf_counter()
-    rows: dict[str, list[Row]] = _controller_rows(args.starts)
+    rows: dict[str, list[Row]] = _controller_rows(args.starts, args.stream)
     at = sorted(set(args.episodes))
     labels = (
         [name for name in variants]
@@ -290,7 +327,10 @@ def main() -> None:
     tasks = [(name, o, seed) for name, o in variants.items() for seed in range(args.seeds)]
     with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
         futures = {
-            pool.submit(_train, name, o, args.base, seed, at, args.starts): (name, seed)
+            pool.submit(_train, name, o, args.base, seed, at, args.starts, args.stream): (
+                name,
+                seed,
+            )
             for name, o, seed in tasks
         }
         for k, future in enumerate(as_completed(futures)):
@@ -312,7 +352,8 @@ def main() -> None:
         )
         + f", {', '.join(map(str, at))} training episodes, seeds 0..{args.seeds - 1}; "
         f"every policy "
-        f"measured at the 28 preferences from {args.starts} held-out starts, greedy, in each "
+        f"measured at the 28 preferences from {args.starts} held-out starts of the "
+        f"{args.stream} stream, greedy, in each "
         "measurement game (no terminal bonuses); outcome rates pooled over seeds with 95% "
         "Wilson intervals, hypervolume (reference (-4.5, -2, -3), returns discounted by 0.99 "
         "per step) mean over seeds with a 95% bootstrap interval, trends Spearman's rho over "

@@ -21,8 +21,12 @@ from typing import Any, NoReturn
 import numpy as np
 from tqdm import tqdm
 
+from mofql.benchmark.harness import DEFAULT_METHODS, MAIN_SCENARIO
 from mofql.config import PRESETS, TrainConfig
+from mofql.evaluation import START_STREAMS
+from mofql.planner import BEAM, PlannerSettings
 from mofql.policy import Policy, game_state
+from mofql.scenarios import SCENARIOS
 from mofql.train import EpisodeMetrics, Reporter, run
 
 
@@ -322,6 +326,11 @@ def _compare(args: argparse.Namespace) -> int:
         evaluation_overrides=set_values(args.eval_set),
         workers=args.workers,
         claims=args.claims,
+        scenarios=_scenario_names(args.scenarios),
+        stream=args.stream,
+        final=args.final,
+        planner=PlannerSettings(beam=args.beam),
+        baselines_steps=args.baselines_steps,
     )
     say = (lambda message: None) if args.quiet else (lambda m: print(m, file=sys.stderr))
     comparison = harness.compare(settings, say)
@@ -329,6 +338,15 @@ def _compare(args: argparse.Namespace) -> int:
     report.write(comparison, args.out, command, reference, figures=not args.no_figures)
     print(f"wrote {Path(args.out) / 'quality.md'} and quality.csv in {comparison.wall_time:.0f} s")
     return 0
+
+
+def _scenario_names(text: str) -> tuple[str, ...]:
+    """`--scenarios`: comma-separated names of mofql.scenarios.SCENARIOS, or `all`; the
+    standard scenario is always measured, first."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if names == ["all"]:
+        names = list(SCENARIOS)
+    return tuple(n for n in dict.fromkeys(names) if n != MAIN_SCENARIO)
 
 
 def _compare_policy(args: argparse.Namespace) -> int:
@@ -435,9 +453,31 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--json", action="store_true", help="with --policy: print JSON")
     compare.add_argument(
         "--methods",
-        default="mofql,paper,scalarised,controllers",
+        default=",".join(DEFAULT_METHODS),
         help="comma-separated: mofql, paper, scalarised, scalarised-each, morl-baselines "
-        "(the baselines extra), controllers",
+        "(the baselines extra), controllers, planner (the yardstick)",
+    )
+    compare.add_argument(
+        "--scenarios",
+        default="",
+        metavar="NAMES",
+        help="comma-separated scenarios measured beside the standard one (the robustness "
+        "table), or all: " + ", ".join(SCENARIOS),
+    )
+    compare.add_argument(
+        "--stream",
+        choices=tuple(START_STREAMS),
+        default="selection",
+        help="the held-out starts: selection (for choosing settings; the default) or test "
+        "(the final report alone: needs --final)",
+    )
+    compare.add_argument(
+        "--final",
+        action="store_true",
+        help="this is the final report: it may read the test stream",
+    )
+    compare.add_argument(
+        "--beam", type=int, default=BEAM, help=f"the planner's beam width (default {BEAM})"
     )
     compare.add_argument("--seeds", type=int, default=5, help="seeds per learning method")
     compare.add_argument(
@@ -445,6 +485,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="training episodes of MO-FQL and of the paper preset (default: each its own, "
         "5000 and the paper's 1000)",
+    )
+    compare.add_argument(
+        "--baselines-steps",
+        type=int,
+        metavar="N",
+        help="training steps (decisions) of each morl-baselines agent per seed (default: as "
+        "many as make the MO-FQL run's physics steps)",
     )
     compare.add_argument("--starts", type=int, default=200, help="held-out evaluation starts")
     compare.add_argument("--start-seed", type=int, default=0, help="seed of the held-out starts")

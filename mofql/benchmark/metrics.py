@@ -1,11 +1,18 @@
 """The metrics a multi-objective RL study reports, with their confidence intervals.
 
-Pure numpy. Every objective is maximised. Each function validates its input and raises
-`ValueError` on wrong shapes, non-finite values or empty input where it has no meaning.
+Numpy, and scipy for the quantiles of Student's t. Every objective is maximised. Each
+function validates its input and raises `ValueError` on wrong shapes, non-finite values or
+empty input where it has no meaning.
 
 - `wilson_interval(successes, trials)`: Wilson score interval of a binomial proportion
   (outcome rates: capture, reach, collision).
 - `bootstrap_interval(values, statistic)`: percentile bootstrap of a statistic of a sample.
+- `seed_interval(values)`: the mean of per-seed values and its Student-t interval over seeds.
+- `mcnemar(a, b)`: the exact McNemar test of two methods' binary outcomes on the same units
+  (starts).
+- `paired_difference(a, b)`: the difference of two methods' means on the same seeds and
+  units, with a paired two-level bootstrap interval and p-value; `paired_verdict` (or its
+  `verdict`) says whether the interval lies above, below or around 0.
 - `spearman(x, y)`, `spearman_interval(x, y)`: Spearman's rank correlation and its pairs
   bootstrap.
 - `igd_plus(front, reference_set)`: IGD+ (Ishibuchi et al. 2015), for maximisation.
@@ -24,14 +31,30 @@ import math
 import numbers
 import statistics
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.stats
 from numpy.typing import ArrayLike
 
 # Bootstrap resamples and pairwise distances are built in blocks of about this many
 # elements, so that memory stays bounded (tens of MB) whatever the sample size.
 _BLOCK_ELEMENTS = 1 << 21
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A mean (or an estimate) and its interval, as the reports print them."""
+
+    mean: float
+    low: float
+    high: float
+
+    def text(self, digits: int = 3, percent: bool = False) -> str:
+        if percent:
+            return f"{100 * self.mean:.0f}% [{100 * self.low:.0f}, {100 * self.high:.0f}]"
+        return f"{self.mean:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
 
 
 # ---------------------------------------------------------------------------------------
@@ -66,6 +89,31 @@ def _as_sample(values: ArrayLike, name: str, minimum: int = 1) -> np.ndarray:
         raise ValueError(f"{name} must be a 1-D array, got shape {array.shape}")
     if array.shape[0] < minimum:
         raise ValueError(f"{name} needs at least {minimum} value(s), got {array.shape[0]}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite: found NaN or infinite values")
+    return array
+
+
+def _as_outcomes(values: ArrayLike, name: str) -> np.ndarray:
+    sample = _as_sample(values, name)
+    if not np.all((sample == 0.0) | (sample == 1.0)):
+        raise ValueError(f"{name} must hold binary outcomes (booleans or 0/1), found other values")
+    return sample.astype(bool)
+
+
+def _as_table(values: ArrayLike, name: str) -> np.ndarray:
+    try:
+        array = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be a (seeds, units) array of numbers: {error}") from None
+    if array.ndim == 1:
+        array = array.reshape(1, -1)
+    if array.ndim != 2:
+        raise ValueError(
+            f"{name} must be a (seeds, units) or a (units,) array, got shape {array.shape}"
+        )
+    if array.size == 0:
+        raise ValueError(f"{name} needs at least one seed and one unit, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite: found NaN or infinite values")
     return array
@@ -198,6 +246,189 @@ def _scalar(value: Any) -> float:
     if array.size != 1:
         raise ValueError(f"statistic must return one number, got shape {array.shape}")
     return float(array.reshape(()))
+
+
+def seed_interval(values: ArrayLike, confidence: float = 0.95) -> tuple[float, float, float]:
+    """`(mean, low, high)` of the 1-D sample `values`, one value per seed (a seed's success
+    rate or mean return): the Student-t interval `mean -+ t s / sqrt(n)` over the `n` seeds,
+    `s` the sample standard deviation (ddof=1) and `t` the quantile of Student's t with
+    `n - 1` degrees of freedom at `(1 + confidence) / 2`. It takes the seeds' values as
+    roughly normal; with few seeds it is wide, as it should be. One value, or values all
+    equal, give `(v, v, v)`."""
+    sample = _as_sample(values, "values")
+    confidence = _check_confidence(confidence)
+    n = sample.shape[0]
+    if np.ptp(sample) == 0.0:
+        # no spread to estimate (n = 1) or none there; and the mean of equal values can
+        # round a hair off them
+        value = float(sample[0])
+        return value, value, value
+    mean = float(sample.mean())
+    t = float(scipy.stats.t.ppf((1.0 + confidence) / 2.0, n - 1))
+    half_width = t * float(sample.std(ddof=1)) / math.sqrt(n)
+    return mean, mean - half_width, mean + half_width
+
+
+# ---------------------------------------------------------------------------------------
+# paired comparison of two methods
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class McNemar:
+    """`mcnemar`'s result: the discordant units, `a_only` where only `a` succeeded and
+    `b_only` where only `b` did, and the exact two-sided p-value."""
+
+    a_only: int
+    b_only: int
+    p_value: float
+
+
+def mcnemar(a: ArrayLike, b: ArrayLike) -> McNemar:
+    """The exact McNemar test of two methods' binary outcomes on the same units (say,
+    capture or not from the same starts): `a`, `b` 1-D, of the same length, booleans or
+    0/1. Only the discordant units tell the methods apart: under the hypothesis that both
+    succeed equally often each is a fair coin's toss between `a_only` and `b_only`, so the
+    two-sided p-value is `min(1, 2 P(X <= min(a_only, b_only)))` for
+    X ~ Binomial(a_only + b_only, 1/2) (scipy's `binomtest(a_only, a_only + b_only)`),
+    computed exactly in integers; 1.0 when no unit is discordant."""
+    xs = _as_outcomes(a, "a")
+    ys = _as_outcomes(b, "b")
+    if xs.shape != ys.shape:
+        raise ValueError(
+            f"a and b must have the same length (one outcome per unit), "
+            f"got {xs.shape[0]} and {ys.shape[0]}"
+        )
+    a_only = int(np.count_nonzero(xs & ~ys))
+    b_only = int(np.count_nonzero(~xs & ys))
+    return McNemar(a_only=a_only, b_only=b_only, p_value=_sign_test_p_value(a_only, b_only))
+
+
+def _sign_test_p_value(a_only: int, b_only: int) -> float:
+    """`min(1, 2 P(X <= min(a_only, b_only)))`, X ~ Binomial(a_only + b_only, 1/2)."""
+    n = a_only + b_only
+    k = min(a_only, b_only)
+    if a_only == b_only:
+        # P(X <= n/2) >= 1/2 (and no discordant unit at all is no evidence)
+        return 1.0
+    # the sum of comb(n, i) for i <= k, each term from the one before, as
+    # comb(n, i) = comb(n, i - 1) (n - i + 1) / i; exact integers, so that one correctly
+    # rounded division gives the p-value (math.comb per term costs n times more)
+    term = total = 1
+    for i in range(1, k + 1):
+        term = term * (n - i + 1) // i
+        total += term
+    return min(1.0, 2 * total / 2**n)
+
+
+@dataclass(frozen=True)
+class PairedDifference:
+    """`paired_difference`'s result: `difference`, mean(a) - mean(b), its bootstrap
+    interval `(low, high)`, the bootstrap p-value of no difference, and the numbers of
+    seeds and units it was computed on."""
+
+    difference: float
+    low: float
+    high: float
+    p_value: float
+    seeds: int
+    units: int
+
+    @property
+    def verdict(self) -> str:
+        """Where the interval lies relative to 0: "above" when wholly above (a's mean is
+        higher than b's), "below" when wholly below, "level" when it holds 0. Which side is
+        better is the caller's to say."""
+        if self.low > 0.0:
+            return "above"
+        if self.high < 0.0:
+            return "below"
+        return "level"
+
+
+def paired_verdict(difference: PairedDifference) -> str:
+    """`difference.verdict`: "above", "below" or "level", where the interval of
+    mean(a) - mean(b) lies relative to 0."""
+    return difference.verdict
+
+
+def paired_difference(
+    a: ArrayLike,
+    b: ArrayLike,
+    confidence: float = 0.95,
+    resamples: int = 10_000,
+    seed: int = 0,
+) -> PairedDifference:
+    """mean(a) - mean(b) of two methods' per-unit values (an outcome indicator, a return)
+    on the same seeds and the same units (starts): `a`, `b` of the same shape
+    `(seeds, units)`, or `(units,)` for one seed.
+
+    The interval is a paired two-level percentile bootstrap (the "pigeonhole" bootstrap of
+    a crossed design, Owen 2007): each of `resamples` resamples draws the seeds with
+    replacement and, independently, the units with replacement, the same indices for `a`
+    and `b` so that each unit stays paired with itself, and takes the difference of the
+    means; `(low, high)` are its `(1 - confidence)/2` and `1 - (1 - confidence)/2`
+    quantiles, from `numpy.random.default_rng(seed)`. Resampling both levels covers the
+    spread between seeds and between units; it counts the cell-level noise twice and so
+    errs on the wide side.
+
+    The p-value is the bootstrap approximation `min(1, 2 min(P*(d <= 0), P*(d >= 0)))`, P*
+    the share of the resampled differences d; it cannot resolve values below about
+    `2 / resamples` and is 0 when no resample reaches 0."""
+    xs = _as_table(a, "a")
+    ys = _as_table(b, "b")
+    if xs.shape != ys.shape:
+        raise ValueError(
+            f"a and b must have the same shape (the same seeds and units), "
+            f"got {xs.shape} and {ys.shape}"
+        )
+    confidence = _check_confidence(confidence)
+    resamples = _check_int(resamples, "resamples", 1)
+    seed = _check_int(seed, "seed", 0)
+    # the difference of the means of paired resamples is the mean of the resampled
+    # differences
+    differences = xs - ys
+    n_seeds, n_units = differences.shape
+
+    rng = np.random.default_rng(seed)
+    estimates = np.empty(resamples)
+    rows = _block_rows(n_seeds + n_units, resamples)
+    for start in range(0, resamples, rows):
+        stop = min(start + rows, resamples)
+        seed_draws = rng.integers(0, n_seeds, size=(stop - start, n_seeds))
+        unit_draws = rng.integers(0, n_units, size=(stop - start, n_units))
+        estimates[start:stop] = _resampled_means(differences, seed_draws, unit_draws)
+    low, high = _percentiles(estimates, confidence)
+    share_below = float(np.mean(estimates <= 0.0))
+    share_above = float(np.mean(estimates >= 0.0))
+    return PairedDifference(
+        difference=float(differences.mean()),
+        low=low,
+        high=high,
+        p_value=min(1.0, 2.0 * min(share_below, share_above)),
+        seeds=n_seeds,
+        units=n_units,
+    )
+
+
+def _resampled_means(
+    table: np.ndarray, seed_draws: np.ndarray, unit_draws: np.ndarray
+) -> np.ndarray:
+    """The mean of `table[np.ix_(s, u)]` for each row `s` of `seed_draws` ((B, seeds) row
+    indices) with the same row `u` of `unit_draws` ((B, units) column indices), without
+    building the B resampled tables: with `c` and `w` the number of times each row and
+    each column is drawn, that mean is `c . table . w / (len(s) len(u))`."""
+    seed_counts = _draw_counts(seed_draws, table.shape[0])
+    unit_counts = _draw_counts(unit_draws, table.shape[1])
+    totals = np.einsum("ij,ij->i", seed_counts @ table, unit_counts)
+    return totals / (seed_draws.shape[1] * unit_draws.shape[1])
+
+
+def _draw_counts(draws: np.ndarray, n: int) -> np.ndarray:
+    """(B, n): how many times each of 0..n-1 occurs in each row of the (B, k) `draws`."""
+    rows = draws.shape[0]
+    flat = (draws + n * np.arange(rows)[:, None]).ravel()
+    return np.bincount(flat, minlength=rows * n).reshape(rows, n).astype(np.float64)
 
 
 # ---------------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ import numpy as np
 from mofql.benchmark.harness import (
     AXES,
     CLAIM_GRID,
+    MAIN_SCENARIO,
     OUTCOME_NAMES,
     Comparison,
     Row,
@@ -38,6 +39,7 @@ from mofql.benchmark.harness import (
     claim_label,
 )
 from mofql.benchmark.metrics import (
+    Interval,
     bootstrap_interval,
     expected_utility,
     igd_plus,
@@ -63,18 +65,6 @@ def _metric(row: Row, name: str) -> float:
     if name == "least_obstacle_distance":
         return row.mean_least_obstacle_distance
     return row.rate(name)
-
-
-@dataclass
-class Interval:
-    mean: float
-    low: float
-    high: float
-
-    def text(self, digits: int = 3, percent: bool = False) -> str:
-        if percent:
-            return f"{100 * self.mean:.0f}% [{100 * self.low:.0f}, {100 * self.high:.0f}]"
-        return f"{self.mean:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
 
 
 def _scenario(settings: Settings) -> str:
@@ -125,7 +115,8 @@ def _is_claim(row: Row) -> bool:
 
 
 def summarise(comparison: Comparison, reference: Sequence[float] | None = None) -> Summary:
-    rows = [r for r in comparison.rows if not _is_claim(r)]
+    """The standard scenario's fronts, pooled rates, trends and budgets, and the claims."""
+    rows = summary_rows(comparison)
     by_method: dict[str, list[Row]] = defaultdict(list)
     for r in rows:
         by_method[r.method].append(r)
@@ -285,6 +276,7 @@ CSV_COLUMNS = (
     + ["mean_least_obstacle_distance", "mean_steps"]
     + [f"return_{o}" for o in OBJECTIVES]
     + [f"discounted_return_{o}" for o in OBJECTIVES]
+    + ["scenario"]
 )
 
 
@@ -304,6 +296,7 @@ def csv_text(rows: Sequence[Row]) -> str:
             + [f"{r.mean_least_obstacle_distance:.4f}", f"{r.mean_steps:.1f}"]
             + [f"{v:.5f}" for v in r.mean_return]
             + [f"{v:.5f}" for v in r.mean_discounted_return]
+            + [r.scenario]
         )
     return out.getvalue()
 
@@ -331,31 +324,26 @@ def outcomes_figure(comparison: Comparison, summary: Summary) -> Any:
     from mofql.plots import _pyplot
 
     plt = _pyplot()
+    rows = summary_rows(comparison)
     panels = len(summary.learning) + 1
     figure, axes = plt.subplots(panels, 1, figsize=(12, 2.8 * panels + 0.6), squeeze=False)
     labels = None
     for ax, method in zip(axes[:, 0], [*summary.learning, None], strict=True):
         if method is None:
             members = [
-                r
-                for r in comparison.rows
-                if r.method in summary.methods and r.method not in summary.learning
+                r for r in rows if r.method in summary.methods and r.method not in summary.learning
             ]
             names = [r.method for r in members]
             shares = {o: [r.rate(o) for r in members] for o in OUTCOME_NAMES}
             title = "full-state controllers (no preference)"
         else:
-            labels = [r.preference for r in comparison.rows if r.method == method and r.seed == 0]
+            labels = [r.preference for r in rows if r.method == method and r.seed == 0]
             names = labels
             shares = {
                 o: [
                     float(
                         np.mean(
-                            [
-                                r.rate(o)
-                                for r in comparison.rows
-                                if r.method == method and r.preference == p
-                            ]
+                            [r.rate(o) for r in rows if r.method == method and r.preference == p]
                         )
                     )
                     for p in labels
@@ -480,7 +468,78 @@ def claims_figure(summary: Summary) -> Any:
 # ---------------------------------------------------------------------------------------
 
 
+def _stream(settings: Settings) -> str:
+    if settings.stream == "test":
+        return "the test stream, read by this final report alone"
+    return "the selection stream, on which settings are chosen"
+
+
+def _planner_note(settings: Settings) -> str:
+    p = settings.planner
+    config = settings.mofql_config(0)
+    return (
+        f"- The planner (`mofql.planner`): a beam search of {p.beam} nodes per decision (at "
+        f"most one per pose cell of {p.cell:g} m and {p.headings} heading bins) over the "
+        f"MO-FQL run's {config.n_actions} steering actions every {config.decision_interval} "
+        "steps, from the exact state with the model in hand, maximising each preference's "
+        "weighted discounted return start by start: a plan it reports is attained, so its "
+        "value approximates the attainable from below (a yardstick, not a policy)."
+    )
+
+
+def _baselines_budget(settings: Settings, summary: Summary) -> list[str]:
+    """The MORL-Baselines agents' training budget beside the MO-FQL run's (a line, if they
+    ran): decisions, what the agents count, and physics steps, what MO-FQL counts."""
+    from mofql.benchmark.morl_baselines import METHODS
+
+    ran = [m for m in METHODS if m in summary.budgets]
+    if not ran:
+        return []
+    k = settings.mofql_config(0).decision_interval
+    if settings.baselines_steps is None:
+        decisions = "as many decisions as make the MO-FQL run's physics steps"
+    else:
+        decisions = f"{settings.baselines_steps:,} decisions (set by `--baselines-steps`)"
+    physics = {m: summary.budgets[m]["steps"] for m in ran}
+    line = (
+        f"- MORL-Baselines' agents ({', '.join(ran)}): {decisions} of training per seed "
+        f"each, a decision holding its steering for {k} physics steps of 0.1 s (fewer where "
+        "an episode ends): "
+        + ", ".join(f"{m} {steps:,.0f}" for m, steps in physics.items())
+        + " physics steps"
+    )
+    if "mofql" in summary.budgets:
+        mofql = summary.budgets["mofql"]["steps"]
+        most = max(physics.values())
+        if most < mofql:
+            size = "a smaller budget than MO-FQL's"
+        elif min(physics.values()) > mofql:
+            size = "a larger budget than MO-FQL's"
+        else:
+            size = "about MO-FQL's budget"
+        line += (
+            f"; the MO-FQL run took {mofql:,.0f} physics steps: theirs is at most "
+            f"{most / mofql:.0%} of it, {size}"
+        )
+    return [line + "."]
+
+
+def _front_values(summary: Summary) -> dict[str, dict[str, list[float]]]:
+    out: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for (method, _seed), values in sorted(summary.front_metrics.items()):
+        for name, value in values.items():
+            out[method][name].append(value)
+    return out
+
+
 def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
+    from mofql.benchmark.verdicts import (
+        headline_lines,
+        robustness_lines,
+        verdict_lines,
+        yardstick_lines,
+    )
+
     s = comparison.settings
     lines = [
         "# Policy quality: MO-FQL beside what a user could use instead",
@@ -489,12 +548,13 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
         "",
         "## What was fixed",
         "",
-        f"- {s.starts} held-out starts (seed {s.start_seed}, a stream no training draws "
-        f"from), the same for every method; the scenario: {_scenario(s)}, no terminal "
+        f"- {s.starts} held-out starts (seed {s.start_seed}, {_stream(s)}; no training draws "
+        f"from it), the same for every method; the scenario: {_scenario(s)}, no terminal "
         "bonuses in the measurement.",
         f"- {s.seeds} seeds (0..{s.seeds - 1}) per learning method; training episodes per "
         f"seed: MO-FQL {s.mofql_config(0).episodes}, the paper preset "
         f"{s.paper_config(0).episodes}.",
+        *_baselines_budget(s, summary),
         "- 28 preferences: the paper's 5 x 5 grid (theta in {π/4, 3π/16, π/8, π/16, 0}, "
         "phi in {π/2, 3π/8, π/4, π/8, 0}) and evade only (π/2, 0), target only (π/2, π/2), "
         "obstacle only (0, 0).",
@@ -502,16 +562,21 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
         "every method alike.",
         "- Hypervolume reference point (evade, target, obstacle): "
         f"({', '.join(f'{v:g}' for v in summary.reference)}), one for every front and job "
-        f"({summary.below_reference} of {len(comparison.rows)} mean returns do not dominate "
-        "it); IGD+ "
+        f"({summary.below_reference} of {len(summary_rows(comparison))} mean returns do not "
+        "dominate it); IGD+ "
         f"against the non-dominated union of all methods' points ({len(summary.union)} points);"
         " expected utility over the 66 weights of the simplex lattice with step 0.1.",
         f"- Training and wall times: {s.workers} processes side by side on this machine's "
         "cores, so they vary with what else runs.",
-        "- Intervals: outcome rates 95% Wilson (pooled over seeds and starts); front metrics "
-        "mean over seeds with a 95% percentile bootstrap over seeds; trends Spearman's rho "
-        "over the grid's (preference, seed) points with a 95% bootstrap interval.",
+        "- Intervals: rates and per-seed metrics are means over the seeds with a 95% Student-t "
+        "interval over the seeds; the rate pooled over seeds and starts (95% Wilson) stands "
+        "beside it; verdicts are paired (the same starts and seeds; a two-level paired "
+        "bootstrap over seeds and starts, with McNemar's exact test per seed against a "
+        "controller); trends Spearman's rho over the grid's (preference, seed) points with a "
+        "95% bootstrap interval.",
     ]
+    if "planner" in s.methods:
+        lines.append(_planner_note(s))
     if s.mofql_overrides:
         lines.append(f"- `mofql` settings changed from the defaults: `{s.mofql_overrides}`.")
     if s.evaluation_overrides:
@@ -519,15 +584,24 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
             f"- The measurement game changed from the default: `{s.evaluation_overrides}`."
         )
     lines += ["", "## Verdicts", ""]
-    lines += _verdicts(summary)
+    lines += verdict_lines(comparison, _front_values(summary))
     lines += ["", "## Methods", ""]
     lines += _methods_table(summary)
     if "morl-baselines" not in s.methods:
         lines += ["", MORL_BASELINES_NOTE]
     lines += ["", "## Outcome rates", ""]
+    lines += headline_lines(comparison)
+    lines += ["", "Pooled over seeds and starts (95% Wilson):", ""]
     lines += _headline_table(summary)
+    yardstick = yardstick_lines(comparison)
+    if yardstick:
+        lines += ["", "## Against the planner", ""]
+        lines += yardstick
     lines += ["", "## Return fronts", ""]
     lines += _front_table(summary)
+    if s.scenarios:
+        lines += ["", "## Robustness: scenarios the defaults were not tuned on", ""]
+        lines += robustness_lines(comparison)
     lines += ["", "## The paper's trends", ""]
     lines += _trend_table(summary)
     if summary.claims:
@@ -547,15 +621,19 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
     return "\n".join(lines)
 
 
+def summary_rows(comparison: Comparison) -> list[Row]:
+    """The rows the summary reads: the standard scenario's, no claim cell."""
+    return [r for r in comparison.rows if not _is_claim(r) and r.scenario == MAIN_SCENARIO]
+
+
 MORL_BASELINES_NOTE = (
-    "MORL-Baselines' Envelope Q-learning is measured apart (it needs the `baselines` extra, "
-    "torch included, and trains for as many steps as the MO-FQL run, about ten minutes per "
-    "seed at 1000 episodes of the earlier defaults; the committed run predates today's "
-    "defaults and measured the earlier ones, in the game where leaving the arena ends the "
-    "episode): "
-    "[quality/morl-baselines/quality.md](quality/morl-baselines/quality.md), made by "
-    "`mofql compare --methods mofql,morl-baselines,controllers --seeds 3 "
-    "--out docs/quality/morl-baselines`."
+    "MORL-Baselines' Envelope Q-learning and GPI-LS are measured apart (they need the "
+    "`baselines` extra, torch included): "
+    "[quality/morl-baselines/quality.md](quality/morl-baselines/quality.md), made on "
+    "today's defaults by `mofql compare --methods mofql,morl-baselines,controllers --seeds 1 "
+    "--baselines-steps 50000 --stream test --final --out docs/quality/morl-baselines`: one "
+    "seed, and 50,000 decisions per agent, about half the MO-FQL run's physics steps, to "
+    "keep the deep agents within the hour on two CPU cores (12 minutes)."
 )
 
 METHOD_NOTES = {
@@ -565,68 +643,20 @@ METHOD_NOTES = {
     "over the runs",
     "scalarised-each": "scalarised FQL, one run per weight vector, each run the MO-FQL run's steps",
     "envelope": "MORL-Baselines' Envelope Q-learning (a neural network conditioned on the "
-    "weights), the MO-FQL run's steps",
+    "weights), for `--baselines-steps` decisions or as many as make the MO-FQL run's "
+    "physics steps",
+    "gpi-ls": "MORL-Baselines' GPI-LS (a neural network conditioned on the weights, trained "
+    "on the weights GPI linear support picks, acting by GPI over them), for "
+    "`--baselines-steps` decisions or as many as make the MO-FQL run's physics steps, plus "
+    "greedy evaluation episodes that pick the weights",
+    "planner": "the yardstick: a beam search with the model, per start and preference "
+    "(planning time in CPU seconds)",
+    "evade_to_target": "full state: heads for the target around the obstacle, steering "
+    "away from the pursuer by a short lookahead in the model",
     "straight": "full state: always steers 0",
     "go_to_target": "full state: heads for the target, around the obstacle",
     "flee": "full state: heads away from the pursuer",
 }
-
-
-def _compared(a: Interval, b: Interval) -> str:
-    if a.low > b.high:
-        return "above"
-    if a.high < b.low:
-        return "below"
-    return "level with (intervals overlap)"
-
-
-def _verdicts(summary: Summary) -> list[str]:
-    """One line per claim a user cares about, each with its numbers."""
-    lines = []
-    h = summary.headline
-    for method in summary.learning:
-        target = h[method]["target only: target"]
-        for controller in ("go_to_target", "straight"):
-            if controller in h:
-                other = h[controller]["all: target"]
-                lines.append(
-                    f"- {method}, target only, reaches the target in {target.text(percent=True)}"
-                    f" of episodes: {_compared(target, other)} the {controller} controller's "
-                    f"{other.text(percent=True)}."
-                )
-        collision = h[method]["obstacle only: collision"]
-        grid = h[method]["grid: collision"]
-        lines.append(
-            f"- {method}, obstacle only, collides in {collision.text(percent=True)} of episodes "
-            f"(the target is 0): {_compared(collision, grid)} the grid's "
-            f"{grid.text(percent=True)}."
-        )
-    f = summary.front_intervals
-    for method in summary.learning:
-        if method.startswith("scalarised") or "scalarised" not in f:
-            continue
-        for metric, label, better in (
-            ("hypervolume", "hypervolume", "above"),
-            ("igd_plus", "IGD+", "below"),
-        ):
-            relation = _compared(f[method][metric], f["scalarised"][metric])
-            good = "as the paper's premise needs" if relation == better else "not as it needs"
-            lines.append(
-                f"- {method}'s return front, {label} {f[method][metric].text(3)}: {relation} "
-                f"the scalarised runs' {f['scalarised'][metric].text(3)} at the same total "
-                f"steps ({good})."
-            )
-    if "flee" in f and summary.learning:
-        best = max(summary.learning, key=lambda m: f[m]["hypervolume"].mean)
-        if f["flee"]["hypervolume"].mean >= 0.9 * f[best]["hypervolume"].mean:
-            lines.append(
-                f"- The flee controller, which leaves the arena in every episode, scores a "
-                f"hypervolume of {f['flee']['hypervolume'].mean:.2f} against {best}'s "
-                f"{f[best]['hypervolume'].mean:.2f}: leaving the arena ends the episode at no "
-                "cost, so it counts as a perfect escape (the scenario remedy of the issue "
-                '"Policies that do what the preference asks").'
-            )
-    return lines
 
 
 def _methods_table(summary: Summary) -> list[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
 
@@ -13,6 +14,7 @@ from mofql.benchmark import harness, report
 from mofql.benchmark.harness import Settings, compare, evaluate_policy, preferences
 from mofql.cli import main
 from mofql.config import TrainConfig
+from mofql.controllers import CONTROLLERS
 from mofql.evaluation import QUALITY_REFERENCE
 from mofql.pareto import hypervolume, non_dominated
 from mofql.train import run
@@ -48,7 +50,7 @@ def test_every_method_seed_and_preference_is_one_row(tiny):
         rows = [r for r in tiny.rows if r.method == method]
         assert len(rows) == TINY.seeds * 28
         assert {r.seed for r in rows} == {0, 1}
-    assert {r.method for r in tiny.rows} == {*learning, "straight", "go_to_target", "flee"}
+    assert {r.method for r in tiny.rows} == {*learning, *CONTROLLERS}
     for r in tiny.rows:
         assert sum(r.outcome_counts.values()) == r.starts == TINY.starts
 
@@ -120,6 +122,12 @@ def test_bad_settings_are_refused_before_anything_runs():
         Settings(mofql_overrides={"no_such_setting": 1})
     with pytest.raises(ValueError, match="discount"):
         Settings(discount=0.0)
+    for steps in (0, -5, 2.5, True, "1000"):
+        with pytest.raises(ValueError, match="baselines_steps must be a positive integer"):
+            Settings(methods=("morl-baselines",), baselines_steps=steps)
+    with pytest.raises(ValueError, match="morl-baselines method alone"):
+        Settings(methods=("mofql",), baselines_steps=1000)
+    assert Settings(methods=("morl-baselines",), baselines_steps=1000).baselines_steps == 1000
 
 
 def test_compare_command_writes_the_report(tmp_path, capsys):
@@ -154,7 +162,16 @@ def test_compare_command_writes_the_report(tmp_path, capsys):
         (["--methods", "mofql,nonsense"], "unknown method(s) nonsense"),
         (["--seeds", "0"], "seeds must be a positive integer"),
         (["--set", "tau=-1"], "tau must be at least 0"),
-        (["--methods", "morl-baselines"], "morl-baselines"),
+        (["--methods", "mofql", "--baselines-steps", "0"], "baselines_steps must be a positive"),
+        (["--methods", "mofql", "--baselines-steps", "100"], "morl-baselines method alone"),
+        pytest.param(
+            ["--methods", "morl-baselines"],
+            "morl-baselines",
+            marks=pytest.mark.skipif(
+                importlib.util.find_spec("morl_baselines") is not None,
+                reason="MORL-Baselines is installed here: the method would run",
+            ),
+        ),
     ],
 )
 def test_compare_command_refuses_bad_arguments_in_one_line(args, message, capsys, tmp_path):
@@ -177,6 +194,26 @@ def test_compare_policy_prints_the_evaluation_a_job_stores(tmp_path, capsys):
     assert len(printed["preferences"]) == 28
     front = np.array(printed["front"]["points"])
     assert printed["front"]["cardinality"] == len(front) == len(non_dominated(front))
+    # against the planner: the normalised expected utility in the headline, the regret of
+    # every preference, and how many of the 7 starts can be won or evaded at all
+    yardstick = printed["yardstick"]
+    assert headline["normalised_expected_utility"] == yardstick["normalised_expected_utility"]
+    assert math.isfinite(headline["normalised_expected_utility"])
+    assert len(yardstick["regret"]) == 28
+    assert yardstick["mean_regret"] == pytest.approx(np.mean(yardstick["regret"]))
+    assert 0 <= yardstick["winnable_starts"] <= 7 and 0 <= yardstick["evadable_starts"] <= 7
+
+
+def test_a_game_too_costly_to_plan_gets_no_yardstick():
+    from mofql.benchmark.yardstick import EVALUATION_PLANNING_SECONDS
+
+    config = TrainConfig(
+        episodes=1, n_rays=3, max_steps=10_000, decision_interval=1, n_actions=101, probe_every=0
+    )
+    evaluation = evaluate_policy(run(config).policy, starts=20)
+    assert evaluation["yardstick"] is None
+    assert evaluation["headline"]["normalised_expected_utility"] is None
+    assert EVALUATION_PLANNING_SECONDS <= 300  # a stored evaluation waits minutes at most
 
 
 def test_harness_names_are_exported():
@@ -209,3 +246,29 @@ def test_a_policy_is_measured_in_its_own_game():
     policy = run(TrainConfig(episodes=3, n_rays=3, arena_edge="end")).policy
     evaluation = evaluate_policy(policy, starts=10)
     assert any(p["outcome_counts"]["out_of_bounds"] > 0 for p in evaluation["preferences"])
+
+
+def test_the_planners_convergence_line_reads_its_own_width_from_the_planner_rows():
+    from mofql.benchmark.harness import (
+        CONVERGENCE_STARTS,
+        _planned_config,
+        preference_weights_of,
+    )
+    from mofql.planner import PlannerSettings, plan
+
+    settings = Settings(
+        methods=("planner",),
+        starts=CONVERGENCE_STARTS,
+        workers=1,
+        planner=PlannerSettings(beam=4),
+    )
+    convergence = compare(settings).yardsticks["standard"].convergence
+    assert sorted(convergence) == [2, 4, 16]
+    # the report's own width scores as its plans, made afresh, do
+    weights = preference_weights_of(preferences())
+    game = settings.evaluation_config().game_params()
+    starts = settings.held_out()["standard"]
+    again = plan(
+        _planned_config(settings), starts, weights, settings.discount, game, settings.planner
+    )
+    assert convergence[4] == pytest.approx(float(again.scalarised(weights).mean()), abs=1e-12)

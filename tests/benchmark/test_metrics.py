@@ -1,4 +1,5 @@
-"""mofql.benchmark.metrics against closed formulas, hand cases, brute force and moocore."""
+"""mofql.benchmark.metrics against closed formulas, hand cases, brute force, scipy and
+moocore."""
 
 from __future__ import annotations
 
@@ -7,15 +8,23 @@ import statistics
 
 import numpy as np
 import pytest
+import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mofql.benchmark.metrics import (
+    McNemar,
+    PairedDifference,
     _average_ranks,
+    _resampled_means,
     bootstrap_interval,
     cardinality,
     expected_utility,
     igd_plus,
+    mcnemar,
+    paired_difference,
+    paired_verdict,
+    seed_interval,
     sparsity,
     spearman,
     spearman_interval,
@@ -173,6 +182,315 @@ def test_bootstrap_rejects_bad_parameters():
         bootstrap_interval([1.0, 2.0], lambda v: v)
     with pytest.raises(ValueError, match="NaN"):
         bootstrap_interval([1.0, 2.0], lambda v: math.nan)
+
+
+# ---------------------------------------------------------------------------------------
+# seed interval
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("confidence", [0.8, 0.95, 0.99])
+@pytest.mark.parametrize("n", [2, 3, 5, 10, 30])
+def test_seed_interval_matches_scipy(n, confidence):
+    rng = np.random.default_rng(300 + n)
+    for _ in range(5):
+        values = rng.normal(rng.uniform(-5, 5), rng.uniform(0.1, 3), size=n)
+        mean, low, high = seed_interval(values, confidence)
+        expected_low, expected_high = scipy.stats.t.interval(
+            confidence, n - 1, loc=values.mean(), scale=scipy.stats.sem(values)
+        )
+        assert mean == pytest.approx(values.mean(), abs=1e-12)
+        assert low == pytest.approx(expected_low, abs=1e-12)
+        assert high == pytest.approx(expected_high, abs=1e-12)
+
+
+def test_seed_interval_hand_case():
+    # mean 1, s = sqrt 2, s / sqrt 2 = 1; t at 0.975 with 1 degree of freedom is
+    # tan(0.475 pi) = 12.7062 (the tables' value)
+    mean, low, high = seed_interval([0.0, 2.0])
+    assert mean == 1.0
+    assert low == pytest.approx(1 - math.tan(0.475 * math.pi), abs=1e-12)
+    assert high == pytest.approx(1 + 12.7062, abs=1e-4)
+
+
+def test_seed_interval_coverage_is_near_nominal_for_few_seeds():
+    # with 5 seeds the normal quantile (1.96 for t's 2.78) would cover only about 88%
+    rng = np.random.default_rng(16)
+    covered = sum(
+        low <= 2.0 <= high
+        for _, low, high in (seed_interval(rng.normal(2.0, 1.5, size=5)) for _ in range(2000))
+    )
+    assert 0.93 <= covered / 2000 <= 0.97
+
+
+def test_seed_interval_of_one_value_and_of_equal_values():
+    assert seed_interval([2.5]) == (2.5, 2.5, 2.5)
+    # the mean of three 0.1s rounds to 0.10000000000000002, and their s to 1.7e-17
+    assert seed_interval([0.1] * 3) == (0.1, 0.1, 0.1)
+    assert seed_interval([0.7] * 6) == (0.7, 0.7, 0.7)
+    assert seed_interval(np.full(3, -4.0), confidence=0.5) == (-4.0, -4.0, -4.0)
+
+
+@pytest.mark.parametrize(
+    ("values", "confidence"),
+    [
+        ([], 0.95),
+        ([[1.0, 2.0], [3.0, 4.0]], 0.95),
+        ([1.0, math.nan], 0.95),
+        ([1.0, math.inf], 0.95),
+        (["a", "b"], 0.95),
+        ([1.0, 2.0], 0.0),
+        ([1.0, 2.0], 1.0),
+        ([1.0, 2.0], 1.5),
+        ([1.0, 2.0], True),
+        ([1.0, 2.0], "0.95"),
+    ],
+)
+def test_seed_interval_rejects_bad_input(values, confidence):
+    with pytest.raises(ValueError):
+        seed_interval(values, confidence)
+
+
+# ---------------------------------------------------------------------------------------
+# McNemar
+# ---------------------------------------------------------------------------------------
+
+
+def _outcomes(a_only, b_only, both, neither):
+    a = [1] * a_only + [0] * b_only + [1] * both + [0] * neither
+    b = [0] * a_only + [1] * b_only + [1] * both + [0] * neither
+    order = np.random.default_rng(a_only + 7 * b_only).permutation(len(a))
+    return np.array(a)[order], np.array(b)[order]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 400), st.integers(0, 400), st.integers(0, 50), st.integers(0, 50))
+def test_mcnemar_matches_scipy_binomtest(a_only, b_only, both, neither):
+    if a_only + b_only + both + neither == 0:
+        return
+    a, b = _outcomes(a_only, b_only, both, neither)
+    result = mcnemar(a, b)
+    assert (result.a_only, result.b_only) == (a_only, b_only)
+    if a_only + b_only == 0:
+        assert result.p_value == 1.0
+    else:
+        expected = scipy.stats.binomtest(a_only, a_only + b_only, 0.5).pvalue
+        assert result.p_value == pytest.approx(expected, rel=1e-9, abs=1e-300)
+
+
+def test_mcnemar_hand_cases():
+    # a alone succeeds on 10 starts, b never alone: P(X <= 0) = 0.5^10, twice
+    assert mcnemar([1] * 10, [0] * 10) == McNemar(a_only=10, b_only=0, p_value=2 * 0.5**10)
+    # starts where both succeed or both fail change nothing
+    a, b = _outcomes(10, 0, 30, 25)
+    assert mcnemar(a, b) == McNemar(a_only=10, b_only=0, p_value=2 * 0.5**10)
+    # 1 against 5: 2 (1 + 6) / 64
+    a, b = _outcomes(1, 5, 3, 0)
+    assert mcnemar(a, b).p_value == 14 / 64
+    # equal discordant counts, or none, are no evidence
+    assert mcnemar(*_outcomes(7, 7, 2, 2)).p_value == 1.0
+    assert mcnemar([True, False], [True, False]) == McNemar(0, 0, 1.0)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.booleans()), min_size=1, max_size=60))
+def test_mcnemar_is_symmetric_and_counts_by_hand(pairs):
+    a = np.array([p[0] for p in pairs])
+    b = np.array([p[1] for p in pairs])
+    forward = mcnemar(a, b)
+    backward = mcnemar(b, a)
+    assert forward.a_only == sum(1 for x, y in pairs if x and not y)
+    assert forward.b_only == sum(1 for x, y in pairs if y and not x)
+    assert (backward.a_only, backward.b_only) == (forward.b_only, forward.a_only)
+    assert backward.p_value == forward.p_value
+    # booleans and 0/1 are the same outcomes
+    assert mcnemar(a.astype(int), b.astype(float)) == forward
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [
+        ([1, 0, 1], [1, 0]),
+        ([], []),
+        ([1, 2], [1, 0]),
+        ([1, 0.5], [1, 0]),
+        ([1, math.nan], [1, 0]),
+        ([[1, 0], [0, 1]], [[1, 0], [0, 1]]),
+        (["yes", "no"], [1, 0]),
+    ],
+)
+def test_mcnemar_rejects_bad_input(a, b):
+    with pytest.raises(ValueError):
+        mcnemar(a, b)
+    with pytest.raises(ValueError):
+        mcnemar(b, a)
+
+
+# ---------------------------------------------------------------------------------------
+# paired difference
+# ---------------------------------------------------------------------------------------
+
+
+def test_resampled_means_match_building_the_resamples():
+    rng = np.random.default_rng(17)
+    table = rng.normal(size=(4, 9))
+    seed_draws = rng.integers(0, 4, size=(50, 4))
+    unit_draws = rng.integers(0, 9, size=(50, 9))
+    expected = [table[np.ix_(s, u)].mean() for s, u in zip(seed_draws, unit_draws, strict=True)]
+    np.testing.assert_allclose(
+        _resampled_means(table, seed_draws, unit_draws), expected, rtol=1e-12, atol=1e-15
+    )
+
+
+def test_paired_difference_of_a_constant_shift():
+    a = np.random.default_rng(18).normal(size=(5, 200))
+    result = paired_difference(a, a + 0.1)
+    assert isinstance(result, PairedDifference)
+    assert (result.seeds, result.units) == (5, 200)
+    for value in (result.difference, result.low, result.high):
+        assert value == pytest.approx(-0.1, abs=1e-12)
+    assert result.p_value == 0.0
+    assert result.verdict == "below" == paired_verdict(result)
+    assert paired_difference(a + 0.1, a).verdict == "above"
+    # no difference at all: every resample is 0, both shares are 1
+    same = paired_difference(a, a)
+    assert (same.difference, same.low, same.high, same.p_value) == (0.0, 0.0, 0.0, 1.0)
+    assert same.verdict == "level"
+
+
+def test_paired_difference_estimate_is_the_difference_of_the_means():
+    rng = np.random.default_rng(19)
+    a, b = rng.normal(size=(3, 40)), rng.normal(0.5, 2.0, size=(3, 40))
+    result = paired_difference(a, b, resamples=500)
+    assert result.difference == pytest.approx(a.mean() - b.mean(), abs=1e-12)
+    assert result.low < result.difference < result.high
+    assert 0.0 <= result.p_value <= 1.0
+
+
+def test_paired_difference_of_one_seed():
+    rng = np.random.default_rng(20)
+    a, b = rng.normal(size=60), rng.normal(size=60)
+    result = paired_difference(a, b, resamples=500)
+    assert (result.seeds, result.units) == (1, 60)
+    assert result == paired_difference(a[None, :], b[None, :], resamples=500)
+
+
+def test_paired_difference_of_methods_alike_covers_zero():
+    # 5 seeds x 200 starts, both methods succeeding at rate 0.5 independently: the 95%
+    # interval should hold 0 in about 95 of 100 data sets (the two-level bootstrap errs wide)
+    covered = 0
+    for index in range(100):
+        rng = np.random.default_rng(400 + index)
+        a, b = rng.random((5, 200)) < 0.5, rng.random((5, 200)) < 0.5
+        result = paired_difference(a, b, resamples=2000)
+        covered += result.low <= 0.0 <= result.high
+        assert (result.verdict == "level") == (result.low <= 0.0 <= result.high)
+    assert covered >= 90
+
+
+def test_paired_difference_sees_a_clear_shift_in_success_rates():
+    rng = np.random.default_rng(21)
+    better, worse = rng.random((5, 200)) < 0.8, rng.random((5, 200)) < 0.5
+    up = paired_difference(better, worse)
+    assert up.verdict == "above"
+    assert up.low < 0.3 < up.high
+    assert up.p_value < 0.01
+    down = paired_difference(worse, better)
+    assert down.verdict == "below"
+    assert down.difference == pytest.approx(-up.difference, abs=1e-12)
+
+
+def test_paired_difference_keeps_the_pairing():
+    # a large effect of the start shared by both methods, a small constant gap between them
+    rng = np.random.default_rng(22)
+    start_effect = rng.uniform(0.0, 10.0, size=200)
+    a = start_effect + rng.normal(0.0, 0.02, size=(5, 200))
+    b = start_effect + 0.05 + rng.normal(0.0, 0.02, size=(5, 200))
+    paired = paired_difference(a, b)
+    assert paired.verdict == "below"
+    assert paired.low < -0.05 < paired.high
+    # each method's own interval (the same bootstrap against zeros) is far wider than the
+    # gap, and the two overlap: unpaired, the methods could not be told apart
+    _, a_low, a_high = _own_interval(a)
+    _, b_low, b_high = _own_interval(b)
+    assert a_low < b_high and b_low < a_high
+    assert paired.high - paired.low < 0.05 * min(a_high - a_low, b_high - b_low)
+
+
+def _own_interval(values):
+    result = paired_difference(values, np.zeros_like(values))
+    return result.difference, result.low, result.high
+
+
+def test_paired_difference_resamples_both_seeds_and_units():
+    rng = np.random.default_rng(23)
+    # differences varying by start only: seeds are copies, the spread is the starts'
+    by_unit = rng.normal(size=100)
+    result = paired_difference(np.tile(by_unit, (6, 1)), np.zeros((6, 100)), resamples=20_000)
+    low, high = bootstrap_interval(by_unit, resamples=20_000)
+    assert result.high - result.low == pytest.approx(high - low, rel=0.05)
+    # varying by seed only: the spread is the seeds'
+    by_seed = rng.normal(size=30)
+    result = paired_difference(np.zeros((30, 50)), np.tile(by_seed, (50, 1)).T, resamples=20_000)
+    low, high = bootstrap_interval(-by_seed, resamples=20_000)
+    assert result.high - result.low == pytest.approx(high - low, rel=0.05)
+    assert result.difference == pytest.approx(-by_seed.mean(), abs=1e-12)
+
+
+def test_paired_difference_in_blocks(monkeypatch):
+    import mofql.benchmark.metrics as metrics
+
+    rng = np.random.default_rng(24)
+    a, b = rng.normal(0.2, 1.0, size=(4, 30)), rng.normal(size=(4, 30))
+    whole = paired_difference(a, b, resamples=5001)
+    # blocks of 7 // 34 -> 1 resample: other draws, the same distribution
+    monkeypatch.setattr(metrics, "_BLOCK_ELEMENTS", 7)
+    blocked = paired_difference(a, b, resamples=5001)
+    width = whole.high - whole.low
+    assert blocked.low == pytest.approx(whole.low, abs=0.1 * width)
+    assert blocked.high == pytest.approx(whole.high, abs=0.1 * width)
+    assert blocked.difference == whole.difference
+
+
+def test_paired_difference_is_reproducible_and_seeded():
+    rng = np.random.default_rng(25)
+    a, b = rng.normal(size=(3, 50)), rng.normal(size=(3, 50))
+    assert paired_difference(a, b, resamples=500, seed=1) == paired_difference(
+        a, b, resamples=500, seed=1
+    )
+    assert paired_difference(a, b, resamples=500, seed=1) != paired_difference(
+        a, b, resamples=500, seed=2
+    )
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [
+        (np.zeros((5, 200)), np.zeros((5, 199))),
+        (np.zeros((5, 200)), np.zeros((4, 200))),
+        (np.zeros((2, 3)), np.zeros(3)),
+        (np.zeros((2, 3, 4)), np.zeros((2, 3, 4))),
+        (np.zeros((0, 3)), np.zeros((0, 3))),
+        ([], []),
+        ([[0.0, math.nan]], [[0.0, 1.0]]),
+        ([[0.0, math.inf]], [[0.0, 1.0]]),
+        (["a", "b"], [0.0, 1.0]),
+    ],
+)
+def test_paired_difference_rejects_bad_input(a, b):
+    with pytest.raises(ValueError):
+        paired_difference(a, b)
+    with pytest.raises(ValueError):
+        paired_difference(b, a)
+
+
+@pytest.mark.parametrize(
+    "keywords",
+    [{"confidence": 1.0}, {"confidence": 0.0}, {"resamples": 0}, {"seed": -1}, {"seed": 1.5}],
+)
+def test_paired_difference_rejects_bad_parameters(keywords):
+    with pytest.raises(ValueError):
+        paired_difference([0.0, 1.0], [1.0, 0.0], **keywords)
 
 
 # ---------------------------------------------------------------------------------------
