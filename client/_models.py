@@ -107,6 +107,9 @@ class Quality(_Model):
     obstacle_only_collision_rate: float
     evade_only_capture_rate: float
     return_hypervolume: float
+    # the policy's expected utility over the planner's (`Yardstick`); None when the game's
+    # planning would cost too much, or the job was evaluated before the service measured it
+    normalised_expected_utility: float | None = None
 
 
 class Job(_Model):
@@ -194,6 +197,30 @@ class ReturnFront(_Model):
     cardinality: int
 
 
+class PlannerSettings(_Model):
+    """The beam search of a yardstick: `beam` nodes kept per decision, one per pose cell of
+    `cell` metres and `headings` heading bins."""
+
+    beam: int
+    cell: float
+    headings: int
+
+
+class Yardstick(_Model):
+    """The policy against a planner that knows the model, which plans each held-out start
+    for each of the 28 preferences (`mofql.planner`)."""
+
+    planner: PlannerSettings
+    # the policy's expected utility over the planner's, from the reference point (1: as good)
+    normalised_expected_utility: float
+    mean_regret: float
+    regret: list[float]  # per preference, in the order of `Evaluation.preferences`
+    winnable_starts: int  # the planner's target-only plan reaches the target
+    evadable_starts: int  # the planner's evade-only plan is not captured
+    target_only_target_rate_on_winnable: float | None  # None: no winnable start
+    evade_only_capture_rate_on_evadable: float | None  # None: no evadable start
+
+
 class Evaluation(_Model):
     """The service's measurement of a succeeded job's policy (what `mofql compare --policy
     FILE --json` prints for its policy file)."""
@@ -204,6 +231,8 @@ class Evaluation(_Model):
     preferences: list[PreferenceEvaluation]
     front: ReturnFront
     headline: Quality
+    # None when the game's planning would cost too much, or for an older evaluation
+    yardstick: Yardstick | None = None
 
 
 class FiredRule(_Model):

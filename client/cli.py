@@ -80,10 +80,16 @@ def _show_job(job: m.Job, as_json: bool) -> None:
     print(table([_job_line(job)], JOB_HEADER))
     if job.quality is not None:  # the headline of a succeeded job's stored evaluation
         q = job.quality
+        # the NEU against the planner, when the evaluation has it (none on an older job's)
+        neu = (
+            ""
+            if q.normalised_expected_utility is None
+            else f", NEU {q.normalised_expected_utility:.2f} of the planner"
+        )
         print(
             f"target-only target rate {q.target_only_target_rate:.3f}, "
             f"obstacle-only collision rate {q.obstacle_only_collision_rate:.3f}, "
-            f"return hypervolume {q.return_hypervolume:.3f}"
+            f"return hypervolume {q.return_hypervolume:.3f}{neu}"
         )
     if job.error:
         print(f"error: {job.error}")

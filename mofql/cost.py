@@ -6,7 +6,9 @@ bounds the work by assuming every episode lasts `max_steps` and every Q-set hold
 points. The time is that work at per-operation rates measured on this project's machine
 (docs/performance.md, "Cost estimates", compares the estimates with measured runs): an
 upper bound on one core, typically a few times the real time, since most episodes end
-early. It is what the service refuses over-large jobs by, before they run.
+early. The final evaluation's planning (its yardstick against the planner,
+`mofql.benchmark.yardstick.evaluation_planning_seconds`, at most 120 s) is in the time.
+It is what the service refuses over-large jobs by, before they run.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 from mofql.benchmark.harness import EVALUATION_STARTS, preferences
+from mofql.benchmark.yardstick import evaluation_planning_seconds
 from mofql.config import TrainConfig
 
 # --- memory (bytes) ---
@@ -98,6 +101,7 @@ def estimate(config: TrainConfig) -> Cost:
         decisions * fired * (front + rays * rays) * _UPDATE_SECONDS
         + config.episodes * config.eval_starts * fired * front * _GLOBAL_HV_SECONDS
         + greedy_steps * fired * front * _GREEDY_SECONDS
+        + evaluation_planning_seconds(config, EVALUATION_STARTS)
     )
     return Cost(tables, policy, memory, decisions, seconds)
 

@@ -26,6 +26,7 @@ from mofql.game import OUTCOMES
 from mofql.pareto import _hypervolume, directions_of, non_dominated
 from mofql.policy import Policy
 from mofql.rollouts import Episodes, play_batch
+from mofql.scenarios import Scenario
 from mofql.starts import _start, evaluation_firing, evaluation_starts
 
 UTILITY_DIVISIONS = 10
@@ -47,6 +48,10 @@ PROBE_KEYS = (
     "return_hypervolume",
 )
 HELD_OUT_TAG = 0x6D6F66716C  # "mofql": the first of the held-out starts' three seed numbers
+# the named streams of held-out starts, the third of their seed numbers: `selection` for
+# everything that chooses (ablations, learning curves, early stopping, the defaults: it is
+# the stream those were always chosen on), `test` for the final report alone
+START_STREAMS = {"selection": 0, "test": 1}
 # the harness's discount of evaluated returns per step, and its hypervolume reference point
 # (evade, target, obstacle) for them, fixed so that every report, job and probe measures
 # fronts alike: about 1 m below the least mean return of any method of the default
@@ -55,14 +60,28 @@ DISCOUNT = 0.99
 QUALITY_REFERENCE = (-4.5, -2.0, -3.0)
 
 
-def held_out_starts(config: TrainConfig, n: int, seed: int = 0) -> np.ndarray:
-    """`n` starts of `config`'s start distribution drawn from a stream of their own (a
-    three-number seed, where training draws from `(seed, episode)` and the training
-    metric's starts from `(eval_seed,)`), so that no training run ever starts there."""
+def held_out_starts(
+    config: TrainConfig,
+    n: int,
+    seed: int = 0,
+    stream: str = "selection",
+    scenario: Scenario | None = None,
+) -> np.ndarray:
+    """`n` starts of `config`'s start distribution (or of `scenario`'s) drawn from a stream
+    of their own, `(HELD_OUT_TAG, seed, START_STREAMS[stream])` (training draws from
+    `(seed, episode)` and the training metric's starts from `(eval_seed,)`), so that no
+    training run ever starts there, and the `test` stream's starts are never the ones
+    settings were chosen on."""
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"the number of held-out starts must be a positive integer, got {n!r}")
-    rng = np.random.default_rng([HELD_OUT_TAG, seed, 0])
-    return np.array([_start(config, rng) for _ in range(n)])
+    if stream not in START_STREAMS:
+        raise ValueError(
+            f"unknown start stream {stream!r}; choose one of {', '.join(START_STREAMS)}"
+        )
+    rng = np.random.default_rng([HELD_OUT_TAG, seed, START_STREAMS[stream]])
+    if scenario is None:
+        return np.array([_start(config, rng) for _ in range(n)])
+    return np.array([scenario.draw_start(config, rng) for _ in range(n)])
 
 
 def probe(policy: Policy, starts) -> dict[str, float]:

@@ -7,6 +7,12 @@ import math
 import pytest
 
 from mofql.agent import initial_tables
+from mofql.benchmark.yardstick import (
+    EVALUATION_PLANNER,
+    EVALUATION_PLANNING_SECONDS,
+    evaluation_planning_seconds,
+    planning_seconds,
+)
 from mofql.config import TrainConfig
 from mofql.cost import estimate, format_bytes
 from mofql.train import run
@@ -41,7 +47,7 @@ def test_the_estimate_grows_with_what_the_run_does():
     assert cost.decisions == 100 * math.ceil(base.max_steps / base.decision_interval)
     for change in (
         {"episodes": 200},
-        {"max_steps": 800},
+        {"max_steps": 500},  # 800 would pass the planning cap: no yardstick, less time
         {"n_rays": 20},
         {"n_actions": 9},
         {"eval_starts": 1000},
@@ -75,3 +81,16 @@ def test_sizes_read_as_people_write_them():
     assert format_bytes(512) == "512 bytes"
     assert format_bytes(2 * 1024**3) == "2.0 GiB"
     assert format_bytes(1536 * 1024) == "1.5 MiB"
+
+
+def test_the_time_counts_the_evaluations_planning_within_its_cap():
+    # a default job's evaluation plans its 200 starts for the 28 preferences and 2 decisions
+    base = TrainConfig(episodes=100)
+    planning = evaluation_planning_seconds(base, 200)
+    assert planning == planning_seconds(base, 200, 30, EVALUATION_PLANNER) > 0
+    assert estimate(base).seconds > planning
+    # twice the physics steps an episode may take: planning would pass the cap, so the
+    # evaluation plans nothing and the estimate counts nothing for it
+    long = base.replace(max_steps=2 * base.max_steps)
+    assert planning_seconds(long, 200, 30, EVALUATION_PLANNER) > EVALUATION_PLANNING_SECONDS
+    assert evaluation_planning_seconds(long, 200) == 0.0

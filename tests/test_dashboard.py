@@ -166,6 +166,8 @@ def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, 
     quality = tab.service.client().get(f"/v1/jobs/{job_id}").json()["quality"]
     target = f"{100 * quality['target_only_target_rate']:.1f}%"
     assert row.locator("td[data-quality='target']").inner_text() == target
+    neu = f"{quality['normalised_expected_utility']:.3f}"
+    assert row.locator("td[data-quality='neu']").inner_text() == neu
     # all of it without a reload, and from the event stream: the list was read once, and
     # no job was polled
     assert tab.page.evaluate("window.sameDocument") is True
@@ -261,6 +263,12 @@ def test_the_job_page_draws_its_learning_curves(tab, client, trained, shots):
     assert "10" in config.inner_text()
     tab.page.wait_for_selector("table.evaluation", state="attached")
     assert tab.page.locator("table.evaluation tbody tr").count() == 28
+    # the quality cards, with the NEU against the planner as the API has it
+    neu = tab.page.locator(".figure", has_text="normalised expected utility")
+    assert neu.count() == 1
+    served = job["quality"]["normalised_expected_utility"]
+    assert neu.locator("strong").inner_text() == f"{served:.3f}"
+    assert "of the planner's; higher is better" in neu.locator("small").inner_text()
     # its attempts, as the API lists them: the worker, the episode it began at, the result
     attempts = client.get(f"/v1/jobs/{job['id']}/attempts").json()["items"]
     tab.page.wait_for_selector("#attempts tbody tr", state="attached")

@@ -99,6 +99,13 @@ class Quality(BaseModel):
         description="hypervolume (m^3) of the front of mean discounted returns over the 28 "
         f"preferences, from the fixed reference point {_REFERENCE}"
     )
+    normalised_expected_utility: float | None = Field(
+        None,
+        description="the policy's expected utility over the planner's on the 28 preferences "
+        "(`EvaluationRead.yardstick`): 1 is as good as the planner, higher is better; null "
+        "when the game's planning would cost too much, and for a job evaluated before the "
+        "service measured it",
+    )
 
 
 class JobRead(BaseModel):
@@ -203,6 +210,50 @@ class ReturnFront(BaseModel):
     cardinality: int = Field(description="points on the front")
 
 
+class PlannerSettings(BaseModel):
+    """The settings of the beam search of a yardstick (`mofql.planner.PlannerSettings`)."""
+
+    beam: int = Field(description="beam nodes kept per decision")
+    cell: float = Field(description="metres of a pose cell in x and y: one node per cell")
+    headings: int = Field(description="heading bins of a pose cell")
+
+
+class Yardstick(BaseModel):
+    """The policy against a planner that knows the model (`mofql.planner`: a beam search
+    over the evader's decisions), which plans each held-out start for each of the 28
+    preferences. The planner approximates the attainable from below, so the policy can do
+    better than it on some starts."""
+
+    planner: PlannerSettings = Field(description="the planner's beam search")
+    normalised_expected_utility: float = Field(
+        description="the policy's expected utility over the planner's on the 28 preferences, "
+        f"utilities measured from the fixed reference point R = {_REFERENCE}: "
+        "sum_p w_p . (mean G_p - R) / sum_p w_p . (mean G*_p - R), G_p the policy's and "
+        "G*_p the planner's discounted returns for preference p of weights w_p; 1 is as good "
+        "as the planner, higher is better"
+    )
+    mean_regret: float = Field(description="the mean of `regret` over the 28 preferences")
+    regret: list[float] = Field(
+        description="per preference, in the order of `preferences`: the mean over the starts "
+        "of the planner's scalarised discounted return minus the policy's, w_p . (G*_p - G_p) "
+        "(m); 0 is as good as the planner, lower is better"
+    )
+    winnable_starts: int = Field(
+        description="held-out starts on which the planner's target-only plan reaches the target"
+    )
+    evadable_starts: int = Field(
+        description="held-out starts on which the planner's evade-only plan is not captured"
+    )
+    target_only_target_rate_on_winnable: float | None = Field(
+        description="share of the winnable starts on which the policy's target-only episode "
+        "reaches the target (higher is better); null when no start is winnable"
+    )
+    evade_only_capture_rate_on_evadable: float | None = Field(
+        description="share of the evadable starts on which the policy's evade-only episode is "
+        "captured (lower is better); null when no start is evadable"
+    )
+
+
 class EvaluationRead(BaseModel):
     """The harness's measurement of a succeeded job's policy, stored when it succeeded: what
     `mofql compare --policy FILE --json` prints for its policy file."""
@@ -215,3 +266,8 @@ class EvaluationRead(BaseModel):
     )
     front: ReturnFront
     headline: Quality
+    yardstick: Yardstick | None = Field(
+        None,
+        description="the policy against the planner; null when the game's planning would "
+        "cost too much, and for a job evaluated before the service measured it",
+    )

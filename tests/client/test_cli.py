@@ -32,6 +32,19 @@ def cli(service, tmp_path):
     return run
 
 
+def test_status_shows_the_neu_only_when_the_evaluation_has_it(trained, capsys):
+    from client.cli import _show_job
+
+    _show_job(trained, as_json=False)
+    neu = trained.quality.normalised_expected_utility
+    assert f", NEU {neu:.2f} of the planner" in capsys.readouterr().out
+    # a job evaluated before the service measured against the planner
+    older = trained.quality.model_copy(update={"normalised_expected_utility": None})
+    _show_job(trained.model_copy(update={"quality": older}), as_json=False)
+    shown = capsys.readouterr().out
+    assert "return hypervolume" in shown and "NEU" not in shown
+
+
 def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
     (tmp_path / "tiny.toml").write_text(
         "\n".join(f"{k} = {v}" for k, v in TINY.items()) + '\nmembership = "triangular"\n'
@@ -54,6 +67,8 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
         ("return hypervolume", "return_hypervolume"),
     ):
         assert f"{label} {quality[key]:.3f}" in status
+    # the NEU against the planner (TINY's game is planned: not null)
+    assert f"NEU {quality['normalised_expected_utility']:.2f} of the planner" in status
     listed = cli("list", "--status", "succeeded", "--limit", "200").stdout
     assert job in listed and listed.splitlines()[0].split()[:3] == ["id", "name", "status"]
 

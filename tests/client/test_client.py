@@ -52,6 +52,13 @@ def test_the_evaluation_is_what_mofql_compare_measures_of_the_policy(mofql, trai
     evaluation = mofql.jobs.evaluation(trained.id)
     assert trained.quality == evaluation.headline
     assert mofql.jobs.get(trained.id).quality == evaluation.headline
+    assert evaluation.yardstick is not None  # TINY's game is planned within the budget
+    neu = evaluation.headline.normalised_expected_utility
+    assert neu is not None and math.isfinite(neu)
+    assert neu == evaluation.yardstick.normalised_expected_utility
+    assert len(evaluation.yardstick.regret) == len(evaluation.preferences) == 28
+    assert 0 <= evaluation.yardstick.winnable_starts <= evaluation.starts
+    assert 0 <= evaluation.yardstick.evadable_starts <= evaluation.starts
     path = mofql.policies.download(trained.id, tmp_path / "downloaded.npz")
     done = subprocess.run(
         [MOFQL, "compare", "--policy", str(path), "--json"],

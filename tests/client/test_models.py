@@ -16,6 +16,8 @@ PAIRS: dict[type[BaseModel], str] = {
     m.Evaluation: "EvaluationRead",
     m.PreferenceEvaluation: "PreferenceEvaluation",
     m.ReturnFront: "ReturnFront",
+    m.Yardstick: "Yardstick",
+    m.PlannerSettings: "PlannerSettings",
     m.JobList: "JobList",
     m.Progress: "Progress",
     m.EpisodeMetric: "EpisodeMetricRead",

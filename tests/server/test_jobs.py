@@ -5,15 +5,18 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import time
 import uuid
 from datetime import UTC, datetime
+from json import dumps, loads
 
 import numba
 import numpy as np
 import pytest
 
 import mofql
+from client import _models as client_models
 from mofql.policy import Policy
 from tests.service import TINY, Service, kill_worker_of, submit, wait_episode, wait_for
 
@@ -45,6 +48,7 @@ def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
         "obstacle_only_collision_rate",
         "evade_only_capture_rate",
         "return_hypervolume",
+        "normalised_expected_utility",
     }
     assert {m["outcome"] for m in metrics["items"]} <= {
         "captured",
@@ -91,6 +95,67 @@ def test_the_evaluation_of_a_succeeded_job_and_its_quality(client, finished_job)
     assert [j["quality"] for j in listed if j["id"] == finished_job["id"]] == [
         evaluation["headline"]
     ]
+    # the yardstick: the policy against the planner on the same starts and preferences
+    yardstick = evaluation["yardstick"]
+    assert yardstick is not None, "TINY's game plans within the budget"
+    neu = finished_job["quality"]["normalised_expected_utility"]
+    assert isinstance(neu, float) and math.isfinite(neu)
+    assert neu == yardstick["normalised_expected_utility"] > 0
+    assert yardstick["planner"] == {"beam": 64, "cell": 0.125, "headings": 16}
+    assert len(yardstick["regret"]) == len(evaluation["preferences"]) == 28
+    assert all(math.isfinite(r) for r in yardstick["regret"])
+    assert yardstick["mean_regret"] == pytest.approx(sum(yardstick["regret"]) / 28)
+    for count in ("winnable_starts", "evadable_starts"):
+        assert 0 <= yardstick[count] <= evaluation["starts"]
+    for rate, count in (
+        ("target_only_target_rate_on_winnable", "winnable_starts"),
+        ("evade_only_capture_rate_on_evadable", "evadable_starts"),
+    ):
+        if yardstick[count] == 0:
+            assert yardstick[rate] is None
+        else:
+            assert 0.0 <= yardstick[rate] <= 1.0
+
+
+def _as_stored_before_the_yardstick(service: Service, job_id: str) -> None:
+    """Rewrite a succeeded job's stored evaluation and quality as a job evaluated before the
+    yardstick has them: without its keys."""
+    pk = _job_pk(service, job_id)
+    ((data,),) = service.sql("SELECT data FROM evaluations WHERE job_pk = :pk", pk=pk)
+    data = loads(data) if isinstance(data, str) else data
+    del data["yardstick"], data["headline"]["normalised_expected_utility"]
+    service.sql("UPDATE evaluations SET data = :d WHERE job_pk = :pk", d=dumps(data), pk=pk)
+    service.sql("UPDATE jobs SET quality = :q WHERE pk = :pk", q=dumps(data["headline"]), pk=pk)
+
+
+def test_an_evaluation_stored_before_the_yardstick_is_served_with_nulls(service, client):
+    done = wait_for(client, submit(client, name="before the yardstick")["id"])
+    assert done["status"] == "succeeded", done["error"]
+    new = client.get(f"/v1/jobs/{done['id']}/evaluation").json()
+    _as_stored_before_the_yardstick(service, done["id"])
+    job = client.get(f"/v1/jobs/{done['id']}").json()
+    answer = client.get(f"/v1/jobs/{done['id']}/evaluation")
+    assert answer.status_code == 200, answer.text
+    old = answer.json()
+    assert old["yardstick"] is None
+    assert old["headline"]["normalised_expected_utility"] is None
+    assert job["quality"] == old["headline"]
+    # nothing else changes meaning
+    unchanged = {k: v for k, v in new["headline"].items() if k != "normalised_expected_utility"}
+    assert {k: v for k, v in old["headline"].items() if k in unchanged} == unchanged
+    assert {k: v for k, v in old.items() if k not in ("yardstick", "headline")} == {
+        k: v for k, v in new.items() if k not in ("yardstick", "headline")
+    }
+    listed = client.get("/v1/jobs", params={"status": "succeeded", "limit": 200}).json()["items"]
+    assert [j["quality"] for j in listed if j["id"] == done["id"]] == [old["headline"]]
+    # the client's models read both
+    assert client_models.Evaluation.model_validate(old).yardstick is None
+    assert client_models.Job.model_validate(job).quality.normalised_expected_utility is None
+    parsed = client_models.Evaluation.model_validate(new)
+    assert parsed.yardstick is not None and len(parsed.yardstick.regret) == 28
+    assert parsed.headline.normalised_expected_utility == (
+        parsed.yardstick.normalised_expected_utility
+    )
 
 
 def test_a_job_that_has_not_succeeded_has_no_evaluation(client):

@@ -43,6 +43,8 @@ function attemptsTable(attempts) {
   );
 }
 
+const fixed = (value, digits) => (value === null || value === undefined ? "–" : Number(value).toFixed(digits));
+
 function quality(job, evaluation) {
   const q = job.quality;
   if (!q) return h("p", { class: "empty" }, "The evaluation (200 held-out starts, 28 preferences) is measured once the job has succeeded.");
@@ -54,6 +56,9 @@ function quality(job, evaluation) {
     figure("obstacle only: hit the obstacle", rate(q.obstacle_only_collision_rate), "lower is better"),
     figure("evade only: captured", rate(q.evade_only_capture_rate), "lower is better"),
     figure("return hypervolume", `${number(q.return_hypervolume, 4)} m³`, "higher is better"),
+    // against the planner that knows the model (the evaluation's yardstick); null when the
+    // game's planning costs too much, or the job was evaluated before the service measured it
+    figure("normalised expected utility", fixed(q.normalised_expected_utility, 3), "of the planner's; higher is better"),
   );
   if (!evaluation) return head;
   const table = h(

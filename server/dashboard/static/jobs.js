@@ -7,6 +7,8 @@ import { badge, h, notice, number, progressBar, rate, when } from "./util.js";
 
 const STATUSES = ["queued", "running", "succeeded", "failed", "cancelled"];
 const FINISHED = new Set(["succeeded", "failed", "cancelled"]);
+// what a terse column header stands for (its tooltip)
+const HEADER_TITLES = { NEU: "normalised expected utility: of the planner's; higher is better" };
 // shown first in the form; every other setting is under "All settings"
 const COMMON = ["episodes", "n_rays", "seed", "tau", "gamma", "alpha", "exploration", "preference_measure", "inputs", "probe_every"];
 
@@ -72,6 +74,7 @@ function row(job, selected, changed) {
     h("td", { class: "num" }, q ? rate(q.obstacle_only_collision_rate) : "–"),
     h("td", { class: "num" }, q ? rate(q.evade_only_capture_rate) : "–"),
     h("td", { class: "num" }, q ? number(q.return_hypervolume, 4) : "–"),
+    h("td", { class: "num", dataset: { quality: "neu" } }, q?.normalised_expected_utility == null ? "–" : q.normalised_expected_utility.toFixed(3)),
     h("td", {}, when(job.created_at)),
     h("td", {}, actions(job, changed)),
   );
@@ -207,7 +210,7 @@ export function jobsPage(main, { query }) {
     h("div", { class: "toolbar" }, h("h1", {}, "Jobs"), statusSelect, nameInput, compare),
     details,
     h("table", { class: "jobs", id: "jobs" },
-      h("thead", {}, h("tr", {}, ["", "job", "status", "progress", "global HV", "target only: target", "obstacle only: collision", "evade only: captured", "return HV", "created", ""].map((t) => h("th", {}, t)))),
+      h("thead", {}, h("tr", {}, ["", "job", "status", "progress", "global HV", "target only: target", "obstacle only: collision", "evade only: captured", "return HV", "NEU", "created", ""].map((t) => h("th", { title: HEADER_TITLES[t] }, t)))),
       body),
     more,
   );
@@ -218,7 +221,7 @@ export function jobsPage(main, { query }) {
   function draw() {
     const shown = [...jobs.values()].filter(matches).sort(order);
     body.replaceChildren(...shown.map((job) => row(job, selected, changed)));
-    if (!shown.length) body.append(h("tr", {}, h("td", { colspan: 11, class: "empty" }, loaded ? "No job here yet: submit one with New job." : "Loading…")));
+    if (!shown.length) body.append(h("tr", {}, h("td", { colspan: 12, class: "empty" }, loaded ? "No job here yet: submit one with New job." : "Loading…")));
   }
 
   // one redraw a frame, however many events came (a sweep adds its cells at once)
