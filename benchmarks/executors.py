@@ -7,7 +7,10 @@ runs alternate (local, ray, local, ray, ...) so both saw the same machine. Per r
 sweep's wall time from creation to its last cell finished, and the jobs' own training
 time (`wall_time` of each job, measured inside the runner). With 2 slots, the overhead
 per job is `(2 * wall - sum of training times) / jobs`: what scheduling, claiming,
-process start-up and storing the results cost beyond training."""
+process start-up and storing the results cost beyond training.
+
+    .venv/bin/python -m benchmarks.run --only executors report
+"""
 
 from __future__ import annotations
 
@@ -74,6 +77,34 @@ def bench_executors() -> dict:
         for name, results in runs.items()
     }
     return {"base": BASE, "grid": CELLS, "slots": SLOTS, "runs": runs, "summary": summary}
+
+
+def executors_section(result: dict) -> list[str]:
+    s = result["summary"]
+    cells = " x ".join(f"{k} ({len(v)})" for k, v in result["grid"].items())
+    lines = [
+        "## Executors: local processes against Ray",
+        "",
+        f"`benchmarks/executors.py`: one sweep of {s['local']['jobs']} cells ({cells}; "
+        f"base {result['base']}) through the API, on the local executor ({result['slots']} "
+        f"worker processes) and on Ray (`MOFQL_EXECUTOR=ray`, a local Ray instance of "
+        f"{result['slots']} CPUs, one dispatcher, each job a Ray task), the runs alternating; "
+        f"medians of {len(result['runs']['local'])} runs each. Overhead per job = "
+        f"({result['slots']} x wall - sum of the jobs' training time) / jobs.",
+        "",
+        "| executor | jobs succeeded | sweep wall (s) | training, summed (s) | "
+        "overhead per job (s) |",
+        "|---|---|---|---|---|",
+    ]
+    for name in ("local", "ray"):
+        r = s[name]
+        lines.append(
+            f"| {name} | {r['succeeded']} of {r['jobs']} | {r['wall_s']:.1f} | "
+            f"{r['training_s']:.1f} | {r['overhead_per_job_s']:.2f} |"
+        )
+    extra = s["ray"]["overhead_per_job_s"] - s["local"]["overhead_per_job_s"]
+    lines += ["", f"Ray costs {extra:+.2f} s per job more than the local executor here.", ""]
+    return lines
 
 
 if __name__ == "__main__":

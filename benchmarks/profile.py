@@ -1,5 +1,8 @@
 """Where the time of a training step goes: the parts of one rule update, timed alone on a
-Q-set grown by a short paper-preset run (`benchmarks.run --only profile`)."""
+Q-set grown by a short paper-preset run, at H = 5 and H = 50.
+
+    .venv/bin/python -m benchmarks.run --only profile report
+"""
 
 from __future__ import annotations
 
@@ -98,3 +101,41 @@ def profile(h: int, episodes: int = 30) -> dict:
         "refresh_front_us": refresh,
         "select_action_us": select,
     }
+
+
+def bench_profile() -> list[dict]:
+    rows = []
+    for h in (5, 50):
+        row = profile(h)
+        rows.append(row)
+        print(
+            f"H={h}: one rule update {row['update_us']:.1f} us; alone: non-dominated filter "
+            f"{row['non_dominated_us']:.1f}, closest per ray {row['closest_per_ray_us']:.1f}, "
+            f"front refresh {row['refresh_front_us']:.1f}",
+            flush=True,
+        )
+    return rows
+
+
+def profile_section(rows: list[dict]) -> list[str]:
+    lines = [
+        "## Where the time of a step goes",
+        "",
+        "One rule update (a step updates every fired rule, 16 of them when no input sits "
+        "on a membership peak), timed part by part on the largest Q-set of a 30-episode "
+        "paper-preset run (`benchmarks/profile.py`), in microseconds; each part is timed "
+        "alone (with its own copying), so the parts can add up to more than the update:",
+        "",
+        "| H | Q-set | candidates | non-dominated | front | update | ND filter | "
+        "closest per ray | front refresh | action selection |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['H']} | {r['q_set_size']} | {r['candidates']} | {r['non_dominated']} | "
+            f"{r['front_size']} | {r['update_us']:.1f} | {r['non_dominated_us']:.1f} | "
+            f"{r['closest_per_ray_us']:.1f} | {r['refresh_front_us']:.1f} | "
+            f"{r['select_action_us']:.2f} |"
+        )
+    lines.append("")
+    return lines

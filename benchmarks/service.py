@@ -322,6 +322,110 @@ def bench_service(baseline: Path | None = None) -> dict:
     }
 
 
+SERVER_LABELS = {
+    "default": "`mofql serve`",
+    "no_access_log": "`--no-access-log`",
+    "baseline": "baseline",
+}
+
+
+def service_section(service: dict) -> list[str]:
+    rows = service["act"]["rows"]
+    client = service["client_comparison"]
+    jobs = service["submissions"]
+    targets = service["targets"]
+    default = [r for r in rows if r["server"] == "default"]
+    out = [
+        "## Service",
+        "",
+        "`benchmarks/service.py` starts `mofql serve` on a free loopback port, with its own "
+        f"SQLite file and {service['workers']} worker processes, and loads it from the "
+        f"benchmark process **on the same {service['cpus']}-core machine**: the client's CPU "
+        "competes with the server's (the API is one process with one event loop; the idle "
+        "workers only poll). C keep-alive HTTP/1.1 connections each send their next request "
+        "as soon as the answer is read; every (server, endpoint, C) runs "
+        f"{service['rounds']} rounds of {service['round_seconds']:g} s after a warm-up, the "
+        "rounds alternating between servers and endpoints so that both endpoints of a row "
+        "saw the same machine. `act` posts a game state and theta = phi = 0.785 to the policy "
+        "of a succeeded tiny job (20 episodes, H = 3); `healthz` is `GET /healthz`, the "
+        "trivial route of the same server (async: no thread hop, no database), the anchor. "
+        "Throughput is the median of the rounds; latency "
+        "percentiles pool them; server CPU is the API process's user + system time over the "
+        "timed part, per request. `--no-access-log` is the same server without uvicorn's "
+        "per-request log line.",
+        "",
+        f"The client is a minimal asyncio HTTP/1.1 client: {client['raw_client_cpu_us']:.0f} "
+        f"us of client CPU per request; at C = {client['concurrency']} it drove /healthz at "
+        f"{client['raw_rps']:.0f} req/s where `httpx.AsyncClient` reached "
+        f"{client['httpx_rps']:.0f} req/s, so with httpx the client, not the server, would "
+        "have been measured.",
+        "",
+        "| server | C | healthz req/s | p50 (ms) | p99 (ms) | act req/s | p50 (ms) | "
+        "p99 (ms) | act / healthz throughput | server CPU per request, healthz / act (us) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        t, a = r["trivial"], r["act"]
+        out.append(
+            f"| {SERVER_LABELS.get(r['server'], r['server'])} | {r['concurrency']} | "
+            f"{t['rps']:.0f} | {t['p50_ms']:.2f} | {t['p99_ms']:.2f} | {a['rps']:.0f} | "
+            f"{a['p50_ms']:.2f} | {a['p99_ms']:.2f} | {r['throughput_ratio']:.2f} | "
+            f"{t['server_cpu_us']:.0f} / {a['server_cpu_us']:.0f} |"
+        )
+    failures = sum(r[name]["failures"] for r in rows for name in ("trivial", "act"))
+    out += ["", f"Answers other than 200: {failures}.", ""]
+    if default:
+        single = min(default, key=lambda r: r["concurrency"])
+        loaded = max(default, key=lambda r: r["concurrency"])
+        p50 = single["act"]["p50_ms"]
+        worst = min(default, key=lambda r: r["throughput_ratio"])
+        ratio_met = worst["throughput_ratio"] >= targets["throughput_ratio"]
+        out += [
+            "Targets (the `mofql serve` rows):",
+            "",
+            f"- act p50 at most {targets['act_p50_ms']:g} ms: {p50:.2f} ms at "
+            f"C = {single['concurrency']}, "
+            f"{'met' if p50 <= targets['act_p50_ms'] else '**missed**'}. With more "
+            "connections than the one event loop serves at once the p50 is mostly queueing "
+            f"(about C / throughput: at C = {loaded['concurrency']}, "
+            f"{loaded['concurrency']} / {loaded['act']['rps']:.0f} req/s = "
+            f"{1e3 * loaded['concurrency'] / loaded['act']['rps']:.1f} ms, measured "
+            f"{loaded['act']['p50_ms']:.1f} ms).",
+            f"- act throughput at least {100 * targets['throughput_ratio']:.0f}% of "
+            "healthz's: "
+            + ", ".join(
+                f"{100 * r['throughput_ratio']:.0f}% at C = {r['concurrency']}" for r in default
+            )
+            + f", {'met' if ratio_met else '**missed**'}.",
+            "",
+            "Where act's extra time goes (measured once while tuning, by calling the app "
+            "in-process and by loading a bare uvicorn app; not re-measured by this harness): "
+            "uvicorn with h11 alone costs about 110-150 us of CPU per request here, FastAPI's "
+            "middleware and routing to an async route about 60 us more, so /healthz is close "
+            "to the floor of the stack. act adds a request body (read, JSON, pydantic "
+            "validation), the bearer-token check (ASGI middleware, answered from memory), "
+            "and the policy query itself (game state, observation, fired rules and each one's "
+            "action: about 30 us in a tight loop, two to three times that interleaved with "
+            "the server's other work), which together cost about as much again as the whole "
+            "of /healthz.",
+            "",
+        ]
+    out += [
+        f"{jobs['submitted']} concurrent job submissions (`POST /v1/jobs`, tiny configs with "
+        f"distinct seeds, `httpx.AsyncClient` with {jobs['submitted']} connections) to a "
+        "fresh server, whose 2 workers claim and train the jobs meanwhile: "
+        f"{jobs['accepted']} answered 201 (statuses {jobs['statuses']}), "
+        f"{jobs['distinct_ids']} distinct ids; afterwards `GET /v1/jobs` lists "
+        f"{jobs['listed']} jobs, exactly the submitted ones: "
+        f"{'yes' if jobs['listed_equals_submitted'] else '**NO**'}. Wall time of the burst "
+        f"{jobs['wall_s']:.2f} s; per request p50 {jobs['p50_ms']:.0f} ms, p99 "
+        f"{jobs['p99_ms']:.0f} ms (each submission is one SQLite write transaction; they "
+        "queue for the write lock and the API's thread pool).",
+        "",
+    ]
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
