@@ -39,10 +39,11 @@ protocol: $(STAMP)
 	$(BIN)/python -m benchmarks.protocol --workers 2
 	$(BIN)/python -m benchmarks.run --only report
 
-## compare: the comparison of docs/quality.md (MO-FQL default and paper, scalarised FQL,
-## controllers, the paper preset's sweeps; 5 seeds, 200 held-out starts; under 30 min on 2 cores)
+## compare: the final report docs/quality.md (MO-FQL default and paper, scalarised FQL, the
+## controllers, the planner, the paper preset's sweeps, every scenario; 5 seeds, 200 starts of
+## the test stream; about an hour on 2 cores)
 compare: $(STAMP)
-	$(BIN)/mofql compare --claims --out docs
+	$(BIN)/mofql compare --claims --scenarios all --stream test --final --beam 128 --out docs
 
 format: $(STAMP)
 	$(BIN)/ruff format .
