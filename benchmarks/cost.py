@@ -9,8 +9,10 @@ thread. An estimate is an upper bound when its ratio (estimate / measured) is at
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -60,13 +62,16 @@ print(json.dumps({"seconds": seconds, "train_seconds": result.wall_time,
 
 
 def _measure(preset: str, overrides: dict) -> dict:
-    out = subprocess.run(
-        [sys.executable, "-c", _CHILD, preset, json.dumps(overrides)],
-        capture_output=True,
-        text=True,
-        check=True,
-        cwd=ROOT,
-    )
+    # an empty plan cache: the evaluation plans its yardstick, as a game's first job does
+    with tempfile.TemporaryDirectory() as plans:
+        out = subprocess.run(
+            [sys.executable, "-c", _CHILD, preset, json.dumps(overrides)],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=ROOT,
+            env={**os.environ, "MOFQL_PLAN_CACHE": plans},
+        )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -107,7 +112,8 @@ def cost_section(result: dict) -> list[str]:
         '(docs/api.md, "Limits by cost"). Beside each estimate, the same config run as a '
         "worker runs a job (`benchmarks/cost.py`, measured "
         f"{result['measured']}): the training, a checkpoint and the policy file serialised, "
-        "and the final evaluation (28 preferences x 200 starts), in a fresh process on one "
+        "and the final evaluation (28 preferences x 200 starts, its yardstick planned with an "
+        "empty plan cache, as a game's first job plans it), in a fresh process on one "
         "thread after the compiled kernels are loaded. Memory measured is the growth of the "
         "process's peak resident size over the run. Ratio = estimate / measured: at least 1 "
         "is an upper bound.",

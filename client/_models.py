@@ -199,11 +199,13 @@ class ReturnFront(_Model):
 
 class PlannerSettings(_Model):
     """The beam search of a yardstick: `beam` nodes kept per decision, one per pose cell of
-    `cell` metres and `headings` heading bins."""
+    `cell` metres and `headings` heading bins; with `controllers`, per start and preference
+    the better of the beam's plan and the full-state controllers' plays."""
 
     beam: int
     cell: float
     headings: int
+    controllers: bool
 
 
 class Yardstick(_Model):

@@ -25,6 +25,13 @@ better plans in practice, not in theory). It plans from the full, exact state, o
 (the game has no noise), for one start and one weight vector at a time: a yardstick, not a
 policy that could be served.
 
+With `PlannerSettings.controllers` (the default) each start's plan is then the better of the
+beam's plan and the plays of the full-state controllers (`mofql.controllers.CONTROLLERS`,
+which steer every physics step) from that start, by the same weighted discounted return:
+where the beam's pose cells prune a path a controller takes (a late dash past a pursuer that
+leads its aim), the yardstick still sits at or above every controller. It stays a play that
+is attained, so still an approximation from below; `Plans.played_by` says which one it is.
+
 Cost: about `decisions x beam x n_actions x decision_interval` physics steps per plan
 (80 x 512 x 7 x 5 = 1.4 million at the defaults); docs/quality.md gives the measured time.
 
@@ -53,6 +60,7 @@ import numpy as np
 from numba import njit
 
 from mofql.config import TrainConfig
+from mofql.controllers import CONTROLLERS
 from mofql.game import (
     CAPTURED,
     RUNNING,
@@ -65,7 +73,7 @@ from mofql.game import (
     _step,
     _wrap_angle,
 )
-from mofql.rollouts import Episodes
+from mofql.rollouts import Episodes, play_batch
 
 # the planner's settings by default (docs/quality.md measures them against a beam four times
 # as wide)
@@ -76,6 +84,7 @@ MAX_BEAM = 100_000
 # the bonus of the outcome a decision asks about: larger than any distance return can be (at
 # most the arena's diagonal), even discounted over a whole episode (0.99 ** 400 * 1e4 = 180)
 DECISION_BONUS = 1e4
+BEAM_PLAN = -1  # `Plans.played_by` of the beam's own plan (else the controller's code)
 
 _COORDINATE_BITS = 12  # a cell index in x or y, offset by half the range, packed in the key
 _HALF_RANGE = 1 << (_COORDINATE_BITS - 1)
@@ -279,6 +288,9 @@ class Plans(NamedTuple):
     least_obstacle_distance: np.ndarray  # (W, S) least d_EO of each planned episode
     actions: np.ndarray  # (W, S, decisions) action index of each decision (-1 past the end)
     decisions: np.ndarray  # (W, S) decisions of each plan
+    # (W, S) BEAM_PLAN, or the code in CONTROLLERS of the controller whose play scored higher
+    # (its actions are then all -1 and its decisions 0: it steered every physics step)
+    played_by: np.ndarray
 
     def scalarised(self, weights) -> np.ndarray:
         """`(W, S)` each plan's weighted discounted return, `w . G`."""
@@ -293,11 +305,13 @@ class Plans(NamedTuple):
 @dataclass(frozen=True)
 class PlannerSettings:
     """The beam search's settings: `beam` nodes kept per decision, at most one per pose cell
-    of `cell` metres and `headings` heading bins."""
+    of `cell` metres and `headings` heading bins; with `controllers`, a controller's play of
+    a start replaces the beam's plan where it scores higher."""
 
     beam: int = BEAM
     cell: float = CELL
     headings: int = HEADINGS
+    controllers: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.beam, bool) or not isinstance(self.beam, numbers.Integral):
@@ -314,6 +328,8 @@ class PlannerSettings:
             or not (math.isfinite(self.cell) and self.cell > 0)
         ):
             raise ValueError(f"cell must be a positive number of metres, got {self.cell!r}")
+        if not isinstance(self.controllers, bool):
+            raise ValueError(f"controllers must be true or false, got {self.controllers!r}")
 
 
 def _batch(values, name: str, width: int, what: str) -> np.ndarray:
@@ -380,6 +396,7 @@ def plan(
         least_obstacle_distance=np.zeros(shape),
         actions=np.full((*shape, depth), -1, dtype=np.int64),
         decisions=np.zeros(shape, dtype=np.int64),
+        played_by=np.full(shape, BEAM_PLAN, dtype=np.int64),
     )
     _plan_batch(
         starts,
@@ -399,9 +416,33 @@ def plan(
         plans.actions,
         plans.decisions,
     )
+    if settings.controllers:
+        _take_better_plays(plans, config, starts, weights, discount, game)
     if cache:
         _write_cached(key, plans)
     return plans
+
+
+def _take_better_plays(plans: Plans, config, starts, weights, discount: float, game) -> None:
+    """Replace, in place, each plan by the play of a controller (`CONTROLLERS`) from its
+    start where that play's weighted discounted return is higher."""
+    scores = plans.scalarised(weights)
+    for code in CONTROLLERS.values():
+        played = play_batch(config, starts, discount, controller=code, game=game)
+        played_scores = played.discounted_returns[0] @ weights.T  # (S, W)
+        better = scores < played_scores.T
+        if not better.any():
+            continue
+        _, columns = np.nonzero(better)
+        plans.outcomes[better] = played.outcomes[0][columns]
+        plans.steps[better] = played.steps[0][columns]
+        plans.returns[better] = played.returns[0][columns]
+        plans.discounted_returns[better] = played.discounted_returns[0][columns]
+        plans.least_obstacle_distance[better] = played.least_obstacle_distance[0][columns]
+        plans.actions[better] = -1
+        plans.decisions[better] = 0
+        plans.played_by[better] = code
+        scores[better] = played_scores.T[better]
 
 
 # --- the plan cache ----------------------------------------------------------------------

@@ -10,6 +10,7 @@ from mofql.agent import initial_tables
 from mofql.benchmark.yardstick import (
     EVALUATION_PLANNER,
     EVALUATION_PLANNING_SECONDS,
+    controller_seconds,
     evaluation_planning_seconds,
     planning_seconds,
 )
@@ -84,10 +85,12 @@ def test_sizes_read_as_people_write_them():
 
 
 def test_the_time_counts_the_evaluations_planning_within_its_cap():
-    # a default job's evaluation plans its 200 starts for the 28 preferences and 2 decisions
+    # a default job's evaluation plans its 200 starts for the 28 preferences and 2 decisions,
+    # and plays the controllers from them for each of the three
     base = TrainConfig(episodes=100)
     planning = evaluation_planning_seconds(base, 200)
-    assert planning == planning_seconds(base, 200, 30, EVALUATION_PLANNER) > 0
+    beam = planning_seconds(base, 200, 30, EVALUATION_PLANNER)
+    assert planning == beam + 3 * controller_seconds(base, 200) > beam > 0
     assert estimate(base).seconds > planning
     # twice the physics steps an episode may take: planning would pass the cap, so the
     # evaluation plans nothing and the estimate counts nothing for it

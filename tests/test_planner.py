@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 
 from mofql.config import TrainConfig
+from mofql.controllers import CONTROLLERS
 from mofql.env import PursuitEvasionEnv
 from mofql.evaluation import DISCOUNT, held_out_starts, measurement_config
 from mofql.game import CAPTURED, OUTCOMES, TARGET
-from mofql.planner import DECISION_BONUS, PlannerSettings, decide, plan
+from mofql.planner import BEAM_PLAN, DECISION_BONUS, PlannerSettings, decide, plan
+from mofql.rollouts import play_batch
 
 CONFIG = measurement_config(TrainConfig())
-SMALL = PlannerSettings(beam=64)
+SMALL = PlannerSettings(beam=64, controllers=False)  # the beam search alone
 TARGET_ONLY = [0.0, 1.0, 0.0]
 EVADE_ONLY = [1.0, 0.0, 0.0]
 
@@ -107,10 +109,39 @@ def test_the_plan_is_at_least_as_good_as_holding_any_one_steering():
 
 def test_a_wider_beam_finds_plans_as_good_on_these_starts():
     starts = held_out_starts(CONFIG, 8)
-    narrow = plan(CONFIG, starts, [0.2, 0.6, 0.2], DISCOUNT, settings=PlannerSettings(beam=8))
+    beam_of_8 = PlannerSettings(beam=8, controllers=False)
+    narrow = plan(CONFIG, starts, [0.2, 0.6, 0.2], DISCOUNT, settings=beam_of_8)
     wide = plan(CONFIG, starts, [0.2, 0.6, 0.2], DISCOUNT, settings=SMALL)
     w = [0.2, 0.6, 0.2]
     assert wide.scalarised(w).mean() >= narrow.scalarised(w).mean()
+
+
+def test_with_the_controllers_each_plan_is_at_least_every_controllers_play_and_says_whose():
+    # a beam of one (greedy) loses to a controller somewhere; the yardstick then takes the
+    # controller's play of that start, exactly as the controller plays it
+    starts = held_out_starts(CONFIG, 20)
+    weights = np.array([TARGET_ONLY, EVADE_ONLY, [0.2, 0.6, 0.2]])
+    greedy = PlannerSettings(beam=1)
+    assert greedy.controllers, "the yardstick takes the controllers' plays by default"
+    plans = plan(CONFIG, starts, weights, DISCOUNT, settings=greedy)
+    beam_only = plan(
+        CONFIG, starts, weights, DISCOUNT, settings=PlannerSettings(beam=1, controllers=False)
+    )
+    scores = plans.scalarised(weights)
+    assert np.all(scores >= beam_only.scalarised(weights))
+    assert (plans.played_by != BEAM_PLAN).any()
+    for code in CONTROLLERS.values():
+        played = play_batch(CONFIG, starts, DISCOUNT, controller=code)
+        assert np.all(scores >= (played.discounted_returns[0] @ weights.T).T - 1e-12)
+        taken = plans.played_by == code
+        _, columns = np.nonzero(taken)
+        np.testing.assert_array_equal(
+            plans.discounted_returns[taken], played.discounted_returns[0][columns]
+        )
+        np.testing.assert_array_equal(plans.outcomes[taken], played.outcomes[0][columns])
+        assert (plans.actions[taken] == -1).all() and (plans.decisions[taken] == 0).all()
+    kept = plans.played_by == BEAM_PLAN
+    np.testing.assert_array_equal(plans.actions[kept], beam_only.actions[kept])
 
 
 def test_a_slower_pursuer_can_be_evaded_from_every_start():
@@ -141,6 +172,7 @@ def test_a_start_the_target_only_plan_wins_is_winnable():
         (lambda: PlannerSettings(beam=10**9), "beam"),
         (lambda: PlannerSettings(cell=-1.0), "cell"),
         (lambda: PlannerSettings(headings=True), "headings"),
+        (lambda: PlannerSettings(controllers=1), "controllers"),  # type: ignore[arg-type]
     ],
 )
 def test_bad_input_is_refused_naming_what_was_wrong(call, message):

@@ -482,8 +482,15 @@ def _planner_note(settings: Settings) -> str:
         f"most one per pose cell of {p.cell:g} m and {p.headings} heading bins) over the "
         f"MO-FQL run's {config.n_actions} steering actions every {config.decision_interval} "
         "steps, from the exact state with the model in hand, maximising each preference's "
-        "weighted discounted return start by start: a plan it reports is attained, so its "
-        "value approximates the attainable from below (a yardstick, not a policy)."
+        "weighted discounted return start by start"
+        + (
+            ", then taking per start and preference the better of its plan and the "
+            "full-state controllers' plays (so it sits at or above every controller)"
+            if p.controllers
+            else ""
+        )
+        + ": a play it reports is attained, so its value approximates the attainable from "
+        "below (a yardstick, not a policy)."
     )
 
 
@@ -649,8 +656,8 @@ METHOD_NOTES = {
     "on the weights GPI linear support picks, acting by GPI over them), for "
     "`--baselines-steps` decisions or as many as make the MO-FQL run's physics steps, plus "
     "greedy evaluation episodes that pick the weights",
-    "planner": "the yardstick: a beam search with the model, per start and preference "
-    "(planning time in CPU seconds)",
+    "planner": "the yardstick: a beam search with the model, per start and preference, or a "
+    "controller's play where that scores higher (planning time in CPU seconds)",
     "evade_to_target": "full state: heads for the target around the obstacle, steering "
     "away from the pursuer by a short lookahead in the model",
     "straight": "full state: always steers 0",

@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 
 from mofql.benchmark.harness import Comparison, Row, preference_weights_of, preferences
 from mofql.config import TrainConfig
+from mofql.controllers import CONTINUATION, CONTROLLERS, HEADINGS, LOOKAHEAD
 from mofql.evaluation import QUALITY_REFERENCE, simplex_weights
 from mofql.game import CAPTURED, TARGET
 from mofql.pareto import non_dominated
@@ -207,12 +208,24 @@ def planning_seconds(config: TrainConfig, starts: int, weights: int, settings: P
     return starts * weights * steps * PLANNER_STEP_SECONDS
 
 
+def controller_seconds(config: TrainConfig, starts: int) -> float:
+    """The estimated seconds of one core of the controllers' plays from `starts` starts (what
+    `PlannerSettings.controllers` adds to a plan): every episode to max_steps, and
+    evade_to_target's lookahead, each of its headings played out, at every step."""
+    lookahead = HEADINGS * math.ceil((LOOKAHEAD + CONTINUATION) / config.dt)
+    per_step = len(CONTROLLERS) + lookahead
+    return starts * config.max_steps * per_step * PLANNER_STEP_SECONDS
+
+
 def evaluation_planning_seconds(config: TrainConfig, starts: int) -> float:
     """The estimated seconds of one core a stored evaluation of `config`'s measurement game
-    from `starts` starts spends planning: 0 when that would pass
-    `EVALUATION_PLANNING_SECONDS` (it then plans nothing). A plan cached before costs
-    nothing, which this does not count: an upper bound."""
+    from `starts` starts spends planning (the 28 preferences and the two decisions, each
+    with the controllers' plays): 0 when that would pass `EVALUATION_PLANNING_SECONDS` (it
+    then plans nothing). A plan cached before costs nothing, which this does not count: an
+    upper bound."""
     cost = planning_seconds(config, starts, len(preferences()) + 2, EVALUATION_PLANNER)
+    if EVALUATION_PLANNER.controllers:
+        cost += 3 * controller_seconds(config, starts)
     return 0.0 if cost > EVALUATION_PLANNING_SECONDS else cost
 
 
@@ -236,7 +249,12 @@ def evaluation_yardstick(
     target = rate_on(by_label["target only"].start_outcomes, decisions.winnable, TARGET)
     capture = rate_on(by_label["evade only"].start_outcomes, decisions.evadable, CAPTURED)
     return {
-        "planner": {"beam": settings.beam, "cell": settings.cell, "headings": settings.headings},
+        "planner": {
+            "beam": settings.beam,
+            "cell": settings.cell,
+            "headings": settings.headings,
+            "controllers": settings.controllers,
+        },
         "normalised_expected_utility": served_utility_ratio(
             returns.mean(axis=1), plans.discounted_returns.mean(axis=1), weights, QUALITY_REFERENCE
         ),

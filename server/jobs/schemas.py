@@ -216,6 +216,10 @@ class PlannerSettings(BaseModel):
     beam: int = Field(description="beam nodes kept per decision")
     cell: float = Field(description="metres of a pose cell in x and y: one node per cell")
     headings: int = Field(description="heading bins of a pose cell")
+    controllers: bool = Field(
+        description="per start and preference, the better of the beam's plan and the "
+        "full-state controllers' plays (`mofql.controllers`)"
+    )
 
 
 class Yardstick(BaseModel):

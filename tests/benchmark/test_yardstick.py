@@ -23,6 +23,7 @@ from mofql.benchmark.yardstick import (
 )
 from mofql.cli import main
 from mofql.config import TrainConfig
+from mofql.controllers import CONTROLLERS
 from mofql.evaluation import HELD_OUT_TAG, held_out_starts, measurement_config, simplex_weights
 from mofql.game import CAPTURED, TARGET
 from mofql.planner import PlannerSettings
@@ -201,6 +202,26 @@ def test_a_straight_pursuer_is_easier_to_escape_than_pure_pursuit(tiny):
     # turns as against one that chases (same starts)
     assert tiny.yardsticks["straight"].winnable.sum() >= tiny.yardsticks["standard"].winnable.sum()
     assert tiny.yardsticks["straight"].evadable.sum() >= tiny.yardsticks["standard"].evadable.sum()
+
+
+def test_the_yardstick_sits_at_or_above_every_controller_on_every_start(tiny):
+    # a beam of 16 alone can lose to a controller; the yardstick then takes that controller's
+    # play, so no controller beats it and no start a controller wins (or survives) is called
+    # unwinnable (or unevadable)
+    weights = preference_weights_of(preferences())
+    labels = [p.label for p in preferences()]
+    for scenario in TINY.all_scenarios:
+        rows = [r for r in tiny.rows if r.scenario == scenario]
+        planned = {r.preference: r for r in rows if r.method == "planner"}
+        planner = np.array(
+            [(planned[label].start_returns @ w) for label, w in zip(labels, weights, strict=True)]
+        )
+        stick = tiny.yardsticks[scenario]
+        for name in CONTROLLERS:
+            (row,) = [r for r in rows if r.method == name]
+            assert np.all(planner >= (row.start_returns @ weights.T).T - 1e-12), (scenario, name)
+            assert stick.winnable[row.start_outcomes == TARGET].all(), (scenario, name)
+            assert stick.evadable[row.start_outcomes != CAPTURED].all(), (scenario, name)
 
 
 def test_the_scores_against_the_planner_are_those_of_the_rows(tiny):

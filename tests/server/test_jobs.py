@@ -101,7 +101,7 @@ def test_the_evaluation_of_a_succeeded_job_and_its_quality(client, finished_job)
     neu = finished_job["quality"]["normalised_expected_utility"]
     assert isinstance(neu, float) and math.isfinite(neu)
     assert neu == yardstick["normalised_expected_utility"] > 0
-    assert yardstick["planner"] == {"beam": 64, "cell": 0.125, "headings": 16}
+    assert yardstick["planner"] == {"beam": 64, "cell": 0.125, "headings": 16, "controllers": True}
     assert len(yardstick["regret"]) == len(evaluation["preferences"]) == 28
     assert all(math.isfinite(r) for r in yardstick["regret"])
     assert yardstick["mean_regret"] == pytest.approx(sum(yardstick["regret"]) / 28)
