@@ -18,6 +18,7 @@ those results; this harness runs them and lays the parts out in this order:
 4. profile (`benchmarks/profile.py`): the parts of one rule update at H = 5 and H = 50;
 5. evaluation (`benchmarks/evaluation.py`): the harness's measurement of one policy, and
    the cost of training-time probes;
+   planner (`benchmarks/planner.py`): the yardstick's seconds per plan by scenario and beam;
 6. service: a real `mofql serve` under load (`benchmarks/service.py`): act latency and
    throughput beside /healthz at several concurrencies, and 100 concurrent job submissions;
 7. figures: /healthz and GET /v1/jobs/{id} while 45 clients ask for figures
@@ -59,6 +60,7 @@ SECTIONS = (
     "cold_start",
     "profile",
     "evaluation",
+    "planner",
     "service",
     "figures",
     "cost",

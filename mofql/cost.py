@@ -7,7 +7,8 @@ points. The time is that work at per-operation rates measured on this project's 
 (docs/performance.md, "Cost estimates", compares the estimates with measured runs): an
 upper bound on one core, typically a few times the real time, since most episodes end
 early. The final evaluation's planning (its yardstick against the planner,
-`mofql.benchmark.yardstick.evaluation_planning_seconds`, at most 120 s) is in the time.
+`mofql.benchmark.yardstick.evaluation_planning_seconds`, at most 120 s) is in the time,
+and its plans (`evaluation_planning_bytes`) in the memory.
 It is what the service refuses over-large jobs by, before they run.
 """
 
@@ -17,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 from mofql.benchmark.harness import EVALUATION_STARTS, preferences
-from mofql.benchmark.yardstick import evaluation_planning_seconds
+from mofql.benchmark.yardstick import evaluation_planning_bytes, evaluation_planning_seconds
 from mofql.config import TrainConfig
 
 # --- memory (bytes) ---
@@ -93,6 +94,7 @@ def estimate(config: TrainConfig) -> Cost:
         + config.episodes * _METRIC_BYTES
         + probes * _PROBE_BYTES
         + config.eval_starts * fired * _FIRING_BYTES
+        + evaluation_planning_bytes(config, EVALUATION_STARTS)
     )
     decisions = config.episodes * math.ceil(config.max_steps / config.decision_interval)
     front = actions * rays  # the points of a rule's front

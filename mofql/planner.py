@@ -85,6 +85,11 @@ MAX_BEAM = 100_000
 # most the arena's diagonal), even discounted over a whole episode (0.99 ** 400 * 1e4 = 180)
 DECISION_BONUS = 1e4
 BEAM_PLAN = -1  # `Plans.played_by` of the beam's own plan (else the controller's code)
+# a plan's action indices (at most 101 actions, -1 past the end): one byte a decision
+ACTION_DTYPE = np.int8
+# the bytes of one plan beside its actions: outcome, steps, the two returns (3 each), least
+# d_EO, decisions and played_by
+PLAN_BYTES = 8 * (2 + 3 + 3 + 1 + 1 + 1)
 
 _COORDINATE_BITS = 12  # a cell index in x or y, offset by half the range, packed in the key
 _HALF_RANGE = 1 << (_COORDINATE_BITS - 1)
@@ -394,7 +399,7 @@ def plan(
         returns=np.zeros((*shape, 3)),
         discounted_returns=np.zeros((*shape, 3)),
         least_obstacle_distance=np.zeros(shape),
-        actions=np.full((*shape, depth), -1, dtype=np.int64),
+        actions=np.full((*shape, depth), -1, dtype=ACTION_DTYPE),
         decisions=np.zeros(shape, dtype=np.int64),
         played_by=np.full(shape, BEAM_PLAN, dtype=np.int64),
     )

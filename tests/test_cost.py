@@ -11,6 +11,7 @@ from mofql.benchmark.yardstick import (
     EVALUATION_PLANNER,
     EVALUATION_PLANNING_SECONDS,
     controller_seconds,
+    evaluation_planning_bytes,
     evaluation_planning_seconds,
     planning_seconds,
 )
@@ -97,3 +98,7 @@ def test_the_time_counts_the_evaluations_planning_within_its_cap():
     long = base.replace(max_steps=2 * base.max_steps)
     assert planning_seconds(long, 200, 30, EVALUATION_PLANNER) > EVALUATION_PLANNING_SECONDS
     assert evaluation_planning_seconds(long, 200) == 0.0
+    # its plans are in the memory: 30 plans a start, 80 one-byte decisions and 88 bytes of
+    # figures each, twice (the copy written to the plan cache); none when it plans nothing
+    assert evaluation_planning_bytes(base, 200) == 2 * 30 * 200 * (80 + 88)
+    assert evaluation_planning_bytes(long, 200) == 0

@@ -558,7 +558,8 @@ def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
         f"- {s.starts} held-out starts (seed {s.start_seed}, {_stream(s)}; no training draws "
         f"from it), the same for every method; the scenario: {_scenario(s)}, no terminal "
         "bonuses in the measurement.",
-        f"- {s.seeds} seeds (0..{s.seeds - 1}) per learning method; training episodes per "
+        f"- {'1 seed (0)' if s.seeds == 1 else f'{s.seeds} seeds (0..{s.seeds - 1})'} per "
+        "learning method; training episodes per "
         f"seed: MO-FQL {s.mofql_config(0).episodes}, the paper preset "
         f"{s.paper_config(0).episodes}.",
         *_baselines_budget(s, summary),

@@ -113,10 +113,11 @@ def _difference_text(d: PairedDifference, unit: str = "points") -> str:
     else:
         body = f"{d.difference:+.3f} [{d.low:+.3f}, {d.high:+.3f}]"
     word = {"above": "above", "below": "below", "level": "no difference shown"}[d.verdict]
+    seeds = "1 seed" if d.seeds == 1 else f"{d.seeds} seeds"
     test = (
-        f"paired bootstrap over {d.seeds} seeds and {d.units} starts"
+        f"paired bootstrap over {seeds} and {d.units} starts"
         if d.units > 1
-        else f"paired bootstrap over {d.seeds} seeds"
+        else f"paired bootstrap over {seeds}"
     )
     return f"{body} ({test}, p = {d.p_value:.3f}): {word}"
 
@@ -276,10 +277,20 @@ def headline_lines(comparison: Comparison) -> list[str]:
     return lines
 
 
+PLANNER_ROWS_NOTE = (
+    "The planner's rows are its return-maximising plays, one per preference: with returns "
+    "discounted, the best target-only play may be captured just short of a target it could "
+    "reach. What is attainable is in each scenario's line: *winnable*, the starts on which a "
+    "search that rewards reaching the target reaches it, and *evadable*, those on which a "
+    "search that penalises capture escapes it; both searches, like every row of the planner, "
+    "keep a controller's play where it scores higher."
+)
+
+
 def robustness_lines(comparison: Comparison) -> list[str]:
     """One table per scenario: the axis rates over seeds and the NEU on the served
     preferences, every method, with the planner's decisions."""
-    lines: list[str] = []
+    lines: list[str] = [PLANNER_ROWS_NOTE, ""] if PLANNER in comparison.settings.methods else []
     for scenario in comparison.settings.all_scenarios:
         table = Table(comparison, scenario)
         if not table.rows:

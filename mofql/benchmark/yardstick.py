@@ -37,7 +37,7 @@ from mofql.controllers import CONTINUATION, CONTROLLERS, HEADINGS, LOOKAHEAD
 from mofql.evaluation import QUALITY_REFERENCE, simplex_weights
 from mofql.game import CAPTURED, TARGET
 from mofql.pareto import non_dominated
-from mofql.planner import PlannerSettings, decide, plan
+from mofql.planner import ACTION_DTYPE, PLAN_BYTES, PlannerSettings, decide, plan
 
 
 def _returns(values: ArrayLike, name: str, ndim: int) -> np.ndarray:
@@ -227,6 +227,17 @@ def evaluation_planning_seconds(config: TrainConfig, starts: int) -> float:
     if EVALUATION_PLANNER.controllers:
         cost += 3 * controller_seconds(config, starts)
     return 0.0 if cost > EVALUATION_PLANNING_SECONDS else cost
+
+
+def evaluation_planning_bytes(config: TrainConfig, starts: int) -> int:
+    """The bytes a stored evaluation's plans of `starts` starts take at their peak (0 when it
+    plans nothing, `evaluation_planning_seconds`): the 28 preferences' and the two
+    decisions' plans, and as much again for the copy written to the plan cache."""
+    if evaluation_planning_seconds(config, starts) == 0.0:
+        return 0
+    depth = math.ceil(config.max_steps / config.decision_interval)
+    per_plan = depth * np.dtype(ACTION_DTYPE).itemsize + PLAN_BYTES
+    return 2 * (len(preferences()) + 2) * starts * per_plan
 
 
 def evaluation_yardstick(

@@ -251,6 +251,7 @@ def test_the_report_names_every_verdicts_paired_test_and_every_scenario(tiny, tm
     report.write(tiny, tmp_path, "mofql compare (test)", figures=False)
     text = (tmp_path / "quality.md").read_text()
     assert "## Against the planner" in text and "## Robustness" in text
+    assert "the planner's rows are its return-maximising plays" in text.lower()
     for scenario in TINY.all_scenarios:
         assert f"**{scenario}**" in text
     verdicts = text.split("## Verdicts")[1].split("## Methods")[0].strip().splitlines()
