@@ -70,6 +70,10 @@ SECTIONS = (
 )
 
 
+# the date and machine of the last run of every section (results/full_run.json)
+FULL_RUN = "full_run"
+
+
 def _module(name: str) -> ModuleType:
     """`benchmarks/<name>.py`, which measures the section (`bench_<name>`, its results saved
     as results/<name>.json) and renders its part of the report from them (`<name>_section`);
@@ -104,12 +108,19 @@ def write_report() -> None:
     """docs/performance.md from the saved results: the part of every section that has
     results, the paper's protocol, and the notes."""
     results = {name: _load(name) for name in SECTIONS}
+    full = _load(FULL_RUN)
     out = [
         "# Performance",
         "",
-        f"Measured by `make bench` (`benchmarks/run.py`) on {datetime.now(UTC):%Y-%m-%d}: "
-        f"{machine()}. The machine is shared, so every comparison below was measured side "
-        "by side in one run; times are medians of repeated calls.",
+        "Measured by `make bench` (`benchmarks/run.py`): "
+        + (
+            f"its last full run on {full['date']} ({full['machine']}); a section that gives "
+            "a date of its own was measured then instead"
+            if full
+            else "each section when its results were saved"
+        )
+        + ". The machine is shared, so every comparison below was measured side by side in "
+        "one run; times are medians of repeated calls.",
         "",
     ]
     for name, result in results.items():
@@ -134,6 +145,9 @@ def main() -> None:
         if name in SECTIONS:
             result = getattr(_module(name), f"bench_{name}")()
             (RESULTS / f"{name}.json").write_text(json.dumps(result, indent=1))
+    if set(SECTIONS) <= set(args.only):
+        run = {"date": f"{datetime.now(UTC):%Y-%m-%d}", "machine": machine()}
+        (RESULTS / f"{FULL_RUN}.json").write_text(json.dumps(run, indent=1))
     if "report" in args.only:
         write_report()
 
