@@ -33,7 +33,8 @@ leads its aim), the yardstick still sits at or above every controller. It stays 
 is attained, so still an approximation from below; `Plans.played_by` says which one it is.
 
 Cost: about `decisions x beam x n_actions x decision_interval` physics steps per plan
-(80 x 512 x 7 x 5 = 1.4 million at the defaults); docs/quality.md gives the measured time.
+(80 x 512 x 7 x 5 = 1.4 million at the defaults), plus the controllers' plays of each start
+once per call; docs/performance.md ("The planner") gives the measured time.
 
 Per start, `decide` answers two questions with the axis preferences' plans: **winnable**
 (the target-only plan reaches the target) and **evadable** (the evade-only plan is not

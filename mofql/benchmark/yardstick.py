@@ -1,8 +1,9 @@
 """Metrics against the planner (`mofql.planner`): how far a method is from what is attainable.
 
-The planner plans each start for each weight vector with the model in hand, so its returns
-approximate from below the best any evader with the same decisions could attain there. Beside
-it, a method's numbers read as shares of the attainable:
+The planner plans each start for each weight vector with the model in hand (and keeps a
+full-state controller's play where that scores higher), so its returns approximate from
+below the best an evader could attain there. Beside it, a method's numbers read as shares
+of the attainable:
 
 - **Regret** of a preference: the mean over the starts of the planner's scalarised return
   minus the method's, `w . G*_s - w . G_s` (discounted returns, `w` the preference's weights,
