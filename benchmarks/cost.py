@@ -41,7 +41,7 @@ CASES = [
 
 _CHILD = """
 import json, resource, sys, time
-from mofql.benchmark.harness import evaluate_policy
+from mofql.quality.stored import evaluate_policy
 from mofql.config import TrainConfig
 from mofql.train import Checkpoint, run
 config = TrainConfig.preset(sys.argv[1], **json.loads(sys.argv[2]))

@@ -11,9 +11,10 @@ import statistics
 import time
 from datetime import UTC, datetime
 
-from mofql.benchmark.harness import evaluate_policy, preferences
 from mofql.config import TrainConfig
 from mofql.evaluation import held_out_starts
+from mofql.quality.harness import preferences
+from mofql.quality.stored import evaluate_policy
 from mofql.train import run
 
 REPEATS = 5
@@ -78,7 +79,7 @@ def evaluation_section(row: dict) -> list[str]:
     return [
         "## Evaluation",
         "",
-        "The harness's measurement of one policy (`mofql.benchmark.harness.evaluate_policy`, "
+        "The harness's measurement of one policy (`mofql.quality.stored.evaluate_policy`, "
         "what `mofql compare --policy` prints and a finished job stores): the project "
         f"defaults' policy ({row.get('episodes', 5000)} episodes, H = 10), "
         f"{row['preferences']} preferences x "

@@ -13,9 +13,9 @@ from __future__ import annotations
 import time
 from datetime import UTC, datetime
 
-from mofql.benchmark.harness import Settings, preference_weights_of, preferences
 from mofql.evaluation import DISCOUNT
 from mofql.planner import PlannerSettings, plan
+from mofql.quality.harness import Settings, preference_weights_of, preferences
 
 SCENARIOS = ("standard", "straight", "slow_pursuer")
 BEAMS = (128, 512)

@@ -11,15 +11,15 @@ from numba import njit
 
 from benchmarks.timing import median_seconds
 from mofql.agent import (
-    _non_dominated_columns,
-    _preferred_kept_per_ray,
-    _refresh_front,
-    _select_action,
-    _update_rule,
     agent_params,
     new_scratch,
+    preferred_kept_per_ray,
+    refresh_front,
+    select_action,
+    update_rule,
 )
 from mofql.config import TrainConfig
+from mofql.pareto import non_dominated_columns
 from mofql.train import run
 
 
@@ -28,13 +28,13 @@ def _updates(q, agent, rule, action, reward, q_next, work, points, count, reps):
     for _ in range(reps):
         q.points[rule, action] = points
         q.counts[rule, action] = count
-        _update_rule(q, agent, rule, action, 0.3, reward, q_next, True, work)
+        update_rule(q, agent, rule, action, 0.3, reward, q_next, True, work)
 
 
 @njit(cache=False)
 def _refreshes(q, agent, rule, work, reps):
     for _ in range(reps):
-        _refresh_front(q, agent, rule, work)
+        refresh_front(q, agent, rule, work)
 
 
 @njit(cache=False)
@@ -43,20 +43,20 @@ def _filters(work, xs, ys, zs, n, reps):
         work.xs[:n] = xs
         work.ys[:n] = ys
         work.zs[:n] = zs
-        _non_dominated_columns(work, n)
+        non_dominated_columns(work, n)
 
 
 @njit(cache=False)
 def _closest(work, agent, m, reps):
     for _ in range(reps):
-        _preferred_kept_per_ray(work, agent, m)
+        preferred_kept_per_ray(work, agent, m)
 
 
 @njit(cache=False)
 def _selects(q, agent, rule, probs, direction, bounds, reps):
     total = 0
     for _ in range(reps):
-        total += _select_action(q, agent, rule, 0.5, probs, direction, bounds)
+        total += select_action(q, agent, rule, 0.5, probs, direction, bounds)
     return total
 
 
@@ -82,7 +82,7 @@ def profile(h: int, episodes: int = 30) -> dict:
     _updates(q, agent, rule, action, reward, q_next, work, points, count, 1)
     xs, ys, zs = work.xs[:n].copy(), work.ys[:n].copy(), work.zs[:n].copy()
     nd = reps(lambda r: _filters(work, xs, ys, zs, n, r))
-    m = _non_dominated_columns(work, n)
+    m = non_dominated_columns(work, n)
     closest = reps(lambda r: _closest(work, agent, m, r))
     refresh = reps(lambda r: _refreshes(q, agent, rule, work, r))
     probs = np.empty(config.n_actions)

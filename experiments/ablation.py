@@ -32,20 +32,20 @@ from typing import Any
 
 import numpy as np
 
-from mofql.benchmark.harness import (
-    Comparison,
-    Preference,
-    Row,
-    Settings,
-    _rows,
-    check_stream,
-    preferences,
-)
-from mofql.benchmark.report import Summary, csv_text, summarise, verdict
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import DISCOUNT, START_STREAMS, held_out_starts, measurement_config
 from mofql.policy import Policy
+from mofql.quality.harness import (
+    Comparison,
+    Preference,
+    Row,
+    Settings,
+    check_stream,
+    method_rows,
+    preferences,
+)
+from mofql.quality.report import Summary, csv_text, summarise, verdict
 from mofql.rollouts import play_batch
 from mofql.train import Checkpoint, Reporter, run
 
@@ -76,7 +76,7 @@ def _measure(
         game = measurement_config(TrainConfig.from_dict(game_overrides))
         held_out = held_out_starts(game, starts, 0, stream)
         episodes_played = play_batch(config, held_out, DISCOUNT, tables, game=game.game_params())
-        out[game_name] = _rows(name, seed, prefs, episodes_played, [budget] * len(prefs))
+        out[game_name] = method_rows(name, seed, prefs, episodes_played, [budget] * len(prefs))
     return out
 
 
@@ -142,7 +142,7 @@ def _controller_rows(starts: int, stream: str) -> dict[str, list[Row]]:
         held_out = held_out_starts(game, starts, 0, stream)
         episodes = play_batch(game, held_out, DISCOUNT, controller=CONTROLLERS["go_to_target"])
         pref = Preference("full state", math.nan, math.nan)
-        out[game_name] = _rows("go_to_target", 0, [pref], episodes, [(0, 0, 0.0)])
+        out[game_name] = method_rows("go_to_target", 0, [pref], episodes, [(0, 0, 0.0)])
     return out
 
 

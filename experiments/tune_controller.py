@@ -33,7 +33,7 @@ from numba import njit, prange
 
 from mofql import controllers
 from mofql.config import TrainConfig
-from mofql.controllers import CONTROLLERS, _evade_direction, _steer_toward
+from mofql.controllers import CONTROLLERS, evade_direction, steer_toward
 from mofql.evaluation import DISCOUNT, held_out_starts, measurement_config
 from mofql.game import (
     CAPTURED,
@@ -42,9 +42,9 @@ from mofql.game import (
     RUNNING,
     TARGET,
     GameParams,
-    _outcome,
-    _pursuer_steering,
-    _step,
+    outcome_of,
+    steer_pursuer,
+    step_players,
 )
 from mofql.rollouts import play_batch
 from mofql.scenarios import SCENARIOS
@@ -99,18 +99,18 @@ def module_gains() -> Gains:
 @njit(cache=True, parallel=True)
 def _play_gains(starts, game: GameParams, gains, outcomes, steps) -> None:
     """Episodes of evade_to_target with `gains` (a `Gains` as a tuple) from every start, as
-    `mofql.rollouts._play` plays a controller: it steers anew at every physics step."""
+    `mofql.rollouts.play_greedy` plays a controller: it steers anew at every physics step."""
     for s in prange(starts.shape[0]):
         state = starts[s].copy()
         next_state = np.empty(6)
         n = 0
         outcome = RUNNING
         while outcome == RUNNING:
-            direction = _evade_direction(state, game, gains)
-            steering = _steer_toward(direction, state, game)
-            _step(state, steering, _pursuer_steering(state, game), game, next_state)
+            direction = evade_direction(state, game, gains)
+            steering = steer_toward(direction, state, game)
+            step_players(state, steering, steer_pursuer(state, game), game, next_state)
             n += 1
-            outcome = _outcome(next_state, n, game)
+            outcome = outcome_of(next_state, n, game)
             state, next_state = next_state, state
         outcomes[s] = outcome
         steps[s] = n

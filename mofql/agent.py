@@ -8,50 +8,43 @@ a rule is updated is cached per rule: each action's hypervolume, the rule's fron
 `Q*_l = ND(union_a q(l, a))` with the action of each point, and per training ray `i` the
 point `G*_l(i)` of the front closest to it with its action `A*_l(i)`.
 
-A whole episode runs in compiled code (`_run_episode`); Python only sees episodes.
+A whole episode runs in compiled code: the agent is a learner of `mofql.episode`'s loop
+(its `select` and `learn` for `AgentParams`, below; `run_episode`); Python only sees
+episodes.
 """
 
 from __future__ import annotations
 
-import types
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 from numba.typed import List
 
-from mofql.fuzzy import _fire
-from mofql.game import (
-    RUNNING,
-    TIMEOUT,
-    _observation,
-    _outcome,
-    _pursuer_steering,
-    _reward,
-    _step,
-)
+from mofql.episode import learn, play_episode, select
 from mofql.pareto import (
     PREFERENCE_MEASURES,
     RAY,
     SetScratch,
-    _hypervolume,
-    _hypervolume_sorted,
-    _keep_marked,
-    _kept_rows,
-    _non_dominated_columns,
-    _order_desc_small,
-    _preferred_per_ray,
-    _preferred_point,
-    _set_bounds,
+    hypervolume_rows,
+    hypervolume_sorted_rows,
+    keep_marked,
+    kept_rows,
     new_set_scratch,
+    non_dominated_columns,
+    order_desc_small,
+    preferred_per_ray,
+    preferred_point_of,
+    set_bounds,
 )
 from mofql.selection import (
     EPSILON,
     EXPLORATIONS,
     GREEDY,
     MINMAX,
-    _action_probabilities,
-    _minmax_probabilities,
+    minmax_probabilities,
+    softmax_probabilities,
 )
 
 
@@ -66,6 +59,7 @@ class QTables(NamedTuple):
     front_counts: np.ndarray  # (rules,)
     best_points: np.ndarray  # (rules, H, 3) G*_l(i)
     best_actions: np.ndarray  # (rules, H) A*_l(i)
+    visits: np.ndarray  # (rules, actions) n(l, a): the summed firing strength of its updates
 
 
 class AgentParams(NamedTuple):
@@ -77,7 +71,9 @@ class AgentParams(NamedTuple):
     action_values: np.ndarray  # (actions,) steering angle of each action
     action_order: np.ndarray  # (actions,) actions from the centre out: the tie order
     alpha: float
+    alpha_decay: float  # kappa: the step size is alpha Phi / (1 + n(l, a))^kappa
     gamma: float
+    decision_interval: int  # physics steps per decision
     tau: float
     exploration: int  # its index in EXPLORATIONS
     epsilon: float
@@ -111,7 +107,9 @@ def agent_params(config) -> AgentParams:
         action_values=config.actions,
         action_order=centre_out_order(config.n_actions),
         alpha=config.alpha,
+        alpha_decay=config.alpha_decay,
         gamma=config.gamma,
+        decision_interval=config.decision_interval,
         tau=config.tau,
         exploration=EXPLORATIONS.index(config.exploration),
         epsilon=config.epsilon,
@@ -135,6 +133,7 @@ def new_tables(n_rules: int, n_actions: int, n_rays: int) -> QTables:
         front_counts=np.zeros(n_rules, dtype=np.int64),
         best_points=np.zeros((n_rules, n_rays, 3)),
         best_actions=np.zeros((n_rules, n_rays), dtype=np.int64),
+        visits=np.zeros((n_rules, n_actions)),
     )
 
 
@@ -159,17 +158,17 @@ def refresh_all(q: QTables, agent: AgentParams) -> None:
     work = new_scratch(q.points.shape[1], q.points.shape[2])
     for rule in range(q.points.shape[0]):
         for action in range(q.points.shape[1]):
-            q.hypervolumes[rule, action] = _hypervolume(
+            q.hypervolumes[rule, action] = hypervolume_rows(
                 q.points[rule, action], q.counts[rule, action], agent.reference
             )
-        _refresh_front(q, agent, rule, work)
+        refresh_front(q, agent, rule, work)
 
 
 @njit(cache=True)
-def _preferred_kept_per_ray(work: SetScratch, agent: AgentParams, m: int) -> None:
+def preferred_kept_per_ray(work: SetScratch, agent: AgentParams, m: int) -> None:
     """`work.chosen[i]`: the point of `work.kept_*[:m]` that training ray i picks under the
     preference measure (under "ray", the closest to the ray)."""
-    _preferred_per_ray(
+    preferred_per_ray(
         work.kept_x,
         work.kept_y,
         work.kept_z,
@@ -185,7 +184,7 @@ def _preferred_kept_per_ray(work: SetScratch, agent: AgentParams, m: int) -> Non
 
 
 @njit(cache=True)
-def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: SetScratch) -> None:
+def refresh_front(q: QTables, agent: AgentParams, rule: int, work: SetScratch) -> None:
     """`Q*_l = ND(union_a q(l, a))` (eq. 13), then `G*_l(i)`, `A*_l(i)`: the
     front point training ray i picks under the preference measure, and its action."""
     n = 0
@@ -197,13 +196,13 @@ def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: SetScratch) 
             work.zs[n] = q.points[rule, action, j, 2]
             work.labels[n] = action
             n += 1
-    m = _non_dominated_columns(work, n)
+    m = non_dominated_columns(work, n)
     front = q.front_points[rule]
     actions = q.front_actions[rule]
-    _kept_rows(work, m, front)
+    kept_rows(work, m, front)
     actions[:m] = work.kept_labels[:m]
     q.front_counts[rule] = m
-    _preferred_kept_per_ray(work, agent, m)
+    preferred_kept_per_ray(work, agent, m)
     for i in range(agent.directions.shape[0]):
         j = work.chosen[i]
         q.best_points[rule, i] = front[j]
@@ -211,7 +210,7 @@ def _refresh_front(q: QTables, agent: AgentParams, rule: int, work: SetScratch) 
 
 
 @njit(cache=True)
-def _global_q(q: QTables, rules, strengths, n_fired: int, out) -> None:
+def global_q_into(q: QTables, rules, strengths, n_fired: int, out) -> None:
     """`Q*_i(x) = sum_l Phi^l(x) G*_l(i)` for every ray `i` (eq. 14)."""
     out[:, :] = 0.0
     for c in range(n_fired):
@@ -223,7 +222,7 @@ def _global_q(q: QTables, rules, strengths, n_fired: int, out) -> None:
 
 
 @njit(cache=True)
-def _rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction, bounds) -> int:
+def rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction, bounds) -> int:
     """The action of the point of the rule's front `Q*_l` that the preference of the unit
     `direction` picks under the agent's preference measure (eq. 17; under "ray" the
     point closest to the ray): what rule `l` does for that preference. `bounds`: scratch
@@ -231,8 +230,8 @@ def _rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction, b
     front = q.front_points[rule]
     n = q.front_counts[rule]
     if agent.measure != RAY:
-        _set_bounds(front[:, 0], front[:, 1], front[:, 2], n, bounds)
-    j = _preferred_point(
+        set_bounds(front[:, 0], front[:, 1], front[:, 2], n, bounds)
+    j = preferred_point_of(
         front[:, 0],
         front[:, 1],
         front[:, 2],
@@ -248,7 +247,7 @@ def _rule_action_for_ray(q: QTables, agent: AgentParams, rule: int, direction, b
 
 
 @njit(cache=True)
-def _select_action(
+def select_action(
     q: QTables, agent: AgentParams, rule: int, uniform: float, probs, direction, bounds
 ) -> int:
     """A fired rule's action during training, from one uniform number `uniform`:
@@ -262,11 +261,11 @@ def _select_action(
     if agent.exploration == EPSILON:
         if uniform < agent.epsilon:
             return min(int(uniform / agent.epsilon * probs.shape[0]), probs.shape[0] - 1)
-        return _rule_action_for_ray(q, agent, rule, direction, bounds)
+        return rule_action_for_ray(q, agent, rule, direction, bounds)
     if agent.exploration == MINMAX:
-        _minmax_probabilities(q.hypervolumes[rule], agent.tau, probs)
+        minmax_probabilities(q.hypervolumes[rule], agent.tau, probs)
     else:
-        _action_probabilities(q.hypervolumes[rule], agent.tau, probs)
+        softmax_probabilities(q.hypervolumes[rule], agent.tau, probs)
     if agent.exploration == GREEDY:
         best = agent.action_order[0]
         for o in range(1, probs.shape[0]):
@@ -309,11 +308,11 @@ def _prune_to_rays(work: SetScratch, agent: AgentParams, m: int) -> int:
     non-dominated candidates `work.kept_*[:m]`, each training ray keeps the point it picks
     (under the preference measure; under "ray" the closest), each point once; the kept
     points are compacted in order at the front of `work.kept_*`. Returns how many."""
-    _preferred_kept_per_ray(work, agent, m)
+    preferred_kept_per_ray(work, agent, m)
     work.keep[:m] = False
     for i in range(agent.directions.shape[0]):
         work.keep[work.chosen[i]] = True
-    return _keep_marked(work, m, work.kept_x, work.kept_y, work.kept_z, work.kept_labels)
+    return keep_marked(work, m, work.kept_x, work.kept_y, work.kept_z, work.kept_labels)
 
 
 @njit(cache=True)
@@ -321,17 +320,17 @@ def _store(q: QTables, agent: AgentParams, rule: int, action: int, work: SetScra
     """`q(l, a) <-` the `m` points `work.kept_*[:m]`, in candidate order; then `HV(l, a)`
     and the rule's front refreshed."""
     q_set = q.points[rule, action]
-    _kept_rows(work, m, q_set)
+    kept_rows(work, m, q_set)
     q.counts[rule, action] = m
-    _order_desc_small(q_set[:, 2], m, work.hv_order)
-    q.hypervolumes[rule, action] = _hypervolume_sorted(
+    order_desc_small(q_set[:, 2], m, work.hv_order)
+    q.hypervolumes[rule, action] = hypervolume_sorted_rows(
         q_set, m, agent.reference, work.hv_order, work.hv_x, work.hv_y
     )
-    _refresh_front(q, agent, rule, work)
+    refresh_front(q, agent, rule, work)
 
 
 @njit(cache=True)
-def _update_rule(
+def update_rule(
     q: QTables,
     agent: AgentParams,
     rule: int,
@@ -345,24 +344,31 @@ def _update_rule(
     """The update of one fired rule `l` and its chosen action `a` (eqs. 15 and 16,
     docs/algorithm.md "Update"), in the paper's steps:
 
-        C = union_i { q_j + alpha Phi^l (T_i - q_j) },  T_i = r + gamma Q*_i(x')
+        C = union_i { q_j + alpha_n Phi^l (T_i - q_j) },  T_i = r + gamma Q*_i(x')
         q(l, a) <- prune_H( ND(C) )
 
-    `_candidates` builds C, `_non_dominated_columns` is ND, `_prune_to_rays` is prune_H
-    (only when more than H points remain), `_store` writes q(l, a) back with its caches.
-    tests/reference.py is the same update in plain numpy, one statement per equation; the
-    compiled episodes must match it exactly (tests/test_agent.py)."""
+    with `alpha_n = alpha / (1 + n(l, a))^kappa` (`alpha_decay`; kappa = 0, the paper's
+    constant alpha, by default), `n(l, a)` the summed firing strength of the pair's earlier
+    updates, which this one then adds to. `_candidates` builds C, `non_dominated_columns`
+    is ND, `_prune_to_rays` is prune_H (only when more than H points remain), `_store`
+    writes q(l, a) back with its caches. tests/reference.py is the same update in plain
+    numpy, one statement per equation; the compiled episodes must match it exactly
+    (tests/test_agent.py)."""
+    step = agent.alpha * strength
+    if agent.alpha_decay > 0.0:
+        step = step / (1.0 + q.visits[rule, action]) ** agent.alpha_decay
+    q.visits[rule, action] += strength
     n = _candidates(
         q.points[rule, action],
         q.counts[rule, action],
-        agent.alpha * strength,
+        step,
         agent.gamma,
         reward,
         q_next,
         bootstrap,
         work,
     )
-    m = _non_dominated_columns(work, n)
+    m = non_dominated_columns(work, n)
     if m > agent.directions.shape[0]:
         m = _prune_to_rays(work, agent, m)
     _store(q, agent, rule, action, work, m)
@@ -374,7 +380,7 @@ def _update_fired(
 ) -> None:
     """The updates of the fired rules `first, first + stride, ...` of a step."""
     for c in range(first, n_fired, stride):
-        _update_rule(q, agent, rules[c], chosen[c], strengths[c], reward, q_next, bootstrap, work)
+        update_rule(q, agent, rules[c], chosen[c], strengths[c], reward, q_next, bootstrap, work)
 
 
 @njit(cache=True, parallel=True, nogil=True)
@@ -403,122 +409,108 @@ def _update_fired_threads(
         )
 
 
+class EpisodeWork(NamedTuple):
+    """The agent's scratch for its training episodes (`mofql.episode.play_episode`'s
+    `work`), allocated once per run: the set buffers of the rule updates (one `SetScratch`
+    updates the fired rules one after another; a typed list of them, one per thread,
+    spreads them over threads), the action probabilities, the preference measure's bounds
+    and `Q*(x')`."""
+
+    works: object  # SetScratch, or numba.typed.List of SetScratch
+    probs: np.ndarray  # (actions,)
+    bounds: np.ndarray  # (2, 3)
+    q_next: np.ndarray  # (H, 3)
+
+
+def episode_work(agent: AgentParams, threads: int = 1) -> EpisodeWork:
+    """The scratch of `agent`'s episodes: with `threads` > 1 each step's rule updates run on
+    that many threads (numba's, set by the caller), else serially. The threaded update is
+    compiled only when a run asks for threads (its compilation is slow)."""
+    n_actions, n_rays = agent.action_values.shape[0], agent.directions.shape[0]
+    if threads > 1:
+        works = List()
+        for _ in range(threads):
+            works.append(new_scratch(n_actions, n_rays))
+    else:
+        works = new_scratch(n_actions, n_rays)
+    return EpisodeWork(works, np.empty(n_actions), np.empty((2, 3)), np.empty((n_rays, 3)))
+
+
+def _is_agent(learner) -> bool:
+    return getattr(learner, "instance_class", None) is AgentParams  # a numba named tuple
+
+
+@overload(select)
+def _select(learner, q, work, rule, uniform, preference):
+    """MO-FQL's choice of a fired rule's action: `select_action` (docs/algorithm.md,
+    "Exploration")."""
+    if not _is_agent(learner):
+        return None
+
+    def select_agent(learner, q, work, rule, uniform, preference):
+        return select_action(q, learner, rule, uniform, work.probs, preference, work.bounds)
+
+    return select_agent
+
+
+@overload(learn)
+def _learn(learner, q, work, fired, chosen, reward, next_fired, bootstrap):
+    """MO-FQL's update (docs/algorithm.md, "Update"): every fired rule is updated from the
+    same `Q*(x')`, computed before the updates; serially with one scratch, on threads with
+    a list of them (`EpisodeWork.works`)."""
+    if not _is_agent(learner):
+        return None
+    update_fired = (
+        _update_fired_threads if isinstance(work.types[0], types.ListType) else _update_fired_serial
+    )
+
+    def learn_agent(learner, q, work, fired, chosen, reward, next_fired, bootstrap):
+        rules, strengths, n_fired = fired
+        next_rules, next_strengths, n_next = next_fired
+        global_q_into(q, next_rules, next_strengths, n_next, work.q_next)
+        update_fired(
+            q,
+            learner,
+            rules,
+            chosen,
+            strengths,
+            n_fired,
+            reward,
+            work.q_next,
+            bootstrap,
+            work.works,
+        )
+
+    return learn_agent
+
+
 @njit(cache=True)
 def _update_fired_serial(
-    q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works
+    q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, work
 ) -> None:
-    """The fired rules' updates one after another, with the scratch `works[0]`."""
+    """The fired rules' updates one after another, with the one scratch `work`."""
     _update_fired(
-        q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works[0], 0, 1
+        q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, work, 0, 1
     )
 
 
-def _episode(
-    q: QTables,
-    agent: AgentParams,
-    game,
-    grid: GridParams,
-    start,
-    uniforms,
-    threads,
-    decision_interval,
-    preference,
+def run_episode(
+    q: QTables, agent: AgentParams, work: EpisodeWork, game, grid, start, uniforms, preference
 ):
-    """One training episode from game state `start`; `uniforms[t, c]` is the random number
-    that picks the action of the `c`-th fired rule at decision `t`; `preference` is the
-    episode's preference direction (what epsilon exploration steers toward). Returns
-    `(steps, outcome, return vector)`, steps counting physics steps and the return summing
-    every physics step's reward. It releases the GIL, so other threads of the process
-    (a service worker's lease keeper) run during a long episode. `_run_episode_threads`
-    runs each step's updates on `threads` threads (numba's, set by the caller).
-
-    A decision holds its steering for `decision_interval` physics steps, or fewer when an
-    outcome (checked after every physics step) ends the episode first; its reward is the
-    sum of those steps' rewards, `x'` the input after them, and `gamma` applies once per
-    decision."""
-    n_rays = agent.directions.shape[0]
-    state = start.copy()
-    next_state = np.empty(6)
-    x = np.empty(grid.lows.shape[0])
-    rules = np.empty(grid.max_fired, dtype=np.int64)
-    strengths = np.empty(grid.max_fired)
-    next_rules = np.empty(grid.max_fired, dtype=np.int64)
-    next_strengths = np.empty(grid.max_fired)
-    chosen = np.empty(grid.max_fired, dtype=np.int64)
-    probs = np.empty(agent.action_values.shape[0])
-    bounds = np.empty((2, 3))
-    q_next = np.empty((n_rays, 3))
-    step_reward = np.empty(3)
-    reward = np.empty(3)
-    episode_return = np.zeros(3)
-    works = List()
-    for _ in range(threads):
-        works.append(new_scratch(agent.action_values.shape[0], n_rays))
-
-    _observation(state, game, grid.inputs, x)
-    n_fired = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
-    steps = 0
-    decisions = 0
-    outcome = RUNNING
-    while outcome == RUNNING:
-        # each fired rule picks an action; the global action psi = sum_l Phi^l a^l
-        steering = 0.0
-        for c in range(n_fired):
-            chosen[c] = _select_action(
-                q, agent, rules[c], uniforms[decisions, c], probs, preference, bounds
-            )
-            steering += strengths[c] * agent.action_values[chosen[c]]
-        decisions += 1
-        # the steering is held for the decision's physics steps; their rewards are summed
-        for k in range(decision_interval):
-            _step(state, steering, _pursuer_steering(state, game), game, next_state)
-            steps += 1
-            outcome = _outcome(next_state, steps, game)
-            _reward(state, next_state, outcome, game, step_reward)
-            episode_return += step_reward
-            if k == 0:
-                reward[:] = step_reward
-            else:
-                reward += step_reward
-            state, next_state = next_state, state
-            if outcome != RUNNING:
-                break
-        _observation(state, game, grid.inputs, x)
-        n_next = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, next_rules, next_strengths)
-        # every fired rule is updated from the same Q*(x'), computed before the updates;
-        # a time-limit truncation still bootstraps
-        _global_q(q, next_rules, next_strengths, n_next, q_next)
-        bootstrap = outcome in (RUNNING, TIMEOUT)
-        update_fired(q, agent, rules, chosen, strengths, n_fired, reward, q_next, bootstrap, works)  # type: ignore[name-defined]  # noqa: F821 (bound by _episode_kernel)
-        rules, next_rules = next_rules, rules
-        strengths, next_strengths = next_strengths, strengths
-        n_fired = n_next
-    return steps, outcome, episode_return
-
-
-def _episode_kernel(name: str, update_fired):
-    """`_episode` compiled with `update_fired` as the update of a step's fired rules: one
-    body, two kernels, each cached under its own name, so that a serial run never compiles
-    (nor loads) the threaded update, whose compilation is slow."""
-    function = types.FunctionType(
-        _episode.__code__, {**globals(), "update_fired": update_fired}, name, _episode.__defaults__
-    )
-    function.__qualname__ = name
-    function.__doc__ = _episode.__doc__
-    return njit(cache=True, nogil=True)(function)
-
-
-_run_episode = _episode_kernel("_run_episode", _update_fired_serial)
-_run_episode_threads = _episode_kernel("_run_episode_threads", _update_fired_threads)
+    """One MO-FQL training episode (`mofql.episode.play_episode`) from game state `start`,
+    to the game's time limit; `uniforms[t, c]` picks the action of the `c`-th fired rule at
+    decision `t`, `preference` is the direction epsilon exploration steers toward. Returns
+    `(physics steps, outcome, return vector)`."""
+    return play_episode(agent, q, work, game, grid, start, uniforms, game.max_steps, preference)
 
 
 @njit(cache=True)
-def _mean_global_hypervolume(q: QTables, agent: AgentParams, rules, strengths, counts) -> float:
+def mean_global_hypervolume(q: QTables, agent: AgentParams, rules, strengths, counts) -> float:
     """Global hypervolume (eq. 18): the hypervolume of `{Q*_i(x0)}` over the rays,
     averaged over the starts whose fired rules are `rules[s, :counts[s]]`."""
     q_star = np.empty((agent.directions.shape[0], 3))
     total = 0.0
     for s in range(counts.shape[0]):
-        _global_q(q, rules[s], strengths[s], counts[s], q_star)
-        total += _hypervolume(q_star, q_star.shape[0], agent.reference)
+        global_q_into(q, rules[s], strengths[s], counts[s], q_star)
+        total += hypervolume_rows(q_star, q_star.shape[0], agent.reference)
     return total / counts.shape[0]

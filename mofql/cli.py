@@ -21,11 +21,11 @@ from typing import Any, NoReturn
 import numpy as np
 from tqdm import tqdm
 
-from mofql.benchmark.harness import DEFAULT_METHODS, MAIN_SCENARIO
 from mofql.config import PRESETS, TrainConfig
 from mofql.evaluation import START_STREAMS
 from mofql.planner import BEAM, PlannerSettings
 from mofql.policy import Policy, game_state
+from mofql.quality.harness import DEFAULT_METHODS, MAIN_SCENARIO
 from mofql.scenarios import SCENARIOS
 from mofql.train import EpisodeMetrics, Reporter, run
 
@@ -302,16 +302,16 @@ def _rollout(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from mofql.benchmark import harness, report
+    from mofql.quality import harness, report
 
     if args.policy is not None:
         return _compare_policy(args)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if "morl-baselines" in methods:
-        from mofql.benchmark.morl_baselines import _require
+        from mofql.quality.morl_baselines import require_baselines
 
         try:
-            _require()  # missing MORL-Baselines fails here, before any training
+            require_baselines()  # missing MORL-Baselines fails here, before any training
         except ImportError as error:
             raise UsageError(str(error)) from None
     reference = None if args.reference is None else tuple(args.reference)
@@ -351,7 +351,7 @@ def _scenario_names(text: str) -> tuple[str, ...]:
 
 def _compare_policy(args: argparse.Namespace) -> int:
     """The harness's measurement of one policy file (what a finished job stores)."""
-    from mofql.benchmark.harness import evaluate_policy
+    from mofql.quality.stored import evaluate_policy
 
     evaluation = evaluate_policy(
         Policy.load(args.policy), args.starts, args.start_seed, args.discount

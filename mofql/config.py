@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from mofql.checks import finite_number
 from mofql.fuzzy import (
     INPUT_NAMES,
     INPUT_SETS,
@@ -29,6 +30,7 @@ from mofql.fuzzy import (
 )
 from mofql.game import ARENA_EDGES, OUTCOMES, PURSUERS, GameParams, max_step_reward
 from mofql.pareto import PREFERENCE_MEASURES, directions_of, ray_angles
+from mofql.scenarios import SCENARIOS
 from mofql.selection import EXPLORATIONS
 
 BONUS_OUTCOMES = ("target", "captured", "collision", "out_of_bounds")
@@ -169,6 +171,14 @@ class TrainConfig:
     )
     gamma: float = _setting(0.97, "discount factor (per decision)", "float", 0, 1, open_high=True)
     alpha: float = _setting(0.2, "learning rate (the paper: 0.01)", "float", 0, 1, open_low=True)
+    alpha_decay: float = _setting(
+        0.0,
+        "kappa: each rule's action learns at alpha / (1 + n)^kappa, n the summed firing "
+        "strength of its updates so far; 0 keeps alpha constant (the paper)",
+        "float",
+        0,
+        1,
+    )
     exploration: str = _setting(
         "minmax",
         "boltzmann samples Pr(a|l) = softmax(tau HV / sum HV) (the paper); greedy takes the "
@@ -211,6 +221,13 @@ class TrainConfig:
         10_000_000,
     )
     probe_starts: int = _setting(20, "held-out starts of each probe", "int", 1, 1000)
+    train_scenarios: tuple = _setting(
+        (),
+        "named scenarios (mofql.scenarios.SCENARIOS) that training episodes draw from, "
+        "one uniformly per episode: its pursuer strategy and speed and its starts; empty: "
+        "every episode is the config's own game",
+        "scenarios",
+    )
 
     def __post_init__(self) -> None:
         errors = []
@@ -288,11 +305,18 @@ class TrainConfig:
     def reference_point(self) -> np.ndarray:
         """The reference point R of all rays and hypervolumes (docs/algorithm.md eq. 9): by default
         `R_i = -(k rmax_i + worst bonus_i) / (1 - gamma)`, with `k` the decision interval (a
-        decision's reward sums k steps' rewards), dominated by every reachable Q."""
+        decision's reward sums k steps' rewards) and `rmax` the largest of the games training
+        plays (`train_scenarios`), dominated by every reachable Q."""
         if self.reference is not None:
             return np.array(self.reference, dtype=np.float64)
-        rmax = self.decision_interval * max_step_reward(self.game_params())
+        fastest = max([self.pursuer_speed, *self.training_pursuer_speeds()])
+        game = self.game_params()._replace(pursuer_speed=fastest)
+        rmax = self.decision_interval * max_step_reward(game)
         return -(rmax + self.worst_bonus) / (1.0 - self.gamma)
+
+    def training_pursuer_speeds(self) -> list[float]:
+        """The pursuer speeds of `train_scenarios`."""
+        return [SCENARIOS[name].pursuer_speed for name in self.train_scenarios]
 
     @property
     def worst_bonus(self) -> np.ndarray:
@@ -379,6 +403,8 @@ class TrainConfig:
             "tau": 2.0,
             "gamma": 0.9,
             "n_rays": 10,
+            "alpha_decay": 0.0,
+            "train_scenarios": (),
         }
         values: dict[str, Any] = dict(paper) if name == "paper" else {}
         values.update(overrides)
@@ -454,15 +480,6 @@ def fields_documentation() -> list[tuple[str, Any, str]]:
 # ---------------------------------------------------------------------------------------
 
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
-
-
 def _check_range(name: str, value: float, meta: Mapping[str, Any]) -> None:
     low, high = meta["low"], meta["high"]
     if low is not None:
@@ -480,14 +497,14 @@ def _check_range(name: str, value: float, meta: Mapping[str, Any]) -> None:
 def _vector(name: str, value: Any, length: int) -> tuple[float, ...]:
     if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != length:
         raise ValueError(f"{name} must be a list of {length} numbers, got {value!r}")
-    return tuple(_number(f"{name}[{i}]", v) for i, v in enumerate(value))
+    return tuple(finite_number(f"{name}[{i}]", v) for i, v in enumerate(value))
 
 
 def _validate(f: dataclasses.Field, value: Any) -> Any:
     name, meta = f.name, f.metadata
     kind = meta["kind"]
     if kind == "float":
-        number = _number(name, value)
+        number = finite_number(name, value)
         _check_range(name, number, meta)
         return number
     if kind == "int":
@@ -516,6 +533,18 @@ def _validate(f: dataclasses.Field, value: Any) -> Any:
                     raise ValueError(f"{name}[{i}] {label} must be in [0, pi/2], got {angle!r}")
             pairs.append((theta, phi))
         return tuple(pairs)
+    if kind == "scenarios":
+        if isinstance(value, str) or not hasattr(value, "__iter__"):
+            raise ValueError(f"{name} must be a list of scenario names, got {value!r}")
+        names = tuple(value)
+        for item in names:
+            if not isinstance(item, str) or item not in SCENARIOS:
+                raise ValueError(
+                    f"{name}: unknown scenario {item!r}; choose from {', '.join(SCENARIOS)}"
+                )
+        if len(set(names)) != len(names):
+            raise ValueError(f"{name} names a scenario twice: {list(names)!r}")
+        return names
     raise AssertionError(f"unknown setting kind {kind}")
 
 

@@ -29,7 +29,7 @@ measures the policy against full-state knowledge, not against an equal.
   driven into a wall it leaves the arena (outcome out_of_bounds, as on all of those 200
   starts), and the obstacle can stop it (collision).
 
-All steer with the law the pure-pursuit pursuer uses (`mofql.game._pursuer_steering`): the
+All steer with the law the pure-pursuit pursuer uses (`mofql.game.steer_pursuer`): the
 angle that would turn the heading onto the desired direction within one step, clipped to
 the steering limit.
 """
@@ -46,12 +46,12 @@ from mofql.game import (
     RUNNING,
     TARGET,
     GameParams,
-    _clip,
-    _distances,
-    _outcome,
-    _pursuer_steering,
-    _step,
-    _wrap_angle,
+    clip,
+    distances,
+    outcome_of,
+    steer_pursuer,
+    step_players,
+    wrap_angle,
 )
 
 CONTROLLERS = {"straight": 0, "go_to_target": 1, "flee": 2, "evade_to_target": 3}
@@ -64,9 +64,9 @@ OBSTACLE_MARGIN = 0.5
 
 
 @njit(cache=True)
-def _steer_toward(direction: float, state, game: GameParams) -> float:
-    error = _wrap_angle(direction - state[2])
-    return _clip(error * game.wheelbase / (game.evader_speed * game.dt), game.max_steering)
+def steer_toward(direction: float, state, game: GameParams) -> float:
+    error = wrap_angle(direction - state[2])
+    return clip(error * game.wheelbase / (game.evader_speed * game.dt), game.max_steering)
 
 
 @njit(cache=True)
@@ -128,7 +128,7 @@ def _path_length(x: float, y: float, game: GameParams) -> float:
     b = math.hypot(qx, qy)
     if a == 0.0 or b <= radius:
         return to_target
-    between = math.acos(_clip((px * qx + py * qy) / (a * b), 1.0))
+    between = math.acos(clip((px * qx + py * qy) / (a * b), 1.0))
     a = max(a, radius)
     arc = between - math.acos(radius / a) - math.acos(radius / b)
     return (
@@ -150,17 +150,17 @@ def _lookahead_score(state, direction: float, game: GameParams, gains, a, b) -> 
     start = _path_length(a[0], a[1], game)
     for k in range(1, hold + follow + 1):
         if k <= hold:
-            steering = _steer_toward(direction, a, game)
+            steering = steer_toward(direction, a, game)
         else:
-            steering = _steer_toward(_target_direction(a, game), a, game)
-        _step(a, steering, _pursuer_steering(a, game), game, b)
+            steering = steer_toward(_target_direction(a, game), a, game)
+        step_players(a, steering, steer_pursuer(a, game), game, b)
         a[:] = b
-        outcome = _outcome(a, 0, game)  # 0 steps: the time limit is the episode's, not ours
+        outcome = outcome_of(a, 0, game)  # 0 steps: the time limit is the episode's, not ours
         if outcome == TARGET:
             return DECISIVE - k
         if outcome != RUNNING:
             return -DECISIVE + k
-    _, d_ep, d_eo = _distances(a, game)
+    _, d_ep, d_eo = distances(a, game)
     return (
         gains[3] * (start - _path_length(a[0], a[1], game))
         + gains[4] * min(d_ep, gains[5])
@@ -169,7 +169,7 @@ def _lookahead_score(state, direction: float, game: GameParams, gains, a, b) -> 
 
 
 @njit(cache=True)
-def _evade_direction(state, game: GameParams, gains) -> float:
+def evade_direction(state, game: GameParams, gains) -> float:
     """The best of `gains[0]` directions evenly spaced from go_to_target's, by
     `_lookahead_score` (ties to the first, go_to_target's own)."""
     a = np.empty(6)
@@ -188,7 +188,7 @@ def _evade_direction(state, game: GameParams, gains) -> float:
 
 @njit(cache=True)
 def _evade_gains():
-    """The module's gains as the tuple `_evade_direction` reads: `(HEADINGS, LOOKAHEAD,
+    """The module's gains as the tuple `evade_direction` reads: `(HEADINGS, LOOKAHEAD,
     CONTINUATION, W_PROGRESS, W_PURSUER, PURSUER_CAP, W_OBSTACLE, OBSTACLE_CAP)`."""
     return (
         HEADINGS,
@@ -203,15 +203,15 @@ def _evade_gains():
 
 
 @njit(cache=True)
-def _controller_steering(controller: int, state, game: GameParams) -> float:
+def steer_controller(controller: int, state, game: GameParams) -> float:
     """The steering angle of controller `controller` (a value of `CONTROLLERS`) in `state`."""
     if controller == GO_TO_TARGET:
-        return _steer_toward(_target_direction(state, game), state, game)
+        return steer_toward(_target_direction(state, game), state, game)
     if controller == EVADE_TO_TARGET:
-        return _steer_toward(_evade_direction(state, game, _evade_gains()), state, game)
+        return steer_toward(evade_direction(state, game, _evade_gains()), state, game)
     if controller == FLEE:
         away = math.atan2(state[1] - state[4], state[0] - state[3])
-        return _steer_toward(away, state, game)
+        return steer_toward(away, state, game)
     return 0.0
 
 
@@ -226,4 +226,4 @@ def controller_steering(name: str, state, config: TrainConfig) -> float:
             "state must be 6 finite numbers (evader x y heading, pursuer x y heading), "
             f"got {state!r}"
         )
-    return float(_controller_steering(CONTROLLERS[name], array, config.game_params()))
+    return float(steer_controller(CONTROLLERS[name], array, config.game_params()))

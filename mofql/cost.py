@@ -7,7 +7,7 @@ points. The time is that work at per-operation rates measured on this project's 
 (docs/performance.md, "Cost estimates", compares the estimates with measured runs): an
 upper bound on one core, typically a few times the real time, since most episodes end
 early. The final evaluation's planning (its yardstick against the planner,
-`mofql.benchmark.yardstick.evaluation_planning_seconds`, at most 120 s) is in the time,
+`mofql.quality.yardstick.evaluation_planning_seconds`, at most 120 s) is in the time,
 and its plans (`evaluation_planning_bytes`) in the memory.
 It is what the service refuses over-large jobs by, before they run.
 """
@@ -17,22 +17,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mofql.benchmark.harness import EVALUATION_STARTS, preferences
-from mofql.benchmark.yardstick import evaluation_planning_bytes, evaluation_planning_seconds
 from mofql.config import TrainConfig
+from mofql.quality.harness import preferences
+from mofql.quality.stored import EVALUATION_STARTS
+from mofql.quality.yardstick import evaluation_planning_bytes, evaluation_planning_seconds
 
 # --- memory (bytes) ---
 _FLOAT = 8
 # per rule, per action and ray: the points (3 floats) and the front's points and actions
-# (3 floats, one integer); per rule and action: the count and the hypervolume; per rule and
-# ray: the best point (3 floats) and its action; per rule: the front's count (mofql.agent)
+# (3 floats, one integer); per rule and action: the count, the hypervolume and the visits;
+# per rule and ray: the best point (3 floats) and its action; per rule: the front's count
+# (mofql.agent)
 _TABLE_PER_POINT = (3 + 3 + 1) * _FLOAT
-_TABLE_PER_ACTION = 2 * _FLOAT
+_TABLE_PER_ACTION = 3 * _FLOAT
 _TABLE_PER_RAY = 4 * _FLOAT
 _TABLE_PER_RULE = _FLOAT
-# a checkpoint or policy file holds the points and counts (np.savez), at most uncompressed
+# a checkpoint or policy file holds the points and counts (np.savez), at most uncompressed;
+# a checkpoint also the visits
 _FILE_PER_POINT = 3 * _FLOAT
-_FILE_PER_ACTION = _FLOAT
+_FILE_PER_ACTION = 2 * _FLOAT
 # copies of a file alive at once while it is stored: the bytes and the database's copy
 _FILE_COPIES = 2
 # an episode's metrics kept in memory (measured: about 380 bytes), a probe's (about 2 KB)

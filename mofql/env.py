@@ -39,16 +39,16 @@ from mofql.game import (
     RUNNING,
     TIMEOUT,
     GameParams,
-    _distances,
-    _observation,
-    _outcome,
-    _pursuer_steering,
-    _reward,
-    _step,
+    distances,
     game_state,
     max_step_reward,
+    observe,
+    outcome_of,
+    reward_of,
+    steer_pursuer,
+    step_players,
 )
-from mofql.starts import _start
+from mofql.scenarios import training_start
 
 PursuerStrategy = Callable[[np.ndarray, GameParams], float]
 
@@ -99,7 +99,7 @@ class PursuitEvasionEnv(gym.Env):
         self._next = np.empty(6)
 
     def _info(self, outcome: int, physics_steps: int = 0) -> dict[str, Any]:
-        d_et, d_ep, d_eo = _distances(self.state, self.params)
+        d_et, d_ep, d_eo = distances(self.state, self.params)
         return {
             "d_ET": d_et,
             "d_EP": d_ep,
@@ -112,7 +112,7 @@ class PursuitEvasionEnv(gym.Env):
 
     def _observe(self) -> np.ndarray:
         x = np.empty(self._n_inputs)
-        _observation(self.state, self.params, self.inputs, x)
+        observe(self.state, self.params, self.inputs, x)
         return x
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -122,7 +122,7 @@ class PursuitEvasionEnv(gym.Env):
         super().reset(seed=seed)
         state = (options or {}).get("state")
         if state is None:
-            self.state = _start(self.config, self.np_random)
+            self.state = training_start(self.config, self.np_random)
         elif isinstance(state, dict):
             self.state = game_state(state["evader"], state["pursuer"])
         else:
@@ -151,11 +151,11 @@ class PursuitEvasionEnv(gym.Env):
             if self._custom_pursuer is not None:
                 pursuer_steering = float(self._custom_pursuer(self.state.copy(), self.params))
             else:
-                pursuer_steering = _pursuer_steering(self.state, self.params)
-            _step(self.state, steering, pursuer_steering, self.params, self._next)
+                pursuer_steering = steer_pursuer(self.state, self.params)
+            step_players(self.state, steering, pursuer_steering, self.params, self._next)
             self.steps += 1
-            outcome = _outcome(self._next, self.steps, self.params)
-            _reward(self.state, self._next, outcome, self.params, step_reward)
+            outcome = outcome_of(self._next, self.steps, self.params)
+            reward_of(self.state, self._next, outcome, self.params, step_reward)
             if done == 0:
                 reward[:] = step_reward
             else:

@@ -20,14 +20,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mofql.agent import _mean_global_hypervolume
+from mofql.agent import mean_global_hypervolume
 from mofql.config import BONUS_OUTCOMES, TrainConfig
 from mofql.game import OUTCOMES
-from mofql.pareto import _hypervolume, directions_of, non_dominated
+from mofql.pareto import directions_of, hypervolume_rows, non_dominated
 from mofql.policy import Policy
 from mofql.rollouts import Episodes, play_batch
-from mofql.scenarios import Scenario
-from mofql.starts import _start, evaluation_firing, evaluation_starts
+from mofql.scenarios import Scenario, training_start
+from mofql.starts import evaluation_firing, evaluation_starts
 
 UTILITY_DIVISIONS = 10
 OBJECTIVES = ("evade", "target", "obstacle")
@@ -80,7 +80,7 @@ def held_out_starts(
         )
     rng = np.random.default_rng([HELD_OUT_TAG, seed, START_STREAMS[stream]])
     if scenario is None:
-        return np.array([_start(config, rng) for _ in range(n)])
+        return np.array([training_start(config, rng) for _ in range(n)])
     return np.array([scenario.draw_start(config, rng) for _ in range(n)])
 
 
@@ -99,7 +99,7 @@ def probe(policy: Policy, starts) -> dict[str, float]:
     }
     front = non_dominated(episodes.discounted_returns.mean(axis=1))
     out["return_hypervolume"] = float(
-        _hypervolume(front, front.shape[0], np.array(QUALITY_REFERENCE))
+        hypervolume_rows(front, front.shape[0], np.array(QUALITY_REFERENCE))
     )
     return out
 
@@ -123,7 +123,7 @@ def return_reference(policy: Policy) -> np.ndarray:
 def global_hypervolume(policy: Policy) -> float:
     """The global hypervolume at the evaluation starts (what training records)."""
     rules, strengths, counts = evaluation_firing(policy.config)
-    return float(_mean_global_hypervolume(policy.tables, policy._agent, rules, strengths, counts))
+    return float(mean_global_hypervolume(policy.tables, policy._agent, rules, strengths, counts))
 
 
 @dataclass(frozen=True)
@@ -199,7 +199,7 @@ def evaluate(policy: Policy, preferences=None, starts=None) -> Evaluation:
         global_hypervolume=global_hypervolume(policy),
         preferences=per_preference,
         front=[tuple(float(v) for v in row) for row in front],
-        front_hypervolume=float(_hypervolume(front, front.shape[0], reference)),
+        front_hypervolume=float(hypervolume_rows(front, front.shape[0], reference)),
         front_reference=tuple(float(v) for v in reference),
         cardinality=int(front.shape[0]),
         expected_utility=float((weights @ front.T).max(axis=1).mean()),

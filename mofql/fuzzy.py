@@ -2,7 +2,7 @@
 
 The input `x` is one of the input sets of `INPUT_NAMES` (`TrainConfig.inputs`): the paper's
 `[d_ET, d_EP, d_EO, b_E]`, or the three distances with the bearings of the target and the
-pursuer (`bearings`), and of the obstacle too (`bearings_obstacle`). `mofql.game._observation`
+pursuer (`bearings`), and of the obstacle too (`bearings_obstacle`). `mofql.game.observe`
 computes it, given the set's code (`INPUT_SETS`). Each input is clipped to its interval and
 fuzzified by membership functions with evenly spaced peaks: distances over
 `[0, distance_max]`, the heading over `[-angle_max, angle_max]`, a bearing over `[-pi, pi]`.
@@ -32,7 +32,7 @@ MEMBERSHIP_KINDS = {"triangular": TRIANGULAR, "gaussian": GAUSSIAN}
 GAUSSIAN_CUTOFF = 1e-3
 
 # the input sets: what the evader observes (`TrainConfig.inputs`), as the codes the kernels
-# read (`mofql.game._observation`), and the names of each set's inputs in order
+# read (`mofql.game.observe`), and the names of each set's inputs in order
 INPUTS_PAPER = 0
 INPUTS_BEARINGS = 1
 INPUTS_BEARINGS_OBSTACLE = 2
@@ -182,7 +182,7 @@ def _memberships(x, low, high, n, kind, out_index, out_value) -> int:
 
 
 @njit(cache=True)
-def _fire(x, lows, highs, n_sets, kind, out_rules, out_strengths) -> int:
+def fire_rules(x, lows, highs, n_sets, kind, out_rules, out_strengths) -> int:
     """Fired rules of input `x` and their normalised firing strengths; returns how many."""
     n_inputs = x.shape[0]
     index = np.zeros((n_inputs, 4), dtype=np.int64)
@@ -240,5 +240,5 @@ def fire(grid: RuleGrid, x) -> tuple[np.ndarray, np.ndarray]:
     max_fired = grid.max_fired
     rules = np.empty(max_fired, dtype=np.int64)
     strengths = np.empty(max_fired)
-    count = _fire(array, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+    count = fire_rules(array, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
     return rules[:count], strengths[:count]

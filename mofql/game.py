@@ -3,7 +3,7 @@
 A game state is six numbers `[evader x, y, heading, pursuer x, y, heading]`. Both players
 follow the paper's kinematic model (docs/algorithm.md eq. 1) `x' = v cos b`, `y' = v sin b`,
 `b' = v psi / L`, integrated by explicit Euler with step `dt`. The Gymnasium environment
-(`mofql.env`), training and rollouts all step the game through `_step`.
+(`mofql.env`), training and rollouts all step the game through `step_players`.
 
 The arena's edge (`GameParams.arena_edge`) is one of `ARENA_EDGES`: `end` (leaving the arena
 ends the episode, outcome out_of_bounds) or `wall` (the evader's position is clamped to the
@@ -13,7 +13,7 @@ for the evader, so it stays within reach of the arena; lead and proportional nav
 aim where the evader is going and may overshoot a wall by a few metres before turning back.
 
 The pursuer's strategy (`GameParams.pursuer`) is one of `PURSUERS`, each decided from the
-present state alone (`_pursuer_steering`, docs/algorithm.md "The game"):
+present state alone (`steer_pursuer`, docs/algorithm.md "The game"):
 - `pure_pursuit`: turns its heading onto the line of sight to the evader within one step;
 - `straight`: never steers;
 - `lead` (predictive pursuit): aims, with the same law, at the point where it would
@@ -87,13 +87,13 @@ class GameParams(NamedTuple):
 
 
 @njit(cache=True)
-def _wrap_angle(angle: float) -> float:
+def wrap_angle(angle: float) -> float:
     """`angle` wrapped to (-pi, pi]."""
     return angle - 2.0 * math.pi * math.ceil((angle - math.pi) / (2.0 * math.pi))
 
 
 @njit(cache=True)
-def _distances(state, p: GameParams):
+def distances(state, p: GameParams):
     """`(d_ET, d_EP, d_EO)`: evader to target centre, to pursuer, to obstacle boundary."""
     d_et = math.hypot(state[0] - p.target_x, state[1] - p.target_y)
     d_ep = math.hypot(state[0] - state[3], state[1] - state[4])
@@ -106,23 +106,23 @@ def _bearing(state, x: float, y: float) -> float:
     """The bearing of the point `(x, y)` seen from the evader, relative to its heading,
     wrapped to (-pi, pi]: 0 straight ahead, positive to the left (counter-clockwise), pi
     behind."""
-    return _wrap_angle(math.atan2(y - state[1], x - state[0]) - state[2])
+    return wrap_angle(math.atan2(y - state[1], x - state[0]) - state[2])
 
 
 @njit(cache=True)
-def _observation(state, p: GameParams, inputs: int, out) -> None:
+def observe(state, p: GameParams, inputs: int, out) -> None:
     """The fuzzy inputs of `state` for the input set `inputs` (a code of
     `mofql.fuzzy.INPUT_SETS`), into `out` (one value per input):
     - paper: `[d_ET, d_EP, d_EO, b_E]`, the heading wrapped to (-pi, pi];
     - bearings: `[d_ET, d_EP, d_EO, beta_T, beta_P]`, the bearings of the target centre and
       of the pursuer relative to the heading (`_bearing`);
     - bearings_obstacle: those and `beta_O`, the bearing of the obstacle centre."""
-    d_et, d_ep, d_eo = _distances(state, p)
+    d_et, d_ep, d_eo = distances(state, p)
     out[0] = d_et
     out[1] = d_ep
     out[2] = d_eo
     if inputs == INPUTS_PAPER:
-        out[3] = _wrap_angle(state[2])
+        out[3] = wrap_angle(state[2])
         return
     out[3] = _bearing(state, p.target_x, p.target_y)
     out[4] = _bearing(state, state[3], state[4])
@@ -131,7 +131,7 @@ def _observation(state, p: GameParams, inputs: int, out) -> None:
 
 
 @njit(cache=True)
-def _clip(value: float, bound: float) -> float:
+def clip(value: float, bound: float) -> float:
     return min(max(value, -bound), bound)
 
 
@@ -162,12 +162,12 @@ def _intercept_time(rx: float, ry: float, vx: float, vy: float, speed: float) ->
 def _steering_toward(state, x: float, y: float, p: GameParams) -> float:
     """The steering that turns the pursuer's heading onto the direction of `(x, y)` (a
     vector from the pursuer) within one step, clipped to the steering limit."""
-    error = _wrap_angle(math.atan2(y, x) - state[5])
-    return _clip(error * p.wheelbase / (p.pursuer_speed * p.dt), p.max_steering)
+    error = wrap_angle(math.atan2(y, x) - state[5])
+    return clip(error * p.wheelbase / (p.pursuer_speed * p.dt), p.max_steering)
 
 
 @njit(cache=True)
-def _pursuer_steering(state, p: GameParams) -> float:
+def steer_pursuer(state, p: GameParams) -> float:
     """The steering of the pursuer's strategy `p.pursuer` in `state` (the module's
     docstring): pure pursuit and lead turn onto the line of sight or onto the intercept
     point within one step, proportional navigation turns at N times the line of sight's
@@ -191,16 +191,18 @@ def _pursuer_steering(state, p: GameParams) -> float:
     vy = evader_vy - p.pursuer_speed * math.sin(state[5])
     line_of_sight_rate = (rx * vy - ry * vx) / distance_squared
     turn_rate = NAVIGATION_CONSTANT * line_of_sight_rate
-    return _clip(turn_rate * p.wheelbase / p.pursuer_speed, p.max_steering)
+    return clip(turn_rate * p.wheelbase / p.pursuer_speed, p.max_steering)
 
 
 @njit(cache=True)
-def _step(state, evader_steering: float, pursuer_steering: float, p: GameParams, out) -> None:
+def step_players(
+    state, evader_steering: float, pursuer_steering: float, p: GameParams, out
+) -> None:
     """One Euler step of both players from `state` into `out`; both steering angles are
     clipped to the limit (the pursuer's strategy decides from the same `state`). With a
     walled arena the evader's new position is clamped to it (its heading is not touched)."""
-    psi_e = _clip(evader_steering, p.max_steering)
-    psi_p = _clip(pursuer_steering, p.max_steering)
+    psi_e = clip(evader_steering, p.max_steering)
+    psi_p = clip(pursuer_steering, p.max_steering)
     out[0] = state[0] + p.dt * p.evader_speed * math.cos(state[2])
     out[1] = state[1] + p.dt * p.evader_speed * math.sin(state[2])
     if p.arena_edge == EDGE_WALL:
@@ -213,11 +215,11 @@ def _step(state, evader_steering: float, pursuer_steering: float, p: GameParams,
 
 
 @njit(cache=True)
-def _outcome(state, steps: int, p: GameParams) -> int:
+def outcome_of(state, steps: int, p: GameParams) -> int:
     """The outcome after `steps` steps; when several hold at once the first of
     captured, collision, target, out_of_bounds, timeout wins. A walled arena never ends
     out_of_bounds."""
-    d_et, d_ep, d_eo = _distances(state, p)
+    d_et, d_ep, d_eo = distances(state, p)
     if d_ep <= p.capture_radius:
         return CAPTURED
     if d_eo <= 0.0:
@@ -234,10 +236,10 @@ def _outcome(state, steps: int, p: GameParams) -> int:
 
 
 @njit(cache=True)
-def _reward(before, after, outcome: int, p: GameParams, out) -> None:
+def reward_of(before, after, outcome: int, p: GameParams, out) -> None:
     """The vector reward (docs/algorithm.md eq. 2) plus the outcome's terminal bonus."""
-    et0, ep0, eo0 = _distances(before, p)
-    et1, ep1, eo1 = _distances(after, p)
+    et0, ep0, eo0 = distances(before, p)
+    et1, ep1, eo1 = distances(after, p)
     out[0] = ep1 - ep0 + p.terminal_bonus[outcome, 0]
     out[1] = et0 - et1 + p.terminal_bonus[outcome, 1]
     out[2] = eo1 - eo0 + p.terminal_bonus[outcome, 2]

@@ -26,7 +26,7 @@ N_OBJECTIVES = 3
 GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
 
 # how a preference (a unit direction d, weights w = d / sum(d)) picks a point of a set:
-# `_preferred_point`; the codes are the indices into PREFERENCE_MEASURES
+# `preferred_point_of`; the codes are the indices into PREFERENCE_MEASURES
 PREFERENCE_MEASURES = ("ray", "linear", "chebyshev", "box")
 RAY, LINEAR, CHEBYSHEV, BOX = range(len(PREFERENCE_MEASURES))
 PBI_PENALTY = 5.0  # the penalty of the distance from the direction under "box" (MOEA/D's)
@@ -227,10 +227,10 @@ class SetScratch(NamedTuple):
     """Work buffers of the set kernels, allocated once (`new_set_scratch`) and reused, so
     that a training step allocates nothing. A set of up to `size` points is held as three
     columns (`xs, ys, zs`, so that distance loops vectorise) with an integer label per
-    point (the action of each point of a rule's union); `_non_dominated_columns` marks its
+    point (the action of each point of a rule's union); `non_dominated_columns` marks its
     ND points in `keep` and compacts them, labels along, into `kept_*`. The rest is what
-    the ND filter, the choice of every ray (`_preferred_per_ray`) and the hypervolume of a
-    set of up to `n_rays` points (`_hypervolume_sorted`) need."""
+    the ND filter, the choice of every ray (`preferred_per_ray`) and the hypervolume of a
+    set of up to `n_rays` points (`hypervolume_sorted_rows`) need."""
 
     xs: np.ndarray  # (size,) the set
     ys: np.ndarray
@@ -253,7 +253,7 @@ class SetScratch(NamedTuple):
     projection: np.ndarray
     bounds: np.ndarray  # (2, 3): a set's ideal and nadir
     chosen: np.ndarray  # (n_rays,) int64: the point each ray picks
-    hv_order: np.ndarray  # (n_rays,) int64 and two (n_rays,): `_hypervolume_sorted`'s
+    hv_order: np.ndarray  # (n_rays,) int64 and two (n_rays,): `hypervolume_sorted_rows`'s
     hv_x: np.ndarray
     hv_y: np.ndarray
 
@@ -301,7 +301,7 @@ def _nd_columns(work: SetScratch, n: int) -> None:
 
 
 @njit(cache=True, inline="always")
-def _keep_marked(work: SetScratch, n: int, xs, ys, zs, labels) -> int:
+def keep_marked(work: SetScratch, n: int, xs, ys, zs, labels) -> int:
     """Compact the points `j < n` of the columns `xs, ys, zs` (and their `labels`) that
     `work.keep[j]` marks, in order, into `work.kept_*`; returns how many. The columns may
     be `work.kept_*` themselves: the copy runs forward."""
@@ -317,16 +317,16 @@ def _keep_marked(work: SetScratch, n: int, xs, ys, zs, labels) -> int:
 
 
 @njit(cache=True, inline="always")
-def _non_dominated_columns(work: SetScratch, n: int) -> int:
+def non_dominated_columns(work: SetScratch, n: int) -> int:
     """ND of the set `work.xs, ys, zs[:n]` (the ND operator), compacted in order, labels
     along, into `work.kept_*`; returns its size (`work.keep[:n]` tells which points
     stayed)."""
     _nd_columns(work, n)
-    return _keep_marked(work, n, work.xs, work.ys, work.zs, work.labels)
+    return keep_marked(work, n, work.xs, work.ys, work.zs, work.labels)
 
 
 @njit(cache=True, inline="always")
-def _kept_rows(work: SetScratch, m: int, out) -> None:
+def kept_rows(work: SetScratch, m: int, out) -> None:
     """`out[:m]` (rows of 3) <- the compacted set `work.kept_*[:m]`."""
     for j in range(m):
         out[j, 0] = work.kept_x[j]
@@ -335,7 +335,7 @@ def _kept_rows(work: SetScratch, m: int, out) -> None:
 
 
 @njit(cache=True)
-def _order_desc_small(values, n, order) -> None:
+def order_desc_small(values, n, order) -> None:
     """`order[:n]`: indices by `values` descending, ties by index ascending (insertion
     sort: for the few points of one Q-set)."""
     for a in range(n):
@@ -348,14 +348,14 @@ def _order_desc_small(values, n, order) -> None:
 
 
 @njit(cache=True)
-def _hypervolume(points, n, reference) -> float:
+def hypervolume_rows(points, n, reference) -> float:
     """Exact hypervolume of a small set `points[:n]` w.r.t. `reference` (allocating)."""
     order = np.argsort(-points[:n, 2], kind="mergesort")
-    return _hypervolume_sorted(points, n, reference, order, np.empty(n), np.empty(n))
+    return hypervolume_sorted_rows(points, n, reference, order, np.empty(n), np.empty(n))
 
 
 @njit(cache=True)
-def _hypervolume_sorted(points, n, reference, order, sx, sy) -> float:
+def hypervolume_sorted_rows(points, n, reference, order, sx, sy) -> float:
     """Exact hypervolume of a small set `points[:n]` w.r.t. `reference`, given its rows in
     z-descending `order`: a sweep over the third objective keeping the 2-D staircase of the
     first two in a flat array, x ascending and y descending (`sx`, `sy`: scratch of n
@@ -527,7 +527,7 @@ def _non_dominated_of(points, n):
 def _hypervolume_of(points, n, reference) -> float:
     """The hypervolume of `points[:n]` by the kernel that suits n."""
     if n < SMALL_HV:
-        return _hypervolume(points, n, reference)
+        return hypervolume_rows(points, n, reference)
     keys = np.empty(n, dtype=np.uint64)
     work_order = np.empty(n, dtype=np.int64)
     work_keys = np.empty(n, dtype=np.uint64)
@@ -570,8 +570,8 @@ def _ray_distance(v0, v1, v2, d0, d1, d2):
 def _closest_to_ray(points, n, reference, direction) -> int:
     """Index of the row of `points[:n]` nearest the ray from `reference` along the unit
     `direction`; ties go to the larger projection `v.d`, then to the lower index (the
-    measure "ray" of `_preferred_point`)."""
-    return _preferred_point(
+    measure "ray" of `preferred_point_of`)."""
+    return preferred_point_of(
         points[:, 0],
         points[:, 1],
         points[:, 2],
@@ -612,7 +612,7 @@ def _closest_per_ray(xs, ys, zs, n, reference, directions_t, distance, projectio
 
 
 @njit(cache=True)
-def _set_bounds(xs, ys, zs, n, bounds) -> None:
+def set_bounds(xs, ys, zs, n, bounds) -> None:
     """`bounds[0]`: the ideal point of the set `xs, ys, zs[:n]` (the largest value of each
     objective), `bounds[1]`: its nadir (the least)."""
     bounds[0, 0] = bounds[1, 0] = xs[0]
@@ -634,10 +634,10 @@ def _box_share(value, nadir, span) -> float:
 
 
 @njit(cache=True)
-def _preferred_point(xs, ys, zs, n, measure, reference, d0, d1, d2, bounds) -> int:
+def preferred_point_of(xs, ys, zs, n, measure, reference, d0, d1, d2, bounds) -> int:
     """Index of the point of the set `xs, ys, zs[:n]` (n >= 1) that the preference of the
     unit direction `d` picks under `measure` (`PREFERENCE_MEASURES`), with
-    `w = d / sum(d)`; `bounds` holds the set's ideal and nadir (`_set_bounds`), which
+    `w = d / sum(d)`; `bounds` holds the set's ideal and nadir (`set_bounds`), which
     "chebyshev" and "box" read.
 
     - RAY: least distance `|q - R| sin eta` to the ray from `reference`, ties to the larger
@@ -713,19 +713,19 @@ def _preferred_point(xs, ys, zs, n, measure, reference, d0, d1, d2, bounds) -> i
 
 
 @njit(cache=True)
-def _preferred_per_ray(
+def preferred_per_ray(
     xs, ys, zs, n, measure, reference, directions_t, distance, projection, bounds, out
 ) -> None:
-    """`out[i]`: `_preferred_point` of every ray `i` (directions as columns
+    """`out[i]`: `preferred_point_of` of every ray `i` (directions as columns
     `directions_t` (3, H)) over the set `xs, ys, zs[:n]`. "ray" takes the vectorised
     `_closest_per_ray` (same choices); the other measures read the set's bounds, found
     once into the scratch `bounds` (2, 3), and score the set per ray."""
     if measure == RAY:
         _closest_per_ray(xs, ys, zs, n, reference, directions_t, distance, projection, out)
         return
-    _set_bounds(xs, ys, zs, n, bounds)
+    set_bounds(xs, ys, zs, n, bounds)
     for i in range(directions_t.shape[1]):
-        out[i] = _preferred_point(
+        out[i] = preferred_point_of(
             xs,
             ys,
             zs,
@@ -837,7 +837,7 @@ def closest_to_ray(points, reference, theta: float, phi: float) -> int:
 
 def preferred_point(points, reference, theta: float, phi: float, measure: str = "ray") -> int:
     """Index of the row of `points` that the preference `(theta, phi)` picks under
-    `measure`, one of `PREFERENCE_MEASURES` (see `_preferred_point`; `reference` is read by
+    `measure`, one of `PREFERENCE_MEASURES` (see `preferred_point_of`; `reference` is read by
     "ray" alone). `measure="ray"` is `closest_to_ray`."""
     array = _as_points(points)
     if array.shape[0] == 0:
@@ -850,10 +850,10 @@ def preferred_point(points, reference, theta: float, phi: float, measure: str = 
     xs, ys, zs = (np.ascontiguousarray(array[:, k]) for k in range(N_OBJECTIVES))
     n = array.shape[0]
     bounds = np.empty((2, N_OBJECTIVES))
-    _set_bounds(xs, ys, zs, n, bounds)
+    set_bounds(xs, ys, zs, n, bounds)
     code = PREFERENCE_MEASURES.index(measure)
     reference = _as_vector(reference, "reference")
-    return int(_preferred_point(xs, ys, zs, n, code, reference, d[0], d[1], d[2], bounds))
+    return int(preferred_point_of(xs, ys, zs, n, code, reference, d[0], d[1], d[2], bounds))
 
 
 def oplus(U, V) -> np.ndarray:

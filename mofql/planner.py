@@ -67,12 +67,12 @@ from mofql.game import (
     RUNNING,
     TARGET,
     GameParams,
-    _distances,
-    _outcome,
-    _pursuer_steering,
-    _reward,
-    _step,
-    _wrap_angle,
+    distances,
+    outcome_of,
+    reward_of,
+    steer_pursuer,
+    step_players,
+    wrap_angle,
 )
 from mofql.rollouts import Episodes, play_batch
 
@@ -102,7 +102,7 @@ def _cell_key(state, cell: float, headings: int) -> int:
     (clipped to +-2048 cells), the heading in `headings` bins."""
     ix = min(max(math.floor(state[0] / cell), -_HALF_RANGE), _HALF_RANGE - 1) + _HALF_RANGE
     iy = min(max(math.floor(state[1] / cell), -_HALF_RANGE), _HALF_RANGE - 1) + _HALF_RANGE
-    heading = _wrap_angle(state[2]) + math.pi  # (0, 2 pi]
+    heading = wrap_angle(state[2]) + math.pi  # (0, 2 pi]
     ih = min(int(heading / (2.0 * math.pi) * headings), headings - 1)
     return (ix << (2 * _COORDINATE_BITS)) | (iy << _COORDINATE_BITS) | ih
 
@@ -144,7 +144,7 @@ def _plan(start, weights, actions, interval, game, discount, beam, cell, heading
     states[0] = start
     returns[0] = 0.0
     plain[0] = 0.0
-    least[0] = _distances(start, game)[2]
+    least[0] = distances(start, game)[2]
     factors[0] = 1.0
     n = 1
     best_score = -np.inf
@@ -168,15 +168,15 @@ def _plan(start, weights, actions, interval, game, discount, beam, cell, heading
                 steps = depth * interval
                 outcome = RUNNING
                 for _ in range(interval):
-                    _step(state, actions[a], _pursuer_steering(state, game), game, next_state)
+                    step_players(state, actions[a], steer_pursuer(state, game), game, next_state)
                     steps += 1
-                    outcome = _outcome(next_state, steps, game)
-                    _reward(state, next_state, outcome, game, reward)
+                    outcome = outcome_of(next_state, steps, game)
+                    reward_of(state, next_state, outcome, game, reward)
                     for d in range(3):
                         total[d] += factor * reward[d]
                         total_plain[d] += reward[d]
                     factor *= discount
-                    nearest = min(nearest, _distances(next_state, game)[2])
+                    nearest = min(nearest, distances(next_state, game)[2])
                     state[:] = next_state
                     if outcome != RUNNING:
                         break

@@ -52,7 +52,7 @@ class FiguresUnavailable(ValueError):
     """matplotlib is not installed."""
 
 
-def _pyplot() -> Any:
+def load_pyplot() -> Any:
     try:
         import matplotlib
     except ImportError:
@@ -65,14 +65,14 @@ def _pyplot() -> Any:
 
 def png(figure: Any) -> bytes:
     """The figure as PNG bytes (and the figure closed)."""
-    plt = _pyplot()
+    plt = load_pyplot()
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110)
     plt.close(figure)
     return buffer.getvalue()
 
 
-def _angle(value: float) -> str:
+def angle_label(value: float) -> str:
     """An angle as a fraction of pi, as the paper labels them."""
     for denominator in (1, 2, 4, 8, 16):
         numerator = value * denominator / math.pi
@@ -98,7 +98,7 @@ def _axis_preference(theta: float, phi: float) -> str | None:
 
 
 def _preference(theta: float, phi: float) -> str:
-    text = f"θ = {_angle(theta)}, φ = {_angle(phi)}"
+    text = f"θ = {angle_label(theta)}, φ = {angle_label(phi)}"
     name = _axis_preference(theta, phi)
     return f"{text} ({name})" if name else text
 
@@ -172,7 +172,7 @@ def trajectory_figure(
 ) -> Any:
     """One rollout of the preference `(theta, phi)` in the arena, titled with the
     preference, the outcome and the start."""
-    plt = _pyplot()
+    plt = load_pyplot()
     trajectory = np.asarray(trajectory, dtype=np.float64)
     if trajectory.ndim != 2 or trajectory.shape[1] != 6:
         raise ValueError(f"a trajectory is (steps + 1, 6) game states, got {trajectory.shape}")
@@ -215,7 +215,7 @@ def trajectories_figure(
     """Greedy rollouts of `policy` from `start`: a row per theta, a column per phi (the
     paper's figure, and docs/algorithm.md's table), each panel titled with its outcome;
     the axis preferences are named."""
-    plt = _pyplot()
+    plt = load_pyplot()
     start = np.asarray(start, dtype=np.float64)
     config = policy.config
     # a fixed geometry in inches: a layout engine costs a second more per figure
@@ -241,7 +241,7 @@ def trajectories_figure(
             ending = f"{rollout.outcome.replace('_', ' ')} ({rollout.steps} steps)"
             title = f"{name}:\n{ending}" if name else ending  # bold on one line overflows
             if r == 0:
-                title = f"φ = {_angle(phi)}\n{title}"
+                title = f"φ = {angle_label(phi)}\n{title}"
             ax.set_title(title, fontsize=8, fontweight="bold" if name else "normal")
             ax.set_xticks([0, config.arena_width / 2, config.arena_width])
             ax.set_yticks([0, config.arena_height / 2, config.arena_height])
@@ -249,7 +249,7 @@ def trajectories_figure(
             # matplotlib updates every sibling's limits at each change)
             ax.tick_params(labelsize=7, labelleft=c == 0, labelbottom=r == len(thetas) - 1)
             if c == 0:
-                ax.set_ylabel(f"θ = {_angle(theta)}\ny (m)", fontsize=8)
+                ax.set_ylabel(f"θ = {angle_label(theta)}\ny (m)", fontsize=8)
             if r == len(thetas) - 1:
                 ax.set_xlabel("x (m)", fontsize=8)
     figure.suptitle(
@@ -285,7 +285,7 @@ def front_figure(
 
     from mofql.pareto import preferred_point
 
-    plt = _pyplot()
+    plt = load_pyplot()
     state = np.asarray(state, dtype=np.float64)
     observation = policy.observe(state)
     explanation = policy.explain(observation, theta, phi)
@@ -379,7 +379,7 @@ def curve_figure(
     policy during training (`(episode, probe)` pairs, `mofql.evaluation.probe`): the rate
     of the wanted outcome at each axis preference, and the return hypervolume on an axis of
     its own. Without probes the second panel says why there are none."""
-    plt = _pyplot()
+    plt = load_pyplot()
     values = np.asarray(hypervolumes, dtype=np.float64)
     figure, (ax, probe_ax) = plt.subplots(1, 2, figsize=(12.5, 4.4))
     ax.plot(values, color="tab:blue", alpha=0.4, linewidth=0.8, label="per episode")
@@ -482,7 +482,7 @@ def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
     (a moving mean of 1/20 of the episodes) and, from the probes (`(episode, probe)`
     pairs), the target-only target rate, the obstacle-only collision rate and the return
     hypervolume. Each run: `{"label", "hypervolumes", "probes"}`."""
-    plt = _pyplot()
+    plt = load_pyplot()
     figure, axes = plt.subplots(2, 2, figsize=(12.5, 8.0))
     hv_ax, *probe_axes = axes.ravel()
     colours = plt.get_cmap("tab10")
@@ -601,7 +601,7 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
     same. Each y axis starts at 0, so that small differences look small (unless the values
     span more than `LOG_DECADES` decades: then a log axis, named), and its panel states the
     range of the values."""
-    plt = _pyplot()
+    plt = load_pyplot()
     done = [c for c in cells if c.get("hv") is not None]
     if not done:
         raise ValueError("no finished cell to draw")
@@ -727,7 +727,7 @@ def synthetic_figure(seed: int = 9) -> Any:
     from mofql.pareto import hypervolume, non_dominated
     from mofql.synthetic import KINDS, synthetic_points
 
-    plt = _pyplot()
+    plt = load_pyplot()
     figure = plt.figure(figsize=(13, 5.2))
     for i, kind in enumerate(KINDS):
         points, surface = synthetic_points(kind, seed=seed)

@@ -15,6 +15,8 @@ Policy file (format version 1): a NumPy `.npz` archive (no pickles) holding
 - `ray_angles` `(H, 2)`, `reference` `(3,)`, `actions` `(m,)`;
 - the Q-sets `points` `(rules, m, H, 3)` with `counts` `(rules, m)`;
 - the fronts `front_points` `(rules, m*H, 3)`, `front_actions`, `front_counts`.
+The visit counts of the step sizes (`QTables.visits`) are training state, not the policy's:
+a checkpoint holds them, a policy file does not (a loaded policy's are zero).
 """
 
 from __future__ import annotations
@@ -33,19 +35,19 @@ from numba import njit
 from mofql.agent import (
     AgentParams,
     QTables,
-    _global_q,
-    _rule_action_for_ray,
     agent_params,
+    global_q_into,
     grid_params,
     new_tables,
     refresh_all,
+    rule_action_for_ray,
 )
 from mofql.config import TrainConfig
-from mofql.fuzzy import _fire, fire
-from mofql.game import OUTCOMES, _observation
+from mofql.fuzzy import fire, fire_rules
+from mofql.game import OUTCOMES, observe
 from mofql.game import game_state as game_state  # its home is mofql.game; README imports it here
 from mofql.pareto import ray_direction
-from mofql.rollouts import RULE_TABLE, _play
+from mofql.rollouts import RULE_TABLE, play_greedy
 from mofql.starts import evaluation_starts
 
 FORMAT = "mofql-policy"
@@ -59,7 +61,7 @@ def _preferred_actions(q: QTables, agent: AgentParams, direction, rules, strengt
     bounds = np.empty((2, 3))
     steering = 0.0
     for c in range(n):
-        chosen[c] = _rule_action_for_ray(q, agent, rules[c], direction, bounds)
+        chosen[c] = rule_action_for_ray(q, agent, rules[c], direction, bounds)
         steering += strengths[c] * agent.action_values[chosen[c]]
     return steering
 
@@ -73,11 +75,11 @@ def _steer_batch(q: QTables, agent: AgentParams, grid, inputs, directions, out) 
     bounds = np.empty((2, 3))
     one = directions.shape[0] == 1
     for i in range(inputs.shape[0]):
-        n = _fire(inputs[i], grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+        n = fire_rules(inputs[i], grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
         direction = directions[0] if one else directions[i]
         steering = 0.0
         for c in range(n):
-            action = _rule_action_for_ray(q, agent, rules[c], direction, bounds)
+            action = rule_action_for_ray(q, agent, rules[c], direction, bounds)
             steering += strengths[c] * agent.action_values[action]
         out[i] = steering
 
@@ -85,7 +87,7 @@ def _steer_batch(q: QTables, agent: AgentParams, grid, inputs, directions, out) 
 @njit(cache=True, nogil=True)
 def _observe_batch(states, game, inputs: int, out) -> None:
     for i in range(states.shape[0]):
-        _observation(states[i], game, inputs, out[i])
+        observe(states[i], game, inputs, out[i])
 
 
 @njit(cache=True)
@@ -93,7 +95,7 @@ def _ray_actions(q: QTables, agent: AgentParams, direction, out) -> None:
     """Every rule's action for the ray `direction`, into `out` (the rule table)."""
     bounds = np.empty((2, 3))
     for rule in range(out.shape[0]):
-        out[rule] = _rule_action_for_ray(q, agent, rule, direction, bounds)
+        out[rule] = rule_action_for_ray(q, agent, rule, direction, bounds)
 
 
 @dataclass(frozen=True)
@@ -207,7 +209,7 @@ class Policy:
                 "a game state must be 6 finite numbers (evader x y heading, pursuer x y heading)"
             )
         x = np.empty(len(self.input_names))
-        _observation(state, self._game, self._grid.inputs, x)
+        observe(state, self._game, self._grid.inputs, x)
         if not np.all(np.isfinite(x)):
             raise ValueError("the game state is too far out: a distance or an angle is not finite")
         return x
@@ -304,7 +306,7 @@ class Policy:
         """`Q*_i(x)` for every training ray: an `(H, 3)` array (docs/algorithm.md eq. 14)."""
         rules, strengths = fire(self.grid, self._input(observation))
         out = np.empty((self._agent.directions.shape[0], 3))
-        _global_q(self.tables, rules, strengths, rules.shape[0], out)
+        global_q_into(self.tables, rules, strengths, rules.shape[0], out)
         return out
 
     def default_start(self) -> np.ndarray:
@@ -352,7 +354,7 @@ class Policy:
                 raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
             game = game._replace(max_steps=max_steps)
         trajectory = np.empty((game.max_steps + 1, 6))
-        steps, outcome, episode_return, _, least = _play(
+        steps, outcome, episode_return, _, least = play_greedy(
             self._ray_table(direction),
             RULE_TABLE,
             self._agent.action_values,

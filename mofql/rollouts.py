@@ -25,24 +25,24 @@ import numpy as np
 from numba import njit
 
 from mofql.agent import grid_params
-from mofql.controllers import _controller_steering
-from mofql.fuzzy import _fire
+from mofql.controllers import steer_controller
+from mofql.fuzzy import fire_rules
 from mofql.game import (
     OUTCOMES,
     RUNNING,
-    _distances,
-    _observation,
-    _outcome,
-    _pursuer_steering,
-    _reward,
-    _step,
+    distances,
+    observe,
+    outcome_of,
+    reward_of,
+    steer_pursuer,
+    step_players,
 )
 
 RULE_TABLE = -1  # `controller` value of an evader that steers by its rule table
 
 
 @njit(cache=True, nogil=True)
-def _play(
+def play_greedy(
     rule_actions,
     controller,
     action_values,
@@ -69,29 +69,29 @@ def _play(
     weight = 1.0
     if record:
         trajectory[0] = state
-    least = _distances(state, game)[2]
+    least = distances(state, game)[2]
     steps = 0
     outcome = RUNNING
     steering = 0.0
     while outcome == RUNNING:
         if steps % interval == 0:  # a decision; in between, its steering is held
             if controller == RULE_TABLE:
-                _observation(state, game, grid.inputs, x)
-                n = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
+                observe(state, game, grid.inputs, x)
+                n = fire_rules(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
                 steering = 0.0
                 for c in range(n):
                     steering += strengths[c] * action_values[rule_actions[rules[c]]]
             else:
-                steering = _controller_steering(controller, state, game)
-        _step(state, steering, _pursuer_steering(state, game), game, next_state)
+                steering = steer_controller(controller, state, game)
+        step_players(state, steering, steer_pursuer(state, game), game, next_state)
         steps += 1
-        outcome = _outcome(next_state, steps, game)
-        _reward(state, next_state, outcome, game, reward)
+        outcome = outcome_of(next_state, steps, game)
+        reward_of(state, next_state, outcome, game, reward)
         for d in range(3):
             episode_return[d] += reward[d]
             discounted[d] += weight * reward[d]
         weight *= discount
-        least = min(least, _distances(next_state, game)[2])
+        least = min(least, distances(next_state, game)[2])
         if record:
             trajectory[steps] = next_state
         state, next_state = next_state, state
@@ -114,12 +114,12 @@ def _play_batch(
     discounted,
     least,
 ):
-    """`_play` of every rule table `p` (or the controller, for `p = 0` alone) from every
+    """`play_greedy` of every rule table `p` (or the controller, for `p = 0` alone) from every
     start `s`, into the `(P, S, ...)` output arrays."""
     unused = np.empty((1, 6))
     for p in range(outcomes.shape[0]):
         for s in range(starts.shape[0]):
-            n, outcome, total, total_discounted, nearest = _play(
+            n, outcome, total, total_discounted, nearest = play_greedy(
                 rule_tables[p],
                 controller,
                 action_values,

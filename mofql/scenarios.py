@@ -7,7 +7,7 @@ carries over to a pursuer or starts it never met is a measurement of data, not o
 The arena, the target and the obstacle stay the config's.
 
 Starts (`Scenario.starts`, one of `STARTS`):
-- `training`: the config's own start distribution (`mofql.starts._start`);
+- `training`: the config's own start distribution (`training_start`);
 - `close`: the evader anywhere in the arena at least `WALL_MARGIN` from each wall,
   heading uniform in [-pi, pi), at least `OBSTACLE_MARGIN` from the obstacle's boundary and
   outside the target disc; the pursuer at a distance uniform in
@@ -15,6 +15,8 @@ Starts (`Scenario.starts`, one of `STARTS`):
   facing the evader. The chase begins at close range, anywhere, in any direction.
 
 `SCENARIOS` names the ones the project measures; `scenario(name_or_dict)` reads one.
+`mofql.starts.TrainingGames` is what a training run plays: the config's own game, or a
+seeded mixture of these (`TrainConfig.train_scenarios`).
 """
 
 from __future__ import annotations
@@ -27,9 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from mofql.config import TrainConfig, _number
-from mofql.game import PURSUERS, heading_toward
-from mofql.starts import _start
+from mofql.checks import finite_number
+from mofql.game import PURSUERS, heading_toward, random_start
+
+# a scenario reads a `TrainConfig` (its arena, target, obstacle and start settings) without
+# importing it: `TrainConfig` checks its `train_scenarios` against `SCENARIOS`
+TrainConfig = Any
 
 STARTS = ("training", "close")
 MAX_PURSUER_SPEED = 10.0  # m/s; the evader's is 1 by default
@@ -41,6 +46,17 @@ OBSTACLE_MARGIN = 0.5
 # before the start is declared impossible (or the evader redrawn)
 EVADER_TRIES = 10_000
 PURSUER_TRIES = 100
+
+
+def training_start(config: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """A start of the config's own distribution (`start_evader_*`, `start_min_distance`)."""
+    return random_start(
+        rng,
+        config.game_params(),
+        config.start_evader_x,
+        (config.start_evader_y_min, config.start_evader_y_max),
+        config.start_min_distance,
+    )
 
 
 @dataclass(frozen=True)
@@ -70,7 +86,7 @@ class Scenario:
         ):
             value = getattr(self, name)
             try:
-                number = _number(name, value)
+                number = finite_number(name, value)
             except ValueError as error:
                 errors.append(str(error))
                 continue
@@ -121,7 +137,7 @@ class Scenario:
         """One start of this scenario, a game state `[evader x, y, heading, pursuer x, y,
         heading]`, in `config`'s arena with its target and obstacle."""
         if self.starts == "training":
-            return _start(config, rng)
+            return training_start(config, rng)
         return self._close_start(config, rng)
 
     def _close_start(self, config: TrainConfig, rng: np.random.Generator) -> np.ndarray:

@@ -35,7 +35,7 @@ def _softmax(out) -> None:
 
 
 @njit(cache=True)
-def _minmax_probabilities(hypervolumes, tau: float, out) -> None:
+def minmax_probabilities(hypervolumes, tau: float, out) -> None:
     """`softmax(tau * (HV(l, a) - min_b HV(l, b)) / (max_b HV(l, b) - min_b HV(l, b)))`;
     uniform when the rule's hypervolumes are all equal."""
     low = np.inf
@@ -50,7 +50,7 @@ def _minmax_probabilities(hypervolumes, tau: float, out) -> None:
 
 
 @njit(cache=True)
-def _action_probabilities(hypervolumes, tau: float, out) -> None:
+def softmax_probabilities(hypervolumes, tau: float, out) -> None:
     """`Pr(a | l) = softmax(tau * HV(l, a) / sum_b HV(l, b))` (docs/algorithm.md eq. 11);
     uniform when every hypervolume is zero."""
     total = 0.0
@@ -80,7 +80,7 @@ def action_probabilities(hypervolumes, tau: float, normalisation: str = "sum") -
         raise ValueError(f"normalisation must be sum or minmax, got {normalisation!r}")
     out = np.empty_like(array)
     if normalisation == "minmax":
-        _minmax_probabilities(array, tau, out)
+        minmax_probabilities(array, tau, out)
     else:
-        _action_probabilities(array, tau, out)
+        softmax_probabilities(array, tau, out)
     return out

@@ -18,20 +18,20 @@ import numpy as np
 
 from mofql.agent import (
     QTables,
-    _mean_global_hypervolume,
-    _run_episode,
-    _run_episode_threads,
     agent_params,
+    episode_work,
     grid_params,
     initial_tables,
+    mean_global_hypervolume,
     new_tables,
     refresh_all,
+    run_episode,
 )
 from mofql.config import TrainConfig
 from mofql.evaluation import held_out_starts, probe
 from mofql.game import OUTCOMES
 from mofql.policy import Policy
-from mofql.starts import episode_preference, evaluation_firing, training_episode
+from mofql.starts import TrainingGames, episode_preference, evaluation_firing
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,8 @@ class EpisodeMetrics:
 
 @dataclass
 class Checkpoint:
-    """Everything needed to continue a run: the config, the episodes done, the Q-sets."""
+    """Everything needed to continue a run: the config, the episodes done, the Q-sets and
+    the visit counts of their step sizes."""
 
     config: TrainConfig
     episodes_done: int
@@ -72,6 +73,7 @@ class Checkpoint:
             header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
             points=self.tables.points,
             counts=self.tables.counts,
+            visits=self.tables.visits,
         )
         return buffer.getvalue()
 
@@ -83,12 +85,19 @@ class Checkpoint:
             config = TrainConfig.from_stored(header["config"])
             tables = new_tables(config.rule_grid().n_rules, config.n_actions, config.n_rays)
             points, counts = archive["points"], archive["counts"]
+            # a checkpoint from before the visit counts: its runs learned at a constant alpha
+            visits = archive["visits"] if "visits" in archive.files else tables.visits
         except Exception as error:  # any damage reads as one clear error
             raise ValueError(f"not a mofql checkpoint ({error})") from None
-        if points.shape != tables.points.shape or counts.shape != tables.counts.shape:
+        if (
+            points.shape != tables.points.shape
+            or counts.shape != tables.counts.shape
+            or visits.shape != tables.visits.shape
+        ):
             raise ValueError("checkpoint arrays do not match its config")
         tables.points[...] = points
         tables.counts[...] = counts
+        tables.visits[...] = visits
         refresh_all(tables, agent_params(config))
         return cls(config, int(header["episodes_done"]), int(header["total_steps"]), tables)
 
@@ -165,7 +174,7 @@ def _run(
     reporter = reporter or Reporter()
     agent = agent_params(config)
     grid = grid_params(config)
-    game = config.game_params()
+    games = TrainingGames(config)
     if resume is not None:
         if resume.config != config:
             raise ValueError("the checkpoint was made with another training config")
@@ -178,7 +187,7 @@ def _run(
     if config.probe_every:
         # the probe's starts: held out, and apart from the harness's (its stream 0)
         probe_starts = held_out_starts(config, config.probe_starts, seed=1)
-    run_episode = _run_episode_threads if threads > 1 else _run_episode
+    work = episode_work(agent, threads)
 
     metrics: list[EpisodeMetrics] = []
     outcome_counts = dict.fromkeys(OUTCOMES[1:], 0)
@@ -187,19 +196,11 @@ def _run(
     began = time.perf_counter()
     episode = first
     while episode < config.episodes:
-        start, uniforms = training_episode(config, episode, grid.max_fired)
+        game, start, uniforms = games.episode(episode, grid.max_fired)
         steps, outcome, episode_return = run_episode(
-            tables,
-            agent,
-            game,
-            grid,
-            start,
-            uniforms,
-            threads,
-            config.decision_interval,
-            episode_preference(config, episode),
+            tables, agent, work, game, grid, start, uniforms, episode_preference(config, episode)
         )
-        hv = _mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)
+        hv = mean_global_hypervolume(tables, agent, eval_rules, eval_strengths, eval_counts)
         probed = None
         if config.probe_every and (episode + 1) % config.probe_every == 0:
             probed = probe(policy, probe_starts)

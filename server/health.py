@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+from datetime import timedelta
+
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
-from sqlalchemy import text
+from sqlalchemy import func, select, text
+from sqlalchemy.orm import Session
 
 import mofql
 from mofql.policy import FORMAT_VERSION
 from server.db import current_revision, head_revision
 from server.deps import DatabaseDep, SettingsDep
-from server.worker import repository as workers
+from server.models import Worker, utcnow
 
 health = APIRouter(tags=["health"])
 version = APIRouter(tags=["health"])
@@ -31,7 +34,7 @@ def readyz(db: DatabaseDep, settings: SettingsDep) -> JSONResponse:
             session.execute(text("SELECT 1"))
             revision, head = current_revision(db.engine), head_revision()
             checks["schema"] = "ok" if revision == head else f"at {revision}, head is {head}"
-            n, warming = workers.alive(session, settings.lease_seconds)
+            n, warming = workers_alive(session, settings.lease_seconds)
             checks["workers"] = f"{n} ready" if n else "none ready"
             if warming:  # loading (after an install: compiling) the kernels a job runs
                 checks["workers"] += f", {warming} warming up"
@@ -69,3 +72,15 @@ def get_version() -> VersionRead:
         schema_revision=head_revision(),
         policy_format_version=FORMAT_VERSION,
     )
+
+
+def workers_alive(session: Session, within_seconds: float) -> tuple[int, int]:
+    """(ready, warming up): the workers not stopped that beat within `within_seconds`."""
+    since = utcnow() - timedelta(seconds=within_seconds)
+    rows = session.execute(
+        select(Worker.ready_at.is_not(None), func.count())
+        .where(Worker.stopped_at.is_(None), Worker.heartbeat_at >= since)
+        .group_by(Worker.ready_at.is_not(None))
+    ).all()
+    counts = {bool(is_ready): int(n) for is_ready, n in rows}
+    return counts.get(True, 0), counts.get(False, 0)

@@ -144,7 +144,7 @@ class PolicyArtifact(Base):
 
 class Evaluation(Base):
     """The harness's measurement of a succeeded job's policy
-    (`mofql.benchmark.harness.evaluate_policy`), stored when the job succeeded."""
+    (`mofql.quality.stored.evaluate_policy`), stored when the job succeeded."""
 
     __tablename__ = "evaluations"
 

@@ -68,6 +68,8 @@ class ReferenceAgent:
             for rule in range(self.grid.n_rules)
             for a in range(config.n_actions)
         }
+        # n(l, a): the summed firing strength of the pair's updates so far
+        self.visits = dict.fromkeys(self.q, 0.0)
 
     def front(self, rule: int) -> tuple[np.ndarray, np.ndarray]:
         """Q*_l = ND(union_a q(l, a)) (eq. 13), with the action of each point."""
@@ -117,25 +119,32 @@ class ReferenceAgent:
         return int(np.searchsorted(np.cumsum(probabilities), uniform, side="right"))
 
     def update(self, rule, action, strength, reward, q_next, terminated) -> None:
-        """Eqs. 15, 16: C = union_i {q_j + alpha Phi (T_i - q_j)}, ND, prune."""
+        """Eqs. 15, 16: C = union_i {q_j + alpha_n Phi (T_i - q_j)}, ND, prune; with
+        alpha_n = alpha / (1 + n(l, a))^kappa (a constant alpha when kappa = 0)."""
         c = self.config
         q = self.q[rule, action]
+        step = c.alpha * strength
+        if c.alpha_decay > 0:
+            step = step / (1.0 + self.visits[rule, action]) ** c.alpha_decay
+        self.visits[rule, action] += strength
         candidates = []
         for i in range(len(self.angles)):
             target = reward if terminated else reward + c.gamma * q_next[i]
-            candidates.append(q + (c.alpha * strength) * (target - q))
+            candidates.append(q + step * (target - q))
         front = non_dominated(np.vstack(candidates))
         if len(front) > len(self.angles):
             keep = {self.pick(front, t, p) for t, p in self.angles}
             front = front[sorted(keep)]
         self.q[rule, action] = front
 
-    def episode(self, start: np.ndarray, uniforms: np.ndarray, direction: np.ndarray) -> int:
-        """One training episode (`direction`: its preference, for epsilon exploration);
-        returns its physics steps. With `decision_interval` k an
-        env step is one decision (k physics steps, summed reward, early stop at an
-        outcome), and `uniforms` has a row per decision."""
-        env = PursuitEvasionEnv(self.config)
+    def episode(
+        self, start: np.ndarray, uniforms: np.ndarray, direction: np.ndarray, game=None
+    ) -> int:
+        """One training episode (`direction`: its preference, for epsilon exploration) in
+        the game of the config `game` (by default the agent's); returns its physics steps.
+        With `decision_interval` k an env step is one decision (k physics steps, summed
+        reward, early stop at an outcome), and `uniforms` has a row per decision."""
+        env = PursuitEvasionEnv(game or self.config)
         x, _ = env.reset(options={"state": start})
         rules, strengths = fire(self.grid, x)
         t = 0

@@ -3,10 +3,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mofql.agent import _run_episode, agent_params, centre_out_order, grid_params, initial_tables
+from mofql.agent import (
+    agent_params,
+    centre_out_order,
+    episode_work,
+    grid_params,
+    initial_tables,
+    run_episode,
+)
 from mofql.config import TrainConfig
 from mofql.game import OUT_OF_BOUNDS
-from mofql.starts import episode_preference, training_episode
+from mofql.starts import TrainingGames, episode_preference, training_episode
 from tests.configs import paper_game
 from tests.reference import ReferenceAgent
 
@@ -39,6 +46,15 @@ from tests.reference import ReferenceAgent
         # linear measure, minmax exploration; seed 0, as its first episode leaves the arena
         # when the edge ends the game (seed 1's collides with the obstacle)
         TrainConfig(n_rays=3, alpha=0.3, seed=0),
+        # visit-count step sizes: alpha / (1 + n(l, a))^kappa
+        TrainConfig(n_rays=3, alpha=0.5, seed=0, alpha_decay=0.7),
+        # a mixture of scenarios: each episode its pursuer, its speed and its starts
+        TrainConfig(
+            n_rays=3,
+            alpha=0.3,
+            seed=4,
+            train_scenarios=("straight", "slow_pursuer", "close_starts"),
+        ),
     ],
     ids=[
         "H3",
@@ -58,19 +74,30 @@ from tests.reference import ReferenceAgent
         "epsilon-linear",
         "bearings",
         "defaults",
+        "alpha-decay",
+        "scenarios",
     ],
 )
 def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
     tables = initial_tables(config)
-    agent, grid, game = agent_params(config), grid_params(config), config.game_params()
+    agent, grid = agent_params(config), grid_params(config)
     reference = ReferenceAgent(config)
+    games, played = TrainingGames(config), set()
     for episode in range(3):
-        start, uniforms = training_episode(config, episode, grid.max_fired)
+        game, start, uniforms = games.episode(episode, grid.max_fired)
         preference = episode_preference(config, episode)
-        steps, _, _ = _run_episode(
-            tables, agent, game, grid, start, uniforms, 1, config.decision_interval, preference
+        steps, _, _ = run_episode(
+            tables, agent, episode_work(agent), game, grid, start, uniforms, preference
         )
-        assert steps == reference.episode(start, uniforms, preference)
+        scenario = games.scenarios[games.scenario_of(episode)] if games.scenarios else None
+        played.add(scenario)
+        assert steps == reference.episode(
+            start, uniforms, preference, scenario.apply(config) if scenario else None
+        )
+    if config.train_scenarios:
+        assert len(played) == 3  # each episode another scenario
+    if config.alpha_decay:  # the step sizes really fell
+        assert tables.visits.max() > 1  # a pair updated again, at a smaller step
     touched = 0
     for (rule, action), q in reference.q.items():
         count = tables.counts[rule, action]
@@ -83,19 +110,18 @@ def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):
         n = tables.front_counts[rule]
         np.testing.assert_allclose(tables.front_points[rule, :n], front, atol=1e-12)
         np.testing.assert_array_equal(tables.front_actions[rule, :n], actions)
-    if config.arena_edge == "wall":
+    if config.arena_edge == "wall" and not config.train_scenarios:  # seeds chosen for it
         # the walls were really met: the same first episode with an ending edge leaves
         end = config.replace(arena_edge="end")
         start, uniforms = training_episode(end, 0, grid.max_fired)
-        _, outcome, _ = _run_episode(
+        _, outcome, _ = run_episode(
             initial_tables(end),
             agent,
+            episode_work(agent),
             end.game_params(),
             grid,
             start,
             uniforms,
-            1,
-            end.decision_interval,
             np.ones(3),
         )
         assert outcome == OUT_OF_BOUNDS

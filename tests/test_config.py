@@ -34,6 +34,7 @@ def test_the_paper_preset_keeps_the_papers_values():
     assert (p.alpha, p.tau, p.gamma, p.n_rays, p.episodes) == (0.01, 2.0, 0.9, 10, 1000)
     assert (p.decision_interval, p.arena_edge, p.inputs) == (1, "end", "paper")
     assert (p.preference_measure, p.exploration) == ("ray", "boltzmann")
+    assert (p.alpha_decay, p.train_scenarios) == (0.0, ())  # a constant alpha, one game
     np.testing.assert_allclose(p.reference_point, [-2.1, -1.0, -1.0])
     assert p.rule_count() == 6**3 * 5
     # otherwise the project's defaults: the same scenario
@@ -126,6 +127,11 @@ def test_every_setting_is_documented():
             "distance_sets\\^3 \\* bearing_sets\\^2 = 20\\^3 \\* 6\\^2 = 288000 rules",
         ),
         ({"n_rays": 201}, "n_rays must be at most 200"),
+        ({"alpha_decay": 1.5}, "alpha_decay must be at most 1"),
+        ({"alpha_decay": -0.1}, "alpha_decay must be at least 0"),
+        ({"train_scenarios": ["standard", "moon"]}, "unknown scenario 'moon'; choose from"),
+        ({"train_scenarios": "standard"}, "train_scenarios must be a list of scenario names"),
+        ({"train_scenarios": ["lead", "lead"]}, "names a scenario twice"),
         ({"start_min_distance": 50.0}, "farthest a pursuer can start from the evader"),
     ],
 )
@@ -164,3 +170,15 @@ def test_the_start_distance_limit_is_the_farthest_reachable_start():
 def test_config_is_frozen():
     with pytest.raises(AttributeError):
         TrainConfig().alpha = 0.5  # type: ignore[misc]
+
+
+def test_training_scenarios_round_trip_and_a_faster_pursuer_lowers_the_reference():
+    config = TrainConfig(train_scenarios=["straight", "fast_pursuer"], alpha_decay=0.5)
+    assert config.train_scenarios == ("straight", "fast_pursuer")
+    assert TrainConfig.from_json(config.to_json()) == config
+    plain = TrainConfig()
+    # the evade reward of a 1.3 m/s pursuer reaches (1 + 1.3) dt a step, not (1 + 1.1) dt
+    assert config.reference_point[0] < plain.reference_point[0]
+    np.testing.assert_array_equal(config.reference_point[1:], plain.reference_point[1:])
+    slower = TrainConfig(train_scenarios=["slow_pursuer"])
+    np.testing.assert_array_equal(slower.reference_point, plain.reference_point)

@@ -7,7 +7,9 @@ import math
 import pytest
 
 from mofql.agent import initial_tables
-from mofql.benchmark.yardstick import (
+from mofql.config import TrainConfig
+from mofql.cost import estimate, format_bytes
+from mofql.quality.yardstick import (
     EVALUATION_PLANNER,
     EVALUATION_PLANNING_SECONDS,
     controller_seconds,
@@ -15,8 +17,6 @@ from mofql.benchmark.yardstick import (
     evaluation_planning_seconds,
     planning_seconds,
 )
-from mofql.config import TrainConfig
-from mofql.cost import estimate, format_bytes
 from mofql.train import run
 from tests.configs import paper_game
 

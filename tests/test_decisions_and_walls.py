@@ -11,12 +11,19 @@ import math
 import numpy as np
 import pytest
 
-from mofql.agent import _run_episode, agent_params, centre_out_order, grid_params, initial_tables
-from mofql.benchmark.scalarised import ScalarisedParams, _scalarised_episode
+from mofql.agent import (
+    agent_params,
+    centre_out_order,
+    episode_work,
+    grid_params,
+    initial_tables,
+    run_episode,
+)
 from mofql.config import TrainConfig
 from mofql.env import PursuitEvasionEnv
 from mofql.evaluation import held_out_starts
-from mofql.game import CAPTURED, OUT_OF_BOUNDS, OUTCOMES, _distances, _step
+from mofql.game import CAPTURED, OUT_OF_BOUNDS, OUTCOMES, distances, step_players
+from mofql.quality.scalarised import ScalarisedParams, ScalarisedTables, scalarised_episode
 from mofql.rollouts import play_batch
 from mofql.train import run
 from tests.configs import paper_game
@@ -91,9 +98,9 @@ def test_the_passing_state_is_captured_only_between_decisions():
     state, out = PASSING.copy(), np.empty(6)
     distance = []
     for _ in range(6):
-        _step(state, 0.0, 0.0, game, out)
+        step_players(state, 0.0, 0.0, game, out)
         state = out.copy()
-        distance.append(_distances(state, game)[1])
+        distance.append(distances(state, game)[1])
     captured = [d <= game.capture_radius for d in distance]
     assert captured == [False, False, False, True, True, False]
 
@@ -103,15 +110,15 @@ def test_training_rollouts_and_the_baseline_see_a_capture_between_decisions():
     game, grid = config.game_params(), grid_params(config)
     uniforms = np.zeros((config.max_steps, grid.max_fired))
     # MO-FQL training: the first decision's actions all tie, so it steers straight
-    steps, outcome, _ = _run_episode(
+    agent = agent_params(config)
+    steps, outcome, _ = run_episode(
         initial_tables(config),
-        agent_params(config),
+        agent,
+        episode_work(agent),
         game,
         grid,
         PASSING,
         uniforms,
-        1,
-        3,
         np.ones(3) / np.sqrt(3),
     )
     assert (steps, outcome) == (PASSING_CAPTURE_STEP, CAPTURED)
@@ -121,12 +128,14 @@ def test_training_rollouts_and_the_baseline_see_a_capture_between_decisions():
         action_values=config.actions,
         action_order=centre_out_order(config.n_actions),
         alpha=config.alpha,
+        alpha_decay=0.0,
         gamma=config.gamma,
         epsilon=0.0,
         decision_interval=3,
     )
-    q = np.zeros((config.rule_grid().n_rules, config.n_actions))
-    steps, outcome, _ = _scalarised_episode(q, params, game, grid, PASSING, uniforms, 400)
+    shape = (config.rule_grid().n_rules, config.n_actions)
+    tables = ScalarisedTables(np.zeros(shape), np.zeros(shape))
+    steps, outcome, _ = scalarised_episode(tables, params, game, grid, PASSING, uniforms, 400)
     assert (steps, outcome) == (PASSING_CAPTURE_STEP, CAPTURED)
     # greedy evaluation episodes of a rule table that always steers straight
     straight = np.full((1, config.rule_grid().n_rules), config.n_actions // 2)

@@ -105,7 +105,11 @@ def test_a_job_is_followed_from_queued_to_succeeded_and_its_deletion(service):
         assert stream.events[0] == ("ready", {"interval": 0.5})
         with service.client() as client:
             job = submit(client, {**TINY, "episodes": 300}, name="followed")
-            stream.wait(lambda _: any(j["status"] == "succeeded" for j in stream.of(job["id"])))
+            # training, then the stored evaluation with its planning: a loaded machine needs
+            # more than a minute
+            stream.wait(
+                lambda _: any(j["status"] == "succeeded" for j in stream.of(job["id"])), 240
+            )
             seen = stream.of(job["id"])
             assert seen[0]["status"] in ("queued", "running")  # a worker may claim it at once
             statuses = [j["status"] for j in seen]

@@ -16,11 +16,11 @@ from mofql.env import PursuitEvasionEnv
 from mofql.game import (
     OUTCOMES,
     PURSUERS,
-    _outcome,
-    _pursuer_steering,
-    _step,
-    _wrap_angle,
     game_state,
+    outcome_of,
+    steer_pursuer,
+    step_players,
+    wrap_angle,
 )
 from tests.configs import paper_game
 
@@ -155,7 +155,7 @@ def test_a_game_state_from_evader_and_pursuer_faces_the_pursuer_toward_the_evade
 
 
 def steering(pursuer, state, **config):
-    return _pursuer_steering(
+    return steer_pursuer(
         np.array(state, dtype=float), TrainConfig(pursuer=pursuer, **config).game_params()
     )
 
@@ -178,9 +178,9 @@ def chase(pursuer, state, **config):
     game = TrainConfig(pursuer=pursuer, **config).game_params()
     state, after = np.array(state, dtype=float), np.empty(6)
     for steps in range(1, game.max_steps + 1):
-        _step(state, 0.0, _pursuer_steering(state, game), game, after)
+        step_players(state, 0.0, steer_pursuer(state, game), game, after)
         state, after = after, state
-        outcome = _outcome(state, steps, game)
+        outcome = outcome_of(state, steps, game)
         if outcome:
             return OUTCOMES[outcome], steps
     raise AssertionError("the episode did not end")
@@ -204,7 +204,7 @@ def test_lead_aims_ahead_of_an_evader_crossing_the_line_of_sight(up):
     env.step(0.0)
     ex, ey, _, px, py, ph = env.state
     line_of_sight = math.atan2(ey - py, ex - px)
-    assert up * _wrap_angle(ph - line_of_sight) > 0.0  # turned past it, on the evader's side
+    assert up * wrap_angle(ph - line_of_sight) > 0.0  # turned past it, on the evader's side
 
 
 def test_lead_aims_at_the_intercept_point_when_within_one_step_of_it():
@@ -290,5 +290,5 @@ speed = st.floats(0.05, 10.0)
 )
 def test_every_pursuer_steers_within_the_limit(pursuer, state, evader_speed, pursuer_speed):
     config = TrainConfig(pursuer=pursuer, evader_speed=evader_speed, pursuer_speed=pursuer_speed)
-    psi = _pursuer_steering(np.array(state), config.game_params())
+    psi = steer_pursuer(np.array(state), config.game_params())
     assert math.isfinite(psi) and abs(psi) <= config.max_steering

@@ -14,10 +14,10 @@ from mofql.pareto import (
     SMALL_ND,
     _closest_per_ray,
     _closest_to_ray,
-    _hypervolume,
     _radix_order_desc,
     closest_to_ray,
     hypervolume,
+    hypervolume_rows,
     non_dominated,
     ominus,
     oplus,
@@ -192,7 +192,7 @@ def test_the_sweep_of_large_sets_matches_the_definition(points):
 def test_the_hypervolume_sweep_of_large_sets_matches_the_small_set_kernel(points):
     reference = np.array([-6.0, -6.0, -6.0])
     assert hypervolume(points, reference) == pytest.approx(
-        _hypervolume(points, len(points), reference), rel=1e-12, abs=1e-12
+        hypervolume_rows(points, len(points), reference), rel=1e-12, abs=1e-12
     )
 
 
@@ -248,7 +248,7 @@ def test_an_adversarial_staircase_front_stays_exact():
     points = np.column_stack([t, n - t, (t % 7) + t / n])
     np.testing.assert_array_equal(non_dominated(points), vectorised_non_dominated(points))
     assert hypervolume(points, [-1, -1, -1]) == pytest.approx(
-        _hypervolume(points, n, np.array([-1.0, -1.0, -1.0])), rel=1e-12
+        hypervolume_rows(points, n, np.array([-1.0, -1.0, -1.0])), rel=1e-12
     )
 
 

@@ -44,9 +44,9 @@ def test_the_trajectory_grid_is_rows_theta_columns_phi_with_the_axis_preferences
         np.testing.assert_allclose(ax.lines[0].get_xydata(), rollout.trajectory[:, :2])
         np.testing.assert_allclose(ax.lines[1].get_xydata(), rollout.trajectory[:, 3:5])
         if r == 0:  # each column headed by its phi
-            assert title.startswith(f"φ = {plots._angle(phi)}\n")
+            assert title.startswith(f"φ = {plots.angle_label(phi)}\n")
         if c == 0:  # each row labelled by its theta, in metres
-            assert ax.get_ylabel() == f"θ = {plots._angle(theta)}\ny (m)"
+            assert ax.get_ylabel() == f"θ = {plots.angle_label(theta)}\ny (m)"
         if r == len(thetas) - 1:
             assert ax.get_xlabel() == "x (m)"
         assert ax.get_xlim() == (0, policy.config.arena_width)

@@ -16,10 +16,10 @@ from mofql.fuzzy import fire
 from mofql.pareto import (
     PREFERENCE_MEASURES,
     _closest_per_ray,
-    _preferred_per_ray,
     closest_to_ray,
     directions_of,
     non_dominated,
+    preferred_per_ray,
     preferred_point,
     ray_angles,
     ray_direction,
@@ -107,7 +107,7 @@ def test_the_ray_measure_is_closest_to_ray(points, theta, phi):
 @settings(max_examples=150, deadline=None)
 @given(point_sets, st.sampled_from(MEASURES))
 def test_the_per_ray_loop_picks_what_the_one_ray_kernel_picks(points, measure):
-    """What pruning and the fronts per ray use (`_preferred_per_ray`) is the query's choice
+    """What pruning and the fronts per ray use (`preferred_per_ray`) is the query's choice
     (`preferred_point`) for every ray; under "ray" it is the vectorised loop."""
     angles_ = np.vstack([ray_angles(7), list(AXES.values())])
     directions_t = np.ascontiguousarray(directions_of(angles_).T)
@@ -116,7 +116,7 @@ def test_the_per_ray_loop_picks_what_the_one_ray_kernel_picks(points, measure):
     out = np.empty(h, dtype=np.int64)
     code = MEASURES.index(measure)
     scratch = (np.empty(h), np.empty(h), np.empty((2, 3)))
-    _preferred_per_ray(*columns, n, code, REFERENCE, directions_t, *scratch, out)
+    preferred_per_ray(*columns, n, code, REFERENCE, directions_t, *scratch, out)
     expected = [preferred_point(points, REFERENCE, t, p, measure) for t, p in angles_]
     assert out.tolist() == expected
     if measure == "ray":

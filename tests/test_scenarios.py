@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 from mofql.config import TrainConfig
-from mofql.scenarios import SCENARIOS, Scenario, scenario
-from mofql.starts import _start
+from mofql.scenarios import SCENARIOS, Scenario, scenario, training_start
 
 
 def test_the_named_scenarios_in_order():
@@ -112,7 +111,7 @@ def test_training_starts_are_the_configs_own():
         ours, theirs = np.random.default_rng(7), np.random.default_rng(7)
         for _ in range(20):
             np.testing.assert_array_equal(
-                SCENARIOS[name].draw_start(config, ours), _start(config, theirs)
+                SCENARIOS[name].draw_start(config, ours), training_start(config, theirs)
             )
 
 

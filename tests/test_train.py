@@ -74,6 +74,26 @@ def test_resumed_run_ends_with_the_q_sets_of_an_uninterrupted_one(small_config, 
     assert_same_q_sets(resumed.policy, small_result.policy)
 
 
+def test_a_resume_keeps_the_visit_counts_of_falling_step_sizes_and_the_scenario_draws(
+    small_config,
+):
+    config = small_config.replace(alpha_decay=0.5, train_scenarios=["straight", "close_starts"])
+    whole = run(config)
+    first = Recorder(stop_after=6, checkpoint_every=3)
+    run(config, first)
+    resumed = run(config, resume=Checkpoint.from_bytes(first.checkpoints[-1]))
+    assert_same_q_sets(resumed.policy, whole.policy)
+    np.testing.assert_array_equal(resumed.policy.tables.visits, whole.policy.tables.visits)
+    # the counts are the summed firing strengths: each decision's fired rules sum to 1
+    decisions = whole.policy.tables.visits.sum()
+    assert decisions == pytest.approx(
+        sum(-(-m.steps // config.decision_interval) for m in whole.metrics)
+    )
+    # and they matter: a constant alpha learns other Q-sets
+    constant = run(config.replace(alpha_decay=0.0))
+    assert not np.array_equal(constant.policy.tables.points, whole.policy.tables.points)
+
+
 def test_a_checkpoint_of_another_config_is_refused(small_config):
     recorder = Recorder(stop_after=1, checkpoint_every=1)
     run(small_config, recorder)

@@ -12,10 +12,19 @@ import math
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, create_model
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictFloat,
+    StrictInt,
+    create_model,
+)
 
 from mofql.config import PRESETS, TrainConfig
 from mofql.evaluation import QUALITY_REFERENCE
+from mofql.scenarios import SCENARIOS
 
 _REFERENCE = f"({', '.join(f'{v:g}' for v in QUALITY_REFERENCE)})"
 
@@ -31,6 +40,12 @@ def _bounds(meta: dict[str, Any]) -> dict[str, Any]:
     if meta["high"] is not None:
         bounds["lt" if meta.get("open_high") else "le"] = meta["high"]
     return bounds
+
+
+def _each_once(names: list[str]) -> list[str]:
+    if len(set(names)) != len(names):
+        raise ValueError("names a scenario twice")
+    return names
 
 
 def _config_field(f: dataclasses.Field) -> tuple[Any, Any]:
@@ -53,6 +68,13 @@ def _config_field(f: dataclasses.Field) -> tuple[Any, Any]:
         return Annotated[list[tuple[Angle, Angle]], Field(min_length=1)] | None, Field(
             default, description=doc
         )
+    if kind == "scenarios":
+        names = Annotated[
+            list[Literal[tuple(SCENARIOS)]],
+            Field(max_length=len(SCENARIOS), json_schema_extra={"uniqueItems": True}),
+            AfterValidator(_each_once),
+        ]
+        return names, Field(list(default), description=doc)
     raise AssertionError(f"unknown setting kind {kind}")
 
 

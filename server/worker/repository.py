@@ -1,5 +1,6 @@
-"""The worker's side of the database: the workers table (who is alive and ready, for
-/readyz), the queue (claims), leases, attempts, checkpoints written and jobs finished."""
+"""The worker's side of the database: the workers table (registration, heartbeats; who is
+alive and ready is /readyz's question, `server.health`), the queue (claims), leases,
+attempts, checkpoints written and jobs finished."""
 
 from __future__ import annotations
 
@@ -38,18 +39,6 @@ def stopped(session: Session, worker_id: str) -> None:
     session.execute(
         update(Worker).where(Worker.id == worker_id).values(stopped_at=utcnow(), job_pk=None)
     )
-
-
-def alive(session: Session, within_seconds: float) -> tuple[int, int]:
-    """(ready, warming up): the workers not stopped that beat within `within_seconds`."""
-    since = utcnow() - timedelta(seconds=within_seconds)
-    rows = session.execute(
-        select(Worker.ready_at.is_not(None), func.count())
-        .where(Worker.stopped_at.is_(None), Worker.heartbeat_at >= since)
-        .group_by(Worker.ready_at.is_not(None))
-    ).all()
-    counts = {bool(is_ready): int(n) for is_ready, n in rows}
-    return counts.get(True, 0), counts.get(False, 0)
 
 
 def get(session: Session, worker_id: str) -> Worker | None:

@@ -20,8 +20,8 @@ import uuid
 from collections.abc import Iterator
 from typing import Any
 
-from mofql.benchmark.harness import evaluate_policy
 from mofql.config import TrainConfig
+from mofql.quality.stored import evaluate_policy
 from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
 from server.db import Database
 from server.jobs import repository as jobs

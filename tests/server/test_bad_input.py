@@ -35,6 +35,8 @@ def _wrong_values(name: str) -> list:
         return [[1, 2], [1, 2, "x"], "abc", 5]
     if kind == "rays":
         return [[], [[0.1]], [[0.1, 3.0]], "rays"]
+    if kind == "scenarios":
+        return [["moon"], "standard", [3], None, ["lead", "lead"]]
     raise AssertionError(kind)
 
 

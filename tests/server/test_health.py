@@ -17,7 +17,9 @@ def _files(directory: Path) -> set[Path]:
 
 def test_readyz_waits_for_the_workers_to_warm_up_and_the_first_job_compiles_nothing(tmp_path):
     cache = tmp_path / "numba-cache"  # empty: the worker compiles every kernel, as after an install
-    service = Service(tmp_path, workers=1, NUMBA_CACHE_DIR=str(cache))
+    # and no plans cached either (else the warm-up reads its plan and never plans)
+    plans = tmp_path / "plans"
+    service = Service(tmp_path, workers=1, NUMBA_CACHE_DIR=str(cache), MOFQL_PLAN_CACHE=str(plans))
     service.start(wait=False)
     try:
         warming = None

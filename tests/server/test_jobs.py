@@ -639,3 +639,23 @@ def test_finished_jobs_and_emptied_sweeps_are_deleted_once_older_than_the_retent
             assert service.sql("SELECT count(*) FROM jobs") == [(0,)]
     finally:
         service.stop()
+
+
+def test_a_job_trains_against_a_mixture_of_scenarios_with_falling_step_sizes(client):
+    """The learner's settings travel through the service: the stored config keeps them and
+    the served policy is the local run's."""
+    config = {
+        **TINY,
+        "episodes": 12,
+        "alpha_decay": 0.5,
+        "train_scenarios": ["straight", "slow_pursuer", "close_starts"],
+    }
+    done = wait_for(client, submit(client, config)["id"])
+    assert done["status"] == "succeeded", done["error"]
+    assert done["config"]["train_scenarios"] == ["straight", "slow_pursuer", "close_starts"]
+    assert done["config"]["alpha_decay"] == 0.5
+    served = Policy.from_bytes(client.get(f"/v1/policies/{done['id']}/download").content)
+    local = mofql.run(mofql.TrainConfig.from_dict(done["config"])).policy
+    np.testing.assert_array_equal(served.tables.points, local.tables.points)
+    constant = mofql.run(mofql.TrainConfig.from_dict({**done["config"], "alpha_decay": 0.0}))
+    assert not np.array_equal(constant.policy.tables.points, local.tables.points)

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from mofql.agent import centre_out_order
-from mofql.benchmark.scalarised import ScalarisedPolicy, preference_weights, train_scalarised
 from mofql.config import TrainConfig
 from mofql.env import PursuitEvasionEnv
 from mofql.fuzzy import fire
 from mofql.pareto import ray_direction
-from mofql.starts import evaluation_starts, training_episode
+from mofql.quality.scalarised import ScalarisedPolicy, preference_weights, train_scalarised
+from mofql.starts import TrainingGames, evaluation_starts, training_episode
 from tests.configs import paper_game
 
 TARGET_ONLY = (math.pi / 2, math.pi / 2)
@@ -33,11 +33,16 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
     direction = ray_direction(theta, phi)
     w = direction / direction.sum()
     q = np.zeros((grid.n_rules, n))
-    env = PursuitEvasionEnv(config)
+    visits = np.zeros((grid.n_rules, n))  # summed firing strengths, for alpha_decay
+    games = TrainingGames(config)
     episodes = []
     steps = 0
     while steps < total_steps:
-        start, uniforms = training_episode(config, len(episodes), grid.max_fired)
+        _, start, uniforms = games.episode(len(episodes), grid.max_fired)
+        played = config
+        if games.scenarios:
+            played = games.scenarios[games.scenario_of(len(episodes))].apply(config)
+        env = PursuitEvasionEnv(played)
         x, _ = env.reset(options={"state": start})
         rules, strengths = fire(grid, x)
         t = 0
@@ -67,7 +72,9 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
                 )
             delta = r_w + config.gamma * V - Q
             for rule, a, s in pairs:
-                q[rule, a] += config.alpha * s * delta
+                step = config.alpha * s / (1.0 + visits[rule, a]) ** config.alpha_decay
+                visits[rule, a] += s
+                q[rule, a] += step * delta
             if terminated or truncated or steps == total_steps:
                 outcome = info["outcome"] or "cut"
                 episodes.append((info["steps"], outcome))
@@ -95,8 +102,16 @@ def reference_training(config: TrainConfig, theta, phi, total_steps, epsilon):
         paper_game(seed=6, max_steps=40, alpha=0.3, inputs="bearings_obstacle"),
         # the project's defaults: a decision every 5 physics steps, walls, 5 inputs
         TrainConfig(seed=6, max_steps=40, alpha=0.3),
+        # falling step sizes and a mixture of scenarios, as MO-FQL's training has them
+        TrainConfig(
+            seed=6,
+            max_steps=40,
+            alpha=0.5,
+            alpha_decay=0.6,
+            train_scenarios=["straight", "slow_pursuer", "close_starts"],
+        ),
     ],
-    ids=["bonuses", "timeouts", "k3", "bearings_obstacle", "defaults"],
+    ids=["bonuses", "timeouts", "k3", "bearings_obstacle", "defaults", "decay-scenarios"],
 )
 def test_compiled_learner_reproduces_the_plain_python_reference(config):
     theta, phi, epsilon, budget = 1.0, 0.7, 0.3, 703

@@ -21,7 +21,7 @@
   method, whatever it trained with).
 
 `compare(settings)` trains and evaluates everything and returns the rows (one per method,
-seed and preference) with the fronts; `mofql.benchmark.report` turns them into tables,
+seed and preference) with the fronts; `mofql.quality.report` turns them into tables,
 figures and verdicts.
 """
 
@@ -42,19 +42,16 @@ from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import (
     AXES,
-    DISCOUNT,
-    QUALITY_REFERENCE,
     START_STREAMS,
     held_out_starts,
     measurement_config,
-    play_preferences,
     simplex_weights,
 )
 from mofql.game import OUTCOMES
 from mofql.paper import PAPER_PHIS, PAPER_THETAS
 from mofql.pareto import directions_of
 from mofql.planner import PlannerSettings, decide, plan
-from mofql.plots import _angle
+from mofql.plots import angle_label
 from mofql.rollouts import RULE_TABLE, Episodes, play_batch
 from mofql.scenarios import SCENARIOS
 from mofql.train import run
@@ -94,7 +91,9 @@ class Preference:
 def preferences() -> list[Preference]:
     """The paper's grid (rows theta, columns phi, as its figure) and the three axes."""
     grid = [
-        Preference(f"θ={_angle(t)} φ={_angle(p)}", t, p) for t in PAPER_THETAS for p in PAPER_PHIS
+        Preference(f"θ={angle_label(t)} φ={angle_label(p)}", t, p)
+        for t in PAPER_THETAS
+        for p in PAPER_PHIS
     ]
     return grid + [Preference(label, t, p) for label, (t, p) in AXES.items()]
 
@@ -233,11 +232,11 @@ class Row:
         return self.outcome_counts[outcome] / self.starts
 
 
-def _angles(prefs: Sequence[Preference]) -> list[tuple[float, float]]:
+def preference_angles(prefs: Sequence[Preference]) -> list[tuple[float, float]]:
     return [(p.theta, p.phi) for p in prefs]
 
 
-def _rows(
+def method_rows(
     method: str,
     seed: int,
     prefs: Sequence[Preference],
@@ -289,7 +288,7 @@ def _scenario_rows(
     for name, starts in held.items():
         game = settings.evaluation_config(name).game_params()
         episodes = play_batch(config, starts, settings.discount, tables, game=game)
-        rows += _rows(method, seed, preferences(), episodes, budget, name)
+        rows += method_rows(method, seed, preferences(), episodes, budget, name)
     return rows
 
 
@@ -307,7 +306,7 @@ def _weight_runs(prefs: Sequence[Preference]) -> tuple[list[int], list[int]]:
     """The scalarised runs the preferences need: one per distinct ray direction (the grid's
     theta = 0 row is one direction). Returns (a preference of each run, each preference's
     run)."""
-    directions = np.round(directions_of(_angles(prefs)), 12)
+    directions = np.round(directions_of(preference_angles(prefs)), 12)
     first: dict[tuple[float, ...], int] = {}
     run_of = []
     for d in directions:
@@ -321,7 +320,7 @@ def _train_scalarised(
 ) -> list[Row]:
     """One scalarised FQL run per weight vector of the preferences: `total_steps`
     environment steps for all runs together, split evenly."""
-    from mofql.benchmark.scalarised import train_scalarised
+    from mofql.quality.scalarised import train_scalarised
 
     prefs = preferences()
     representatives, run_of = _weight_runs(prefs)
@@ -344,7 +343,7 @@ def _controllers(settings: Settings, held) -> list[Row]:
         for name, code in CONTROLLERS.items():
             episodes = play_batch(config, starts, settings.discount, controller=code)
             pref = Preference("full state", math.nan, math.nan)
-            rows += _rows(name, 0, [pref], episodes, [(0, 0, 0.0)], scenario)
+            rows += method_rows(name, 0, [pref], episodes, [(0, 0, 0.0)], scenario)
     return rows
 
 
@@ -372,7 +371,7 @@ def _seed_task(settings: Settings, seed: int, held) -> list[Row]:
         runs = len(_weight_runs(preferences())[0])
         rows += _train_scalarised(scalar_config, "scalarised-each", settings, held, budget * runs)
     if "morl-baselines" in settings.methods and settings.baselines_steps is None:
-        from mofql.benchmark.morl_baselines import METHODS
+        from mofql.quality.morl_baselines import METHODS
 
         # as many decisions as make the MO-FQL run's physics steps, k to a decision
         decisions = -(-budget // scalar_config.decision_interval)
@@ -395,7 +394,7 @@ def _train_morl_baselines(
     environment steps each: one agent of each per seed serving every preference (the
     `baselines` extra), learning in the MO-FQL run's game and measured in the standard
     scenario."""
-    from mofql.benchmark.morl_baselines import train_and_play
+    from mofql.quality.morl_baselines import train_and_play
 
     prefs = preferences()
     starts = held[MAIN_SCENARIO]
@@ -413,13 +412,13 @@ def _train_morl_baselines(
         )
         # the rows count physics steps, as MO-FQL's do
         cost = (result.episodes, result.physics_steps, result.seconds)
-        rows += _rows(method, config.seed, prefs, result.played, [cost] * len(prefs))
+        rows += method_rows(method, config.seed, prefs, result.played, [cost] * len(prefs))
     return rows
 
 
 def preference_weights_of(prefs: Sequence[Preference]) -> np.ndarray:
     """`(P, 3)` the weight vector of each preference (its ray direction summing to 1)."""
-    from mofql.benchmark.scalarised import preference_weights
+    from mofql.quality.scalarised import preference_weights
 
     return np.array([preference_weights(p.theta, p.phi) for p in prefs])
 
@@ -437,7 +436,7 @@ class YardstickPart:
 
 @dataclass
 class Yardstick:
-    """The planner's answers in one scenario (`mofql.benchmark.yardstick` uses them)."""
+    """The planner's answers in one scenario (`mofql.quality.yardstick` uses them)."""
 
     winnable: np.ndarray  # (S,) bool
     evadable: np.ndarray  # (S,) bool
@@ -467,7 +466,7 @@ def _planner_rows(settings: Settings, scenario: str, starts) -> list[Row]:
         settings.planner,
     )
     budget = [(0, 0, time.process_time() - began)] * len(prefs)
-    return _rows("planner", 0, prefs, plans.episodes(), budget, scenario)
+    return method_rows("planner", 0, prefs, plans.episodes(), budget, scenario)
 
 
 def _planner_part(settings: Settings, scenario: str, starts, part: str, block) -> YardstickPart:
@@ -613,7 +612,7 @@ def compare(settings: Settings, progress: Callable[[str], None] | None = None) -
         )
     own_budget = settings.baselines_steps is not None and "morl-baselines" in settings.methods
     if own_budget:
-        from mofql.benchmark.morl_baselines import METHODS
+        from mofql.quality.morl_baselines import METHODS
 
         tasks += [
             (f"{method} seed {s}", _baselines_task, (settings, s, held, method))
@@ -682,70 +681,3 @@ __all__ = [
     "held_out_starts",
     "preferences",
 ]
-
-
-EVALUATION_STARTS = 200  # the held-out starts of a stored evaluation (evaluate_policy)
-
-
-def evaluate_policy(
-    policy, starts: int = EVALUATION_STARTS, start_seed: int = 0, discount: float = DISCOUNT
-) -> dict[str, Any]:
-    """The harness's measurement of one MO-FQL policy (what `mofql compare --policy FILE`
-    reports and a finished job stores), in the policy's own game without its bonuses:
-    every preference of `preferences()` from the held-out starts, the return front's
-    metrics from `QUALITY_REFERENCE`, and the headline figures. Plain JSON types."""
-    from mofql.benchmark.metrics import expected_utility, sparsity, wilson_interval
-    from mofql.benchmark.yardstick import evaluation_yardstick
-    from mofql.pareto import hypervolume, non_dominated
-
-    game = measurement_config(policy.config)
-    held_out = held_out_starts(game, starts, start_seed)
-    prefs = preferences()
-    episodes = play_preferences(policy, _angles(prefs), held_out, discount, game.game_params())
-    rows = _rows("policy", policy.config.seed, prefs, episodes, [(0, 0, 0.0)] * len(prefs))
-    points = np.array([r.mean_discounted_return for r in rows])
-    front = non_dominated(points)
-    front_hypervolume = hypervolume(front, QUALITY_REFERENCE)
-    table = []
-    for r in rows:
-        intervals = {o: wilson_interval(r.outcome_counts[o], r.starts) for o in OUTCOME_NAMES}
-        table.append(
-            {
-                "preference": r.preference,
-                "theta": r.theta,
-                "phi": r.phi,
-                "outcome_counts": r.outcome_counts,
-                "outcome_rates": {o: r.rate(o) for o in OUTCOME_NAMES},
-                "outcome_intervals": {o: list(v) for o, v in intervals.items()},
-                "mean_least_obstacle_distance": r.mean_least_obstacle_distance,
-                "mean_steps": r.mean_steps,
-                "mean_return": list(r.mean_return),
-                "mean_discounted_return": list(r.mean_discounted_return),
-            }
-        )
-    by_label = {r.preference: r for r in rows}
-    yardstick = evaluation_yardstick(game, held_out, rows, discount)
-    return {
-        "starts": starts,
-        "start_seed": start_seed,
-        "discount": discount,
-        "preferences": table,
-        "front": {
-            "points": front.tolist(),
-            "reference": list(QUALITY_REFERENCE),
-            "hypervolume": front_hypervolume,
-            "expected_utility": expected_utility(front, simplex_weights()),
-            "sparsity": sparsity(front),
-            "cardinality": int(front.shape[0]),
-        },
-        "headline": {
-            "target_only_target_rate": by_label["target only"].rate("target"),
-            "obstacle_only_collision_rate": by_label["obstacle only"].rate("collision"),
-            "evade_only_capture_rate": by_label["evade only"].rate("captured"),
-            "return_hypervolume": front_hypervolume,
-            "normalised_expected_utility": (
-                None if yardstick is None else yardstick["normalised_expected_utility"]
-            ),
-        },
-        "yardstick": yardstick,
-    }

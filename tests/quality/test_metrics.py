@@ -1,4 +1,4 @@
-"""mofql.benchmark.metrics against closed formulas, hand cases, brute force, scipy and
+"""mofql.quality.metrics against closed formulas, hand cases, brute force, scipy and
 moocore."""
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mofql.benchmark.metrics import (
+from mofql.pareto import hypervolume
+from mofql.quality.metrics import (
     McNemar,
     PairedDifference,
     _average_ranks,
@@ -30,7 +31,6 @@ from mofql.benchmark.metrics import (
     spearman_interval,
     wilson_interval,
 )
-from mofql.pareto import hypervolume
 
 # ---------------------------------------------------------------------------------------
 # Wilson interval
@@ -438,7 +438,7 @@ def test_paired_difference_resamples_both_seeds_and_units():
 
 
 def test_paired_difference_in_blocks(monkeypatch):
-    import mofql.benchmark.metrics as metrics
+    import mofql.quality.metrics as metrics
 
     rng = np.random.default_rng(24)
     a, b = rng.normal(0.2, 1.0, size=(4, 30)), rng.normal(size=(4, 30))
@@ -636,7 +636,7 @@ def test_igd_plus_matches_brute_force(d):
 
 
 def test_igd_plus_in_blocks_matches_brute_force(monkeypatch):
-    import mofql.benchmark.metrics as metrics
+    import mofql.quality.metrics as metrics
 
     # a tiny block size forces the reference set through in many pieces
     monkeypatch.setattr(metrics, "_BLOCK_ELEMENTS", 7)

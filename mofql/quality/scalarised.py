@@ -23,8 +23,11 @@ out_of_bounds) and bootstrapping on a timeout (a truncation), as MO-FQL does. Wi
 `config.decision_interval = k` a "step" above is a decision, as in MO-FQL's training: the
 steering is held for k physics steps (fewer when an outcome or the step budget ends the
 episode at one of them), `r` is the sum of their vector rewards (so `r_w = w . r` of that
-sum) and `x'` the input after them. A whole episode runs in one compiled call, its
-buffers allocated once per episode.
+sum) and `x'` the input after them. A whole episode runs in one compiled call: the
+learner plays `mofql.episode`'s loop, the one MO-FQL's training plays, with its own
+`select` and `learn`. With `config.alpha_decay = kappa` the step of `q[l, a_l]` is
+`alpha Phi_l / (1 + n(l, a_l))^kappa`, as MO-FQL's; `config.train_scenarios` draws each
+episode's game, as MO-FQL's training does.
 """
 
 from __future__ import annotations
@@ -37,22 +40,15 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from mofql.agent import GridParams, centre_out_order, grid_params
 from mofql.config import TrainConfig
-from mofql.fuzzy import RuleGrid, _fire, fire
-from mofql.game import (
-    RUNNING,
-    TIMEOUT,
-    GameParams,
-    _observation,
-    _outcome,
-    _pursuer_steering,
-    _reward,
-    _step,
-)
+from mofql.episode import learn, play_episode, select
+from mofql.fuzzy import RuleGrid, fire
+from mofql.game import GameParams
 from mofql.pareto import ray_direction
-from mofql.starts import training_episode
+from mofql.starts import TrainingGames
 
 
 class ScalarisedParams(NamedTuple):
@@ -62,6 +58,7 @@ class ScalarisedParams(NamedTuple):
     action_values: np.ndarray  # (actions,) steering angle of each action
     action_order: np.ndarray  # (actions,) actions from the centre out: the tie order
     alpha: float
+    alpha_decay: float  # kappa: the step size is alpha Phi / (1 + n(l, a))^kappa
     gamma: float
     epsilon: float
     decision_interval: int  # physics steps per decision
@@ -88,84 +85,83 @@ def _select_action(q, agent: ScalarisedParams, rule: int, uniform: float) -> int
     return _greedy_action(q, rule, agent.action_order)
 
 
-@njit(cache=True, nogil=True)
-def _scalarised_episode(
-    q, agent: ScalarisedParams, game: GameParams, grid: GridParams, start, uniforms, limit: int
-):
-    """One training episode from game state `start`, updating the q-table in place;
-    `uniforms[t, c]` picks the action of the `c`-th fired rule at decision `t`. The episode
-    ends at its outcome or after `limit` physics steps, whichever comes first; a cut at
-    `limit` is a truncation. Returns `(physics steps, outcome, scalarised return)`, with
-    outcome RUNNING for a cut episode."""
-    state = start.copy()
-    next_state = np.empty(6)
-    x = np.empty(grid.lows.shape[0])
-    rules = np.empty(grid.max_fired, dtype=np.int64)
-    strengths = np.empty(grid.max_fired)
-    next_rules = np.empty(grid.max_fired, dtype=np.int64)
-    next_strengths = np.empty(grid.max_fired)
-    chosen = np.empty(grid.max_fired, dtype=np.int64)
-    step_reward = np.empty(3)
-    reward = np.empty(3)
-    w = agent.weights
+class ScalarisedTables(NamedTuple):
+    """The learner's state: the q-table and each rule-action's visit count."""
 
-    _observation(state, game, grid.inputs, x)
-    n_fired = _fire(x, grid.lows, grid.highs, grid.n_sets, grid.kind, rules, strengths)
-    n_next = 0
-    steps = 0
-    decisions = 0
-    scalar_return = 0.0
-    outcome = RUNNING
-    while True:
-        # each fired rule picks an action; psi = sum_l Phi_l a_l and Q(x, a) together
-        steering = 0.0
+    q: np.ndarray  # (rules, actions)
+    visits: np.ndarray  # (rules, actions) the summed firing strength of its updates
+
+
+def _is_scalarised(learner) -> bool:
+    return getattr(learner, "instance_class", None) is ScalarisedParams  # a numba named tuple
+
+
+@overload(select)
+def _select(learner, q, work, rule, uniform, preference):
+    """A fired rule's epsilon-greedy action (`_select_action`)."""
+    if not _is_scalarised(learner):
+        return None
+
+    def select_scalarised(learner, q, work, rule, uniform, preference):
+        return _select_action(q.q, learner, rule, uniform)
+
+    return select_scalarised
+
+
+@overload(learn)
+def _learn(learner, q, work, fired, chosen, reward, next_fired, bootstrap):
+    """The TD update of the module's docstring: `Q(x, a)` and `V(x')` read the table
+    before the decision's updates, `V(x') = 0` at a terminal outcome."""
+    if not _is_scalarised(learner):
+        return None
+
+    def learn_scalarised(learner, q, work, fired, chosen, reward, next_fired, bootstrap):
+        rules, strengths, n_fired = fired
+        table, w = q.q, learner.weights
         q_x = 0.0
         for c in range(n_fired):
-            a = _select_action(q, agent, rules[c], uniforms[decisions, c])
-            chosen[c] = a
-            steering += strengths[c] * agent.action_values[a]
-            q_x += strengths[c] * q[rules[c], a]
-        decisions += 1
-        # the steering is held for the decision's physics steps; their vector rewards are
-        # summed into the decision's, which is scalarised
-        for k in range(agent.decision_interval):
-            _step(state, steering, _pursuer_steering(state, game), game, next_state)
-            steps += 1
-            outcome = _outcome(next_state, steps, game)
-            _reward(state, next_state, outcome, game, step_reward)
-            scalar_return += w[0] * step_reward[0] + w[1] * step_reward[1] + w[2] * step_reward[2]
-            if k == 0:
-                reward[:] = step_reward
-            else:
-                reward += step_reward
-            state, next_state = next_state, state
-            if outcome != RUNNING or steps >= limit:
-                break
-        r_w = w[0] * reward[0] + w[1] * reward[1] + w[2] * reward[2]
-        target = r_w
-        if outcome in (RUNNING, TIMEOUT):
-            # a timeout or the budget's cut truncates: the value of x' still counts.
-            # V(x') reads the table before this decision's updates, like MO-FQL's Q*(x')
-            _observation(state, game, grid.inputs, x)
-            n_next = _fire(
-                x, grid.lows, grid.highs, grid.n_sets, grid.kind, next_rules, next_strengths
-            )
+            q_x += strengths[c] * table[rules[c], chosen[c]]
+        target = w[0] * reward[0] + w[1] * reward[1] + w[2] * reward[2]
+        if bootstrap:
+            next_rules, next_strengths, n_next = next_fired
             v_next = 0.0
             for c in range(n_next):
                 row = next_rules[c]
-                best = q[row, 0]
-                for a in range(1, q.shape[1]):
-                    best = max(best, q[row, a])
+                best = table[row, 0]
+                for a in range(1, table.shape[1]):
+                    best = max(best, table[row, a])
                 v_next += next_strengths[c] * best
-            target = r_w + agent.gamma * v_next
+            target = target + learner.gamma * v_next
         delta = target - q_x
         for c in range(n_fired):
-            q[rules[c], chosen[c]] += agent.alpha * strengths[c] * delta
-        if outcome != RUNNING or steps >= limit:
-            return steps, outcome, scalar_return
-        rules, next_rules = next_rules, rules
-        strengths, next_strengths = next_strengths, strengths
-        n_fired = n_next
+            rule, action = rules[c], chosen[c]
+            step = learner.alpha * strengths[c]
+            if learner.alpha_decay > 0.0:
+                step = step / (1.0 + q.visits[rule, action]) ** learner.alpha_decay
+            q.visits[rule, action] += strengths[c]
+            table[rule, action] += step * delta
+
+    return learn_scalarised
+
+
+def scalarised_episode(
+    q: ScalarisedTables,
+    agent: ScalarisedParams,
+    game: GameParams,
+    grid: GridParams,
+    start,
+    uniforms,
+    limit: int,
+):
+    """One training episode (`mofql.episode.play_episode`) from game state `start`,
+    updating the tables in place; `uniforms[t, c]` picks the action of the `c`-th fired rule
+    at decision `t`. The episode ends at its outcome or after `limit` physics steps, a cut
+    at `limit` being a truncation. Returns `(physics steps, outcome, return vector)`, with
+    outcome RUNNING for a cut episode."""
+    return play_episode(agent, q, None, game, grid, start, uniforms, limit, NO_PREFERENCE)
+
+
+NO_PREFERENCE = np.ones(3) / np.sqrt(3)  # the learner explores toward none
 
 
 def preference_weights(theta: float, phi: float) -> np.ndarray:
@@ -252,32 +248,34 @@ def train_scalarised(
         raise ValueError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
 
     grid = grid_params(config)
-    game = config.game_params()
     agent = ScalarisedParams(
         weights=weights,
         action_values=config.actions,
         action_order=centre_out_order(config.n_actions),
         alpha=config.alpha,
+        alpha_decay=config.alpha_decay,
         gamma=config.gamma,
         epsilon=float(epsilon),
         decision_interval=config.decision_interval,
     )
-    q = np.zeros((config.rule_grid().n_rules, config.n_actions))
+    shape = (config.rule_grid().n_rules, config.n_actions)
+    tables = ScalarisedTables(np.zeros(shape), np.zeros(shape))
+    games = TrainingGames(config)
     budget = None if total_steps is None else int(total_steps)
     steps = 0
     episode = 0
     began = time.perf_counter()
     while (episode < config.episodes) if budget is None else (steps < budget):
-        start, uniforms = training_episode(config, episode, grid.max_fired)
+        game, start, uniforms = games.episode(episode, grid.max_fired)
         limit = config.max_steps if budget is None else min(config.max_steps, budget - steps)
-        episode_steps, _, _ = _scalarised_episode(q, agent, game, grid, start, uniforms, limit)
+        episode_steps, _, _ = scalarised_episode(tables, agent, game, grid, start, uniforms, limit)
         steps += int(episode_steps)
         episode += 1
     wall_time = time.perf_counter() - began
     return ScalarisedPolicy(
         config=config,
         weights=weights,
-        q=q,
+        q=tables.q,
         steps=steps,
         episodes=episode,
         wall_time=wall_time,

@@ -1,4 +1,4 @@
-"""Metrics against the planner (mofql.benchmark.yardstick), the streams of held-out starts,
+"""Metrics against the planner (mofql.quality.yardstick), the streams of held-out starts,
 the scenarios and the paired verdicts of a comparison, on tiny settings."""
 
 from __future__ import annotations
@@ -11,24 +11,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mofql.benchmark import report
-from mofql.benchmark.harness import Settings, compare, preference_weights_of, preferences
-from mofql.benchmark.verdicts import Table
-from mofql.benchmark.yardstick import (
-    rate_on,
-    regret,
-    seed_scores,
-    served_utility_ratio,
-    simplex_utility_ratio,
-)
 from mofql.cli import main
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import HELD_OUT_TAG, held_out_starts, measurement_config, simplex_weights
 from mofql.game import CAPTURED, TARGET
 from mofql.planner import PlannerSettings
-from mofql.scenarios import SCENARIOS
-from mofql.starts import _start
+from mofql.quality import report
+from mofql.quality.harness import Settings, compare, preference_weights_of, preferences
+from mofql.quality.verdicts import Table
+from mofql.quality.yardstick import (
+    rate_on,
+    regret,
+    seed_scores,
+    served_utility_ratio,
+    simplex_utility_ratio,
+)
+from mofql.scenarios import SCENARIOS, training_start
 
 REFERENCE = np.array([-4.5, -2.0, -3.0])
 ROOT = Path(__file__).resolve().parents[2]
@@ -113,7 +112,7 @@ def test_the_selection_stream_is_the_one_settings_were_always_chosen_on_and_test
     config = measurement_config(TrainConfig())
     selection = held_out_starts(config, 20)
     rng = np.random.default_rng([HELD_OUT_TAG, 0, 0])  # the stream before it had a name
-    np.testing.assert_array_equal(selection, [_start(config, rng) for _ in range(20)])
+    np.testing.assert_array_equal(selection, [training_start(config, rng) for _ in range(20)])
     test = held_out_starts(config, 20, stream="test")
     assert not np.isclose(selection[:, None, :], test[None, :, :]).all(axis=2).any()
     with pytest.raises(ValueError, match="unknown start stream 'train'"):

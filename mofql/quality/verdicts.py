@@ -10,7 +10,7 @@
   bootstrap interval over seeds and starts and its p-value (`metrics.paired_difference`);
   "above" or "below" only when the interval excludes 0. Against a controller (one behaviour,
   no seeds) each seed's exact McNemar p-value on the discordant starts is given too.
-- **Against the planner** (`mofql.benchmark.yardstick`): normalised expected utility on the
+- **Against the planner** (`mofql.quality.yardstick`): normalised expected utility on the
   simplex and on the served preferences, the mean regret, the target rate on winnable starts
   and the capture rate on evadable ones, over seeds.
 - **Robustness**: the same headline in every scenario of the comparison, the controllers'
@@ -25,8 +25,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mofql.benchmark.harness import CONVERGENCE_STARTS, MAIN_SCENARIO, Comparison, Row
-from mofql.benchmark.metrics import (
+from mofql.game import OUTCOMES
+from mofql.quality.harness import CONVERGENCE_STARTS, MAIN_SCENARIO, Comparison, Row
+from mofql.quality.metrics import (
     Interval,
     PairedDifference,
     mcnemar,
@@ -34,8 +35,7 @@ from mofql.benchmark.metrics import (
     seed_interval,
     wilson_interval,
 )
-from mofql.benchmark.yardstick import seed_scores
-from mofql.game import OUTCOMES
+from mofql.quality.yardstick import seed_scores
 from mofql.scenarios import SCENARIOS
 
 # the axis preferences' headline: (column, preference, outcome)

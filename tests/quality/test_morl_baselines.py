@@ -16,13 +16,13 @@ pytest.importorskip("morl_baselines")
 
 import torch
 
-from mofql.benchmark import report
-from mofql.benchmark.harness import Preference, Settings, compare
-from mofql.benchmark.morl_baselines import METHODS, play, train_and_play
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import held_out_starts, measurement_config
 from mofql.game import OUTCOMES, RUNNING
+from mofql.quality import report
+from mofql.quality.harness import Preference, Settings, compare
+from mofql.quality.morl_baselines import METHODS, play, train_and_play
 from mofql.rollouts import play_batch
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -137,7 +137,7 @@ def test_the_module_imports_without_torch():
     script = (
         "import importlib.util, sys\n"
         "assert importlib.util.find_spec('torch') is None, 'torch is installed here'\n"
-        "import mofql.benchmark.morl_baselines as m\n"
+        "import mofql.quality.morl_baselines as m\n"
         "assert 'torch' not in sys.modules and 'morl_baselines' not in sys.modules\n"
         "from mofql.config import TrainConfig\n"
         "for train in (m.train_envelope, m.train_gpi_ls):\n"

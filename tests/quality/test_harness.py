@@ -10,13 +10,14 @@ import math
 import numpy as np
 import pytest
 
-from mofql.benchmark import harness, report
-from mofql.benchmark.harness import Settings, compare, evaluate_policy, preferences
 from mofql.cli import main
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import QUALITY_REFERENCE
 from mofql.pareto import hypervolume, non_dominated
+from mofql.quality import harness, report
+from mofql.quality.harness import Settings, compare, preferences
+from mofql.quality.stored import evaluate_policy
 from mofql.train import run
 
 TINY = Settings(
@@ -205,7 +206,7 @@ def test_compare_policy_prints_the_evaluation_a_job_stores(tmp_path, capsys):
 
 
 def test_a_game_too_costly_to_plan_gets_no_yardstick():
-    from mofql.benchmark.yardstick import EVALUATION_PLANNING_SECONDS
+    from mofql.quality.yardstick import EVALUATION_PLANNING_SECONDS
 
     config = TrainConfig(
         episodes=1, n_rays=3, max_steps=10_000, decision_interval=1, n_actions=101, probe_every=0
@@ -249,12 +250,12 @@ def test_a_policy_is_measured_in_its_own_game():
 
 
 def test_the_planners_convergence_line_reads_its_own_width_from_the_planner_rows():
-    from mofql.benchmark.harness import (
+    from mofql.planner import PlannerSettings, plan
+    from mofql.quality.harness import (
         CONVERGENCE_STARTS,
         _planned_config,
         preference_weights_of,
     )
-    from mofql.planner import PlannerSettings, plan
 
     settings = Settings(
         methods=("planner",),

@@ -19,7 +19,7 @@ starts. One agent serves every preference, as one MO-FQL run does:
   action by GPI over the trained weights `w_i`, `argmax_a max_i w . Q(x, w_i, a)`.
 
 Then, for each preference `(theta, phi)`, the weight vector `w` is its ray direction
-normalised to sum 1 (`mofql.benchmark.scalarised.preference_weights`), and the agent plays
+normalised to sum 1 (`mofql.quality.scalarised.preference_weights`), and the agent plays
 greedily from every start to the episode's end, measured as `mofql.rollouts.play_batch`
 measures a rule table: it decides at physics steps 0, k, 2k, ... (k the trained config's
 decision interval) and holds the action in between, while outcomes, returns, discounted
@@ -103,10 +103,10 @@ from typing import Any, NamedTuple, Protocol
 import gymnasium as gym
 import numpy as np
 
-from mofql.benchmark.scalarised import preference_weights
 from mofql.config import TrainConfig
 from mofql.env import DiscreteSteering, PursuitEvasionEnv
 from mofql.game import OUTCOMES
+from mofql.quality.scalarised import preference_weights
 from mofql.rollouts import Episodes, new_episodes
 
 INSTALL_HINT = "pip install 'mofql[baselines]'"
@@ -132,7 +132,7 @@ class _Library(NamedTuple):
     policy_evaluation_mo: Any
 
 
-def _require() -> _Library:
+def require_baselines() -> _Library:
     """Torch and the MORL-Baselines pieces used here, or an ImportError saying how to
     install them."""
     try:
@@ -294,7 +294,7 @@ def _check_steps(agent: Any, total_steps: int, name: str) -> None:
 def train_envelope(config: TrainConfig, total_steps: int, seed: int) -> Any:
     """An Envelope agent trained for exactly `total_steps` environment steps (seeded by
     `seed`, on the CPU, logging nothing)."""
-    library = _require()
+    library = require_baselines()
     total_steps = _positive_int(total_steps, "total_steps")
     seed = _seed(seed)
     env = _seeded_env(config, seed)
@@ -334,7 +334,7 @@ def _next_weight(support: Any, gpi_value: Callable[[np.ndarray], np.ndarray]) ->
 def train_gpi_ls(config: TrainConfig, total_steps: int, seed: int) -> Any:
     """A GPI-LS agent trained for exactly `total_steps` environment steps (seeded by
     `seed`, on the CPU, logging nothing), its weights picked by GPI linear support."""
-    library = _require()
+    library = require_baselines()
     total_steps = _positive_int(total_steps, "total_steps")
     seed = _seed(seed)
     env = _seeded_env(config, seed)
@@ -418,7 +418,7 @@ def play(
     `decision_interval` physics steps (default `config`'s) and measured at every one. All
     starts of a preference run side by side, so that each decision is one batched forward
     pass of the network."""
-    torch = _require().torch
+    torch = require_baselines().torch
     values = _VALUES[_method(method)](agent, torch)
     interval = _positive_int(
         config.decision_interval if decision_interval is None else decision_interval,

@@ -28,7 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from mofql.benchmark.harness import (
+from mofql.config import TrainConfig
+from mofql.evaluation import OBJECTIVES, QUALITY_REFERENCE, simplex_weights
+from mofql.pareto import hypervolume, non_dominated
+from mofql.quality.harness import (
     AXES,
     CLAIM_GRID,
     MAIN_SCENARIO,
@@ -38,7 +41,7 @@ from mofql.benchmark.harness import (
     Settings,
     claim_label,
 )
-from mofql.benchmark.metrics import (
+from mofql.quality.metrics import (
     Interval,
     bootstrap_interval,
     expected_utility,
@@ -47,9 +50,6 @@ from mofql.benchmark.metrics import (
     spearman_interval,
     wilson_interval,
 )
-from mofql.config import TrainConfig
-from mofql.evaluation import OBJECTIVES, QUALITY_REFERENCE, simplex_weights
-from mofql.pareto import hypervolume, non_dominated
 
 # the paper's trajectory claims: (name, metric of a row, angle, sign of rho the paper says)
 TRENDS = (
@@ -321,9 +321,9 @@ OUTCOME_COLOURS = {
 def outcomes_figure(comparison: Comparison, summary: Summary) -> Any:
     """Per learning method, the outcome shares (mean over seeds) of every preference as
     stacked bars; beside them the controllers."""
-    from mofql.plots import _pyplot
+    from mofql.plots import load_pyplot
 
-    plt = _pyplot()
+    plt = load_pyplot()
     rows = summary_rows(comparison)
     panels = len(summary.learning) + 1
     figure, axes = plt.subplots(panels, 1, figsize=(12, 2.8 * panels + 0.6), squeeze=False)
@@ -378,9 +378,9 @@ def outcomes_figure(comparison: Comparison, summary: Summary) -> Any:
 def fronts_figure(summary: Summary) -> Any:
     """The return fronts of every method (all seeds pooled, non-dominated per seed),
     projected on each pair of objectives, with the reference point."""
-    from mofql.plots import _pyplot
+    from mofql.plots import load_pyplot
 
-    plt = _pyplot()
+    plt = load_pyplot()
     figure, axes = plt.subplots(1, 3, figsize=(14, 4.8))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     markers = "os^DvP*X"
@@ -422,9 +422,9 @@ def fronts_figure(summary: Summary) -> Any:
 def claims_figure(summary: Summary) -> Any:
     """The paper's sweeps on the harness: the return-front hypervolume against each setting
     (mean over seeds, 95% bootstrap interval, every seed as a dot)."""
-    from mofql.plots import _pyplot
+    from mofql.plots import load_pyplot
 
-    plt = _pyplot()
+    plt = load_pyplot()
     figure, axes = plt.subplots(1, len(summary.claims), figsize=(4.6 * len(summary.claims), 3.8))
     for ax, (name, cells) in zip(np.atleast_1d(axes), summary.claims.items(), strict=True):
         values = [c["value"] for c in cells]
@@ -497,7 +497,7 @@ def _planner_note(settings: Settings) -> str:
 def _baselines_budget(settings: Settings, summary: Summary) -> list[str]:
     """The MORL-Baselines agents' training budget beside the MO-FQL run's (a line, if they
     ran): decisions, what the agents count, and physics steps, what MO-FQL counts."""
-    from mofql.benchmark.morl_baselines import METHODS
+    from mofql.quality.morl_baselines import METHODS
 
     ran = [m for m in METHODS if m in summary.budgets]
     if not ran:
@@ -540,7 +540,7 @@ def _front_values(summary: Summary) -> dict[str, dict[str, list[float]]]:
 
 
 def markdown(comparison: Comparison, summary: Summary, command: str) -> str:
-    from mofql.benchmark.verdicts import (
+    from mofql.quality.verdicts import (
         headline_lines,
         robustness_lines,
         verdict_lines,

@@ -7,7 +7,7 @@ of the attainable:
 
 - **Regret** of a preference: the mean over the starts of the planner's scalarised return
   minus the method's, `w . G*_s - w . G_s` (discounted returns, `w` the preference's weights,
-  `mofql.benchmark.scalarised.preference_weights`). Zero is as good as the planner; it can
+  `mofql.quality.scalarised.preference_weights`). Zero is as good as the planner; it can
   be negative on a start where the planner's beam missed a better plan.
 - **Normalised expected utility** (NEU): a method's expected utility over the planner's,
   the utilities measured from the hypervolume reference point `R` (`w . (G - R)`, positive
@@ -32,13 +32,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mofql.benchmark.harness import Comparison, Row, preference_weights_of, preferences
 from mofql.config import TrainConfig
 from mofql.controllers import CONTINUATION, CONTROLLERS, HEADINGS, LOOKAHEAD
 from mofql.evaluation import QUALITY_REFERENCE, simplex_weights
 from mofql.game import CAPTURED, TARGET
 from mofql.pareto import non_dominated
 from mofql.planner import ACTION_DTYPE, PLAN_BYTES, PlannerSettings, decide, plan
+from mofql.quality.harness import Comparison, Row, preference_weights_of, preferences
 
 
 def _returns(values: ArrayLike, name: str, ndim: int) -> np.ndarray:
