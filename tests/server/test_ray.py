@@ -109,7 +109,7 @@ def test_a_small_sweep_runs_on_ray(on_ray):
         sweep = client.post(
             "/v1/sweeps", json={"base": {**TINY, "episodes": 4}, "grid": {"seed": [1, 2, 3]}}
         ).json()
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 300  # three jobs, each evaluated with its planning
         while not sweep["done"]:
             assert time.monotonic() < deadline
             time.sleep(0.2)
