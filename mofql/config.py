@@ -29,7 +29,13 @@ from mofql.fuzzy import (
     make_rule_grid,
 )
 from mofql.game import ARENA_EDGES, OUTCOMES, PURSUERS, GameParams, max_step_reward
-from mofql.pareto import PREFERENCE_MEASURES, directions_of, ray_angles
+from mofql.pareto import (
+    PREFERENCE_MEASURES,
+    RAY_LAYOUTS,
+    SERVING_RULES,
+    directions_of,
+    layout_angles,
+)
 from mofql.scenarios import SCENARIOS
 from mofql.selection import EXPLORATIONS
 
@@ -164,7 +170,22 @@ class TrainConfig:
     n_actions: int = _setting(7, "steering actions evenly spaced in [-max, max]", "int", 2, 101)
     n_rays: int = _setting(10, "H: rays, and the most points a Q-set keeps", "int", 1, 200)
     rays: tuple | None = _setting(
-        None, "explicit (theta, phi) per ray; default: the even spread", "rays"
+        None, "explicit (theta, phi) per ray; default: the rays of ray_layout", "rays"
+    )
+    ray_layout: str = _setting(
+        "spread",
+        "where the n_rays training rays lie when rays is not given: spread the even "
+        "spread over the octant; vertices the three axis preferences (evade only, target "
+        "only, obstacle only) and the even spread of n_rays - 3",
+        "choice",
+        choices=RAY_LAYOUTS,
+    )
+    serving: str = _setting(
+        "preference",
+        "how the policy serves a preference: preference picks each rule's action by the "
+        "preference itself; nearest_ray by the training ray at the least angle from it",
+        "choice",
+        choices=SERVING_RULES,
     )
     tau: float = _setting(
         2.0, "softmax temperature of hypervolume action selection", "float", 0, 1e6
@@ -254,6 +275,12 @@ class TrainConfig:
                 f"n_rays ({self.n_rays}) must equal the number of rays given in rays "
                 f"({len(self.rays)})"
             )
+        if self.rays is not None and self.ray_layout != "spread":
+            errors.append(
+                f"ray_layout {self.ray_layout!r} places the default rays: give it or rays, not both"
+            )
+        if self.rays is None and self.ray_layout == "vertices" and self.n_rays < 3:
+            errors.append(f"ray_layout 'vertices' needs n_rays >= 3, got {self.n_rays}")
         if self.start_evader_y_min > self.start_evader_y_max:
             errors.append("start_evader_y_min must not exceed start_evader_y_max")
         if not 0 <= self.start_evader_x <= self.arena_width:
@@ -282,7 +309,7 @@ class TrainConfig:
         """`(H, 2)` array of each ray's `(theta, phi)`."""
         if self.rays is not None:
             return np.array(self.rays, dtype=np.float64).reshape(-1, 2)
-        return ray_angles(self.n_rays)
+        return layout_angles(self.n_rays, self.ray_layout)
 
     @property
     def ray_directions(self) -> np.ndarray:

@@ -7,7 +7,9 @@ functions below); the training loop calls the same kernels directly, without the
 - `non_dominated(points)`: the ND operator, eq. 8 (duplicates collapse to one row).
 - `hypervolume(points, reference)`: the exact 3-D hypervolume, eq. 10 (volume of the union of the
   boxes `[reference, q]`).
-- `ray_direction(theta, phi)`, `ray_directions(H)`: the sampling rays (docs/algorithm.md eq. 12).
+- `ray_direction(theta, phi)`, `ray_directions(H)`: the sampling rays (docs/algorithm.md eq. 12);
+  `layout_angles(H, layout)` each of `RAY_LAYOUTS`; `served_directions(directions, rays,
+  serving)` the direction each of `SERVING_RULES` serves a preference by.
 - `closest_to_ray(points, reference, theta, phi)`: the point a ray selects.
 - `preferred_point(points, reference, theta, phi, measure)`: the point a preference picks
   under each of `PREFERENCE_MEASURES` ("ray" is `closest_to_ray`).
@@ -30,6 +32,13 @@ GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
 PREFERENCE_MEASURES = ("ray", "linear", "chebyshev", "box")
 RAY, LINEAR, CHEBYSHEV, BOX = range(len(PREFERENCE_MEASURES))
 PBI_PENALTY = 5.0  # the penalty of the distance from the direction under "box" (MOEA/D's)
+# where the training rays lie: `layout_angles`
+RAY_LAYOUTS = ("spread", "vertices")
+# the three axis preferences, the simplex's vertices, as (theta, phi): evade only, target
+# only, obstacle only
+AXIS_ANGLES = ((math.pi / 2, 0.0), (math.pi / 2, math.pi / 2), (0.0, 0.0))
+# how a served preference reads the tables: `served_directions`
+SERVING_RULES = ("preference", "nearest_ray")
 
 
 # ---------------------------------------------------------------------------------------
@@ -810,6 +819,35 @@ def ray_angles(n_rays: int) -> np.ndarray:
     theta = np.arccos(1.0 - (i + 0.5) / n_rays)
     phi = (math.pi / 2) * np.mod(i * GOLDEN_FRACTION, 1.0)
     return np.column_stack([theta, phi])
+
+
+def layout_angles(n_rays: int, layout: str = "spread") -> np.ndarray:
+    """The `(theta, phi)` of `n_rays` training rays laid out by `layout`: "spread" is
+    `ray_angles(n_rays)`; "vertices" the three axis preferences (`AXIS_ANGLES`: evade
+    only, target only, obstacle only) first, then `ray_angles(n_rays - 3)`, so that every
+    served axis preference is a trained ray (docs/algorithm.md, "Ray layout and serving")."""
+    if layout not in RAY_LAYOUTS:
+        raise ValueError(f"layout must be one of {', '.join(RAY_LAYOUTS)}, got {layout!r}")
+    if layout == "spread":
+        return ray_angles(n_rays)
+    if isinstance(n_rays, bool) or not isinstance(n_rays, int | np.integer) or n_rays < 3:
+        raise ValueError(f"the vertices layout needs at least 3 rays, got {n_rays!r}")
+    vertices = np.array(AXIS_ANGLES)
+    return vertices if n_rays == 3 else np.vstack([vertices, ray_angles(n_rays - 3)])
+
+
+def served_directions(directions, rays, serving: str = "preference") -> np.ndarray:
+    """The direction that serves each preference direction (rows of `directions`) under
+    `serving`: "preference" the direction itself; "nearest_ray" the row of `rays` (the
+    training rays' unit directions) at the least angle from it, ties to the first, so that
+    a served policy is one that training bootstrapped its values under."""
+    if serving not in SERVING_RULES:
+        raise ValueError(f"serving must be one of {', '.join(SERVING_RULES)}, got {serving!r}")
+    directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    if serving == "preference":
+        return directions
+    rays = np.asarray(rays, dtype=np.float64).reshape(-1, 3)
+    return rays[np.argmax(directions @ rays.T, axis=1)]
 
 
 def directions_of(angles) -> np.ndarray:

@@ -46,7 +46,7 @@ from mofql.config import TrainConfig
 from mofql.fuzzy import fire, fire_rules
 from mofql.game import OUTCOMES, observe
 from mofql.game import game_state as game_state  # its home is mofql.game; README imports it here
-from mofql.pareto import ray_direction
+from mofql.pareto import ray_direction, served_directions
 from mofql.rollouts import RULE_TABLE, play_greedy
 from mofql.starts import evaluation_starts
 
@@ -230,11 +230,20 @@ class Policy:
             )
         return x
 
+    def served_direction(self, theta: float, phi: float) -> np.ndarray:
+        """The unit direction by which the preference `(theta, phi)` reads the tables:
+        its own, or under `config.serving = "nearest_ray"` the nearest training ray's
+        (docs/algorithm.md, "Ray layout and serving")."""
+        return self._served(ray_direction(theta, phi)[None])[0]
+
+    def _served(self, directions: np.ndarray) -> np.ndarray:
+        return served_directions(directions, self._agent.directions, self.config.serving)
+
     def explain(self, observation, theta: float, phi: float) -> Explanation:
         """The steering for `observation` (one value per input of `input_names`) and
         preference `(theta, phi)`, with the fired rules, their strengths and chosen
         actions."""
-        direction = ray_direction(theta, phi)
+        direction = self.served_direction(theta, phi)
         x = self._input(observation)
         rules, strengths = fire(self.grid, x)
         chosen = np.empty(rules.shape[0], dtype=np.int64)
@@ -287,7 +296,7 @@ class Policy:
                 f"give one preference for all {x.shape[0]} observations or one each, got "
                 f"{thetas.size}"
             )
-        directions = _directions(thetas.reshape(-1), phis.reshape(-1))
+        directions = self._served(_directions(thetas.reshape(-1), phis.reshape(-1)))
         out = np.empty(x.shape[0])
         _steer_batch(self.tables, self._agent, self._grid, np.ascontiguousarray(x), directions, out)
         return out
@@ -295,7 +304,7 @@ class Policy:
     def rule_actions(self, theta: float, phi: float) -> np.ndarray:
         """Every rule's action for the preference `(theta, phi)`: `(rules,)` action indices,
         the table that `mofql.rollouts.play_batch` rolls out."""
-        return self._ray_table(ray_direction(theta, phi))
+        return self._ray_table(self.served_direction(theta, phi))
 
     def _ray_table(self, direction) -> np.ndarray:
         table = np.empty(self.n_rules, dtype=np.int64)
@@ -345,7 +354,7 @@ class Policy:
         """A greedy episode of the preference `(theta, phi)` from the game state `start`,
         deciding every `config.decision_interval` physics steps; `max_steps` and the
         trajectory count physics steps."""
-        direction = ray_direction(theta, phi)
+        direction = self.served_direction(theta, phi)
         start = np.asarray(start, dtype=np.float64)
         self.observe(start)
         game = self._game

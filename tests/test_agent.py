@@ -55,6 +55,8 @@ from tests.reference import ReferenceAgent
             seed=4,
             train_scenarios=("straight", "slow_pursuer", "close_starts"),
         ),
+        # the axis preferences among the training rays: the vertices, then the spread
+        TrainConfig(n_rays=5, alpha=0.3, seed=0, ray_layout="vertices"),
     ],
     ids=[
         "H3",
@@ -76,6 +78,7 @@ from tests.reference import ReferenceAgent
         "defaults",
         "alpha-decay",
         "scenarios",
+        "vertices",
     ],
 )
 def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):

@@ -132,6 +132,13 @@ def test_every_setting_is_documented():
         ({"train_scenarios": ["standard", "moon"]}, "unknown scenario 'moon'; choose from"),
         ({"train_scenarios": "standard"}, "train_scenarios must be a list of scenario names"),
         ({"train_scenarios": ["lead", "lead"]}, "names a scenario twice"),
+        ({"ray_layout": "corners"}, "ray_layout must be one of spread, vertices"),
+        ({"serving": "nearest"}, "serving must be one of preference, nearest_ray"),
+        ({"ray_layout": "vertices", "n_rays": 2}, "ray_layout 'vertices' needs n_rays >= 3"),
+        (
+            {"ray_layout": "vertices", "n_rays": 1, "rays": [[0.5, 0.5]]},
+            "ray_layout 'vertices' places the default rays: give it or rays, not both",
+        ),
         ({"start_min_distance": 50.0}, "farthest a pursuer can start from the evader"),
     ],
 )
@@ -182,3 +189,16 @@ def test_training_scenarios_round_trip_and_a_faster_pursuer_lowers_the_reference
     np.testing.assert_array_equal(config.reference_point[1:], plain.reference_point[1:])
     slower = TrainConfig(train_scenarios=["slow_pursuer"])
     np.testing.assert_array_equal(slower.reference_point, plain.reference_point)
+
+
+def test_the_vertices_layout_trains_the_three_axis_preferences_first():
+    config = TrainConfig(ray_layout="vertices", n_rays=10)
+    np.testing.assert_allclose(
+        config.ray_directions[:3], np.eye(3), atol=1e-12
+    )  # evade only, target only, obstacle only
+    np.testing.assert_array_equal(config.ray_angles[3:], TrainConfig(n_rays=7).ray_angles)
+    # the default spread has no ray near an axis: its largest target weight is 0.81
+    spread = TrainConfig().ray_directions
+    assert (spread[:, 1] / spread.sum(axis=1)).max() < 0.82
+    assert TrainConfig.from_json(config.to_json()) == config
+    assert TrainConfig(ray_layout="vertices", n_rays=3).ray_angles.shape == (3, 2)

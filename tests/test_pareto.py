@@ -16,14 +16,17 @@ from mofql.pareto import (
     _closest_to_ray,
     _radix_order_desc,
     closest_to_ray,
+    directions_of,
     hypervolume,
     hypervolume_rows,
+    layout_angles,
     non_dominated,
     ominus,
     oplus,
     ray_angles,
     ray_direction,
     ray_directions,
+    served_directions,
 )
 from mofql.synthetic import KINDS, synthetic_points
 
@@ -331,3 +334,28 @@ def test_negative_zero_is_zero_for_the_large_set_kernels():
     front = non_dominated(points)
     np.testing.assert_array_equal(front, vectorised_non_dominated(points))
     assert np.array_equal(np.signbit(front), np.signbit(vectorised_non_dominated(points)))
+
+
+def test_a_served_direction_is_the_preference_or_its_nearest_ray():
+    rays = ray_directions(10)
+    rng = np.random.default_rng(2)
+    directions = np.abs(rng.normal(size=(200, 3)))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    np.testing.assert_array_equal(served_directions(directions, rays), directions)
+    nearest = served_directions(directions, rays, "nearest_ray")
+    for d, served in zip(directions, nearest, strict=True):
+        angles = np.arccos(np.clip(rays @ d, -1, 1))
+        np.testing.assert_array_equal(served, rays[np.argmin(angles)])
+    with pytest.raises(ValueError, match="serving must be one of preference, nearest_ray"):
+        served_directions(directions, rays, "closest")
+
+
+def test_the_vertices_layout_starts_with_the_axes_and_refuses_too_few_rays():
+    angles = layout_angles(5, "vertices")
+    np.testing.assert_allclose(directions_of(angles[:3]), np.eye(3), atol=1e-12)
+    np.testing.assert_array_equal(angles[3:], ray_angles(2))
+    np.testing.assert_array_equal(layout_angles(5), ray_angles(5))
+    with pytest.raises(ValueError, match="needs at least 3 rays, got 2"):
+        layout_angles(2, "vertices")
+    with pytest.raises(ValueError, match="layout must be one of spread, vertices"):
+        layout_angles(5, "corners")

@@ -224,6 +224,42 @@ def test_batches_equal_one_state_at_a_time(fixture, request):
     ]
 
 
+def test_nearest_ray_serving_answers_every_preference_as_its_nearest_training_ray(
+    small_result,
+):
+    """`serving = "nearest_ray"`: the policy a preference gets is the one training
+    bootstrapped under the training ray at the least angle from it."""
+    from mofql.pareto import ray_direction
+
+    own = small_result.policy
+    nearest = Policy(own.config.replace(serving="nearest_ray"), own.tables)
+    rng = np.random.default_rng(5)
+    states = np.column_stack(
+        [rng.uniform(0, 10, (50, 2)), rng.uniform(-3, 3, 50), rng.uniform(0, 10, (50, 2))]
+    )
+    observations = nearest.observe_batch(states)
+    rays = own.config.ray_directions
+    thetas, phis = rng.uniform(0, math.pi / 2, 50), rng.uniform(0, math.pi / 2, 50)
+    changed = 0
+    for x, state, theta, phi in zip(observations, states, thetas, phis, strict=True):
+        k = int(np.argmax(rays @ ray_direction(theta, phi)))
+        ray = tuple(own.ray_angles[k])
+        assert nearest.act(x, theta, phi) == own.act(x, *ray)
+        np.testing.assert_array_equal(nearest.rule_actions(theta, phi), own.rule_actions(*ray))
+        start = np.append(state, 0.0)
+        assert nearest.rollout(start, theta, phi).steps == own.rollout(start, *ray).steps
+        changed += nearest.act(x, theta, phi) != own.act(x, theta, phi)
+    assert changed > 0  # serving by the ray is not serving by the preference
+    assert nearest.act_batch(observations, thetas, phis).tolist() == [
+        nearest.act(x, t, p) for x, t, p in zip(observations, thetas, phis, strict=True)
+    ]
+    # a training ray is served as itself either way
+    for theta, phi in own.ray_angles:
+        np.testing.assert_array_equal(
+            nearest.rule_actions(theta, phi), own.rule_actions(theta, phi)
+        )
+
+
 def test_batches_refuse_what_is_wrong_naming_the_row(small_result):
     policy = small_result.policy
     good = np.tile([1.0, 5.0, 0.0, 3.0, 1.0, 0.0], (3, 1))

@@ -97,6 +97,9 @@ def test_cross_field_rules_and_server_limits_are_422(client):
     answer = client.post("/v1/jobs", json={"config": {"n_rays": 2, "rays": [[0.1, 0.2]]}})
     assert answer.status_code == 422
     assert "n_rays (2) must equal" in answer.json()["errors"][0]["message"]
+    vertices = client.post("/v1/jobs", json={"config": {"n_rays": 2, "ray_layout": "vertices"}})
+    assert vertices.status_code == 422
+    assert "'vertices' needs n_rays >= 3" in vertices.json()["errors"][0]["message"]
     big = client.post("/v1/jobs", json={"config": {"episodes": 10_000_000}})
     assert big.status_code == 422
     assert big.json()["errors"][0]["field"] == "config.episodes"

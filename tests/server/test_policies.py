@@ -55,6 +55,26 @@ def test_act_on_an_observation(client, finished_job, policy):
     assert answer["steering"] == pytest.approx(policy.act(np.array(body["observation"]), 0.4, 1.2))
 
 
+def test_a_policy_served_by_its_nearest_ray_answers_each_preference_as_that_ray(client):
+    """`ray_layout = "vertices"` trains the axis preferences; `serving = "nearest_ray"`
+    answers a preference with its nearest training ray's policy, over HTTP as locally."""
+    from tests.service import wait_for
+
+    config = {**TINY, "n_rays": 4, "ray_layout": "vertices", "serving": "nearest_ray"}
+    job = wait_for(client, submit(client, config)["id"])
+    assert job["status"] == "succeeded", job
+    assert (job["config"]["ray_layout"], job["config"]["serving"]) == ("vertices", "nearest_ray")
+    policy = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
+    np.testing.assert_allclose(policy.config.ray_directions[:3], np.eye(3), atol=1e-12)
+    url = f"/v1/policies/{job['id']}/act"
+    # near the target-only vertex: served as target only itself
+    near = client.post(url, json={"state": STATE, "theta": 1.5, "phi": 1.5}).json()
+    axis = client.post(url, json={"state": STATE, "theta": math.pi / 2, "phi": math.pi / 2})
+    assert near["steering"] == axis.json()["steering"]
+    x = policy.observe(game_state((1.0, 5.0, 0.0), (3.0, 1.0)))
+    assert near["steering"] == pytest.approx(policy.act(x, math.pi / 2, math.pi / 2), abs=1e-12)
+
+
 def test_act_on_an_observation_of_a_paper_inputs_policy_takes_its_four_inputs(client):
     """The inputs other than the default's (the bearings, 5 values): the paper's 4, with the
     heading."""
