@@ -22,7 +22,7 @@ from numba import njit, prange, types
 from numba.extending import overload
 from numba.typed import List
 
-from mofql.episode import learn, play_episode, select
+from mofql.episode import falling_step, learn, play_episode, select
 from mofql.pareto import (
     PREFERENCE_MEASURES,
     RAY,
@@ -354,10 +354,7 @@ def update_rule(
     writes q(l, a) back with its caches. tests/reference.py is the same update in plain
     numpy, one statement per equation; the compiled episodes must match it exactly
     (tests/test_agent.py)."""
-    step = agent.alpha * strength
-    if agent.alpha_decay > 0.0:
-        step = step / (1.0 + q.visits[rule, action]) ** agent.alpha_decay
-    q.visits[rule, action] += strength
+    step = falling_step(agent.alpha, agent.alpha_decay, strength, q.visits, rule, action)
     n = _candidates(
         q.points[rule, action],
         q.counts[rule, action],

@@ -48,6 +48,19 @@ def learn(learner, q, work, fired, chosen, reward, next_fired, bootstrap):
 
 
 @njit(cache=True)
+def falling_step(alpha, kappa, strength, visits, rule, action):
+    """The step size of rule `rule`'s action `action` fired at `strength`, for either
+    learner: `alpha Phi / (1 + n)^kappa` with `n = visits[rule, action]` the summed firing
+    strength of the pair's earlier updates (kappa 0: the paper's constant alpha), then
+    this update counted in `visits` (docs/algorithm.md, "Step sizes")."""
+    step = alpha * strength
+    if kappa > 0.0:
+        step = step / (1.0 + visits[rule, action]) ** kappa
+    visits[rule, action] += strength
+    return step
+
+
+@njit(cache=True)
 def play_decision(
     state, next_state, steering, game, interval, limit, steps, step_reward, reward, total
 ):

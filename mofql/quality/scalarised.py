@@ -44,7 +44,7 @@ from numba.extending import overload
 
 from mofql.agent import GridParams, centre_out_order, grid_params
 from mofql.config import TrainConfig
-from mofql.episode import learn, play_episode, select
+from mofql.episode import falling_step, learn, play_episode, select
 from mofql.fuzzy import RuleGrid, fire
 from mofql.game import GameParams
 from mofql.pareto import ray_direction
@@ -135,10 +135,9 @@ def _learn(learner, q, work, fired, chosen, reward, next_fired, bootstrap):
         delta = target - q_x
         for c in range(n_fired):
             rule, action = rules[c], chosen[c]
-            step = learner.alpha * strengths[c]
-            if learner.alpha_decay > 0.0:
-                step = step / (1.0 + q.visits[rule, action]) ** learner.alpha_decay
-            q.visits[rule, action] += strengths[c]
+            step = falling_step(
+                learner.alpha, learner.alpha_decay, strengths[c], q.visits, rule, action
+            )
             table[rule, action] += step * delta
 
     return learn_scalarised
