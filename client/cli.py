@@ -13,6 +13,7 @@ import argparse
 import itertools
 import json
 import sys
+import unicodedata
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -45,9 +46,23 @@ def _print_json(value: Any) -> None:
     print(json.dumps(value))
 
 
+def printable(text: str) -> str:
+    """`text` with every control and format character escaped (`\\x1b`, `\\r`, `\\u202e`), so
+    that a name a user gave cannot colour, move or retitle the terminal it is printed on."""
+    return "".join(
+        ch.encode("unicode_escape").decode("ascii")
+        if unicodedata.category(ch).startswith("C")
+        else ch
+        for ch in text
+    )
+
+
 def table(rows: Sequence[Sequence[Any]], header: Sequence[str]) -> str:
-    """Rows as aligned text columns."""
-    cells = [[str(h) for h in header], *[["" if v is None else str(v) for v in r] for r in rows]]
+    """Rows as aligned text columns, every cell `printable`."""
+    cells = [
+        [printable(str(h)) for h in header],
+        *[["" if v is None else printable(str(v)) for v in r] for r in rows],
+    ]
     widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
     lines = [
         "  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip() for row in cells
@@ -92,7 +107,7 @@ def _show_job(job: m.Job, as_json: bool) -> None:
             f"return hypervolume {q.return_hypervolume:.3f}{neu}"
         )
     if job.error:
-        print(f"error: {job.error}")
+        print(f"error: {printable(job.error)}")
 
 
 def _from_job(client: Client, job_id: str) -> dict[str, Any]:
@@ -383,7 +398,8 @@ def _show_sweep(sweep: m.Sweep, as_json: bool) -> None:
         _print_json(sweep)
         return
     counts = ", ".join(f"{n} {s}" for s, n in sweep.counts.items() if n)
-    print(f"sweep {sweep.id}{' ' + sweep.name if sweep.name else ''}: {counts}")
+    named = f" {printable(sweep.name)}" if sweep.name else ""
+    print(f"sweep {sweep.id}{named}: {counts}")
     rows = [
         [
             *(c.values.get(f) for f in sweep.fields),
@@ -457,7 +473,7 @@ def _one_line_errors(handler: Handler) -> Handler:
         try:
             return handler(args)
         except MofqlError as error:
-            raise UsageError(str(error)) from None
+            raise UsageError(printable(str(error))) from None
 
     return run
 

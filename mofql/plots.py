@@ -58,6 +58,9 @@ def load_pyplot() -> Any:
     except ImportError:
         raise FiguresUnavailable("figures need matplotlib: pip install 'mofql[plot]'") from None
     matplotlib.use("Agg")  # files only; no display needed
+    # every string is drawn as it is: a user's job name "$\\foo$" is text, not math text
+    # that fails to parse (no figure here writes math text)
+    matplotlib.rcParams["text.parse_math"] = False
     import matplotlib.pyplot as plt
 
     return plt

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import base64
 import functools
+import hashlib
+import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -103,6 +106,59 @@ class NoSniff:
 _NOSNIFF = (b"x-content-type-options", b"nosniff")
 
 
+class DocsPolicy:
+    """A Content-Security-Policy on the API's own documentation pages (/docs, /redoc and
+    Swagger UI's OAuth2 redirect), as strict as the dashboard's: their assets from this
+    origin only, no frame around them, and of inline script only the page's own, by its
+    SHA-256 (each page is one HTML body, read whole here before its headers go out)."""
+
+    PAGES = frozenset({"/docs", "/redoc", "/docs/oauth2-redirect"})
+    _INLINE = re.compile(rb"<script>(.*?)</script>", re.S)
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["path"] not in self.PAGES:
+            await self.app(scope, receive, send)
+            return
+        start: Message | None = None
+        body = bytearray()
+
+        async def with_policy(message: Message) -> None:
+            nonlocal start
+            if message["type"] == "http.response.start":
+                start = message
+                return
+            if message["type"] != "http.response.body" or start is None:
+                await send(message)
+                return
+            body.extend(message.get("body", b""))
+            if message.get("more_body", False):
+                return
+            start["headers"] = [
+                *start.get("headers", []),
+                (b"content-security-policy", self.policy(bytes(body))),
+            ]
+            await send(start)
+            await send({"type": "http.response.body", "body": bytes(body)})
+
+        await self.app(scope, receive, with_policy)
+
+    @classmethod
+    def policy(cls, html: bytes) -> bytes:
+        scripts = ["'self'"] + [
+            "'sha256-" + base64.b64encode(hashlib.sha256(script).digest()).decode() + "'"
+            for script in cls._INLINE.findall(html)
+        ]
+        return (
+            f"default-src 'self'; script-src {' '.join(scripts)}; style-src 'self' "
+            "'unsafe-inline'; img-src 'self' data: blob:; connect-src 'self'; font-src 'self'; "
+            "worker-src 'self' blob:; object-src 'none'; base-uri 'none'; frame-ancestors "
+            "'none'; form-action 'self'"
+        ).encode()
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
 
@@ -149,5 +205,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(TokenAuth, prefix="/v1")
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(problems.ServerErrors)  # a 500 from any layer inside it
+    app.add_middleware(DocsPolicy)
     app.add_middleware(NoSniff)  # outermost: on every answer, a 413, 401 or 500 included
     return app

@@ -101,7 +101,12 @@ def _serve(args: argparse.Namespace) -> int:
             port=settings.port,
             log_level="info",
             access_log=not args.no_access_log,
-            timeout_graceful_shutdown=5,
+            # open requests (an event stream never ends by itself) get 3 s, then the
+            # figures 1 s (`Figures.close`): a SIGTERM ends the service within 10 s
+            timeout_graceful_shutdown=3,
+            # uvicorn's own default believes the headers of any local client
+            proxy_headers=bool(settings.forwarded_allow_ips),
+            forwarded_allow_ips=settings.forwarded_allow_ips or None,
         )
     finally:
         executor.stop()

@@ -95,10 +95,23 @@ class Figures:
             self._pool = None
         broken.shutdown(wait=False, cancel_futures=True)
 
-    def close(self) -> None:
+    def close(self, grace: float = 1.0) -> None:
+        """Stop the figure processes: the waiting figures cancelled, one being drawn given
+        `grace` seconds and then killed, so that a SIGTERM of the service is not held up by
+        a long figure (its request is answered by no one: the service is going away)."""
         pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        if pool is None:
+            return
+        # the executor's own processes: it has no public way to stop one mid-task (3.14 adds
+        # terminate_workers)
+        processes = list(getattr(pool, "_processes", {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + grace
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()
+                process.join(5)
 
 
 def busy(retry_after: int) -> Problem:

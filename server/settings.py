@@ -78,6 +78,12 @@ class Settings(BaseSettings):
     token_cache_seconds: float = Field(
         2.0, ge=0, description="how long the API trusts its in-memory copy of the tokens"
     )
+    forwarded_allow_ips: str = Field(
+        "",
+        description="proxies whose X-Forwarded-For and X-Forwarded-Proto are believed "
+        "(comma-separated addresses or networks, * for any); empty: none, and the access log "
+        "names the connecting peer",
+    )
     busy_timeout_seconds: float = Field(
         30.0, gt=0, description="how long a query waits for a locked SQLite file"
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import time
 from collections.abc import Iterator
@@ -436,6 +437,40 @@ def test_compare_shows_the_differing_fields_and_the_curves_overlaid(tab, client,
     tab.page.wait_for_selector("#compare-curves[data-runs='2'] .main-svg")
     assert tab.page.locator("#compare-curves .cartesianlayer > .subplot").count() == 4
     tab.shot(shots, "compare")
+    tab.check()
+
+
+@pytest.mark.parametrize(
+    ("page", "drawn"), [("docs", "#swagger-ui .opblock-summary"), ("redoc", "redoc .menu-content")]
+)
+def test_the_api_docs_render_under_a_policy_that_forbids_frames(tab, page, drawn):
+    """/docs and /redoc draw the API from this origin alone under a Content-Security-Policy
+    (no frame around them, no script but theirs): every operation listed; what the policy
+    refuses is another host's alone (ReDoc's "powered by" logo from cdn.redoc.ly)."""
+    answer = tab.page.goto(f"{tab.service.url}/{page}")
+    policy = answer.headers["content-security-policy"]
+    assert "frame-ancestors 'none'" in policy and "'unsafe-inline'" not in policy.split(";")[1]
+    tab.page.wait_for_selector(drawn)
+    if page == "docs":
+        assert tab.page.locator("#swagger-ui .opblock-summary").count() >= 20
+    refused = [e for e in tab.errors if "violates the following Content Security Policy" in e]
+    assert all(re.search(r"'https://(?!127\.0\.0\.1)[^']+'", e) for e in refused), refused
+    tab.errors = [e for e in tab.errors if e not in refused]
+    tab.check()
+
+
+def test_names_with_html_show_as_text_in_the_compare_legend(tab, client):
+    """The chart library reads a subset of HTML in a trace's name: a name with a link and
+    bold text shows its characters, makes no link and sets nothing bold."""
+    names = ['<a href="https://example.com/">link</a>', "<b>bold</b> & <br>broken"]
+    jobs = [wait_for(client, submit(client, {**TINY, "episodes": 3}, name=n)["id"]) for n in names]
+    tab.open(f"#/compare?jobs={','.join(job['id'] for job in jobs)}")
+    tab.page.wait_for_selector("#compare-curves[data-runs='2'] .main-svg")
+    legend = tab.page.locator("#compare-curves .legend .legendtext")
+    shown = legend.evaluate_all("ts => ts.map(t => t.textContent)")
+    assert shown == [f"{job['id']} ({name})" for job, name in zip(jobs, names, strict=True)]
+    assert tab.page.locator("#compare-curves a").count() == 0
+    assert tab.page.locator("#compare-curves .legend tspan[style*='bold']").count() == 0
     tab.check()
 
 

@@ -338,3 +338,20 @@ def test_the_comparison_overlays_each_job_in_every_panel():
     assert axes[0].get_ylabel() == "global hypervolume (m³)"
     (legend,) = figure.legends
     assert [t.get_text() for t in legend.get_texts()] == ["job_a (tau 1)", "job_b (tau 5)"]
+
+
+@pytest.mark.parametrize(
+    "name", ["$\\foo$", "$" + "x^{" * 45 + "x" + "}" * 45 + "$", "50$ and 60$"]
+)
+def test_a_name_is_drawn_as_text_never_as_math(name):
+    """A job's or sweep's name reaches the titles and legends as it is: no math text to
+    fail to parse (an unknown command, a recursion too deep)."""
+    runs = [{"label": name, "hypervolumes": [1.0, 2.0], "probes": []}]
+    figure = plots.compare_figure(runs, title=name)
+    (legend,) = figure.legends
+    assert _texts(legend) == [name] and figure.get_suptitle() == name
+    assert plots.png(figure).startswith(b"\x89PNG")
+    curve = plots.curve_figure([1.0, 2.0], name, [], 0, 20)
+    assert plots.png(curve).startswith(b"\x89PNG")
+    fields, cells = _sweep({"tau": [1.0, 5.0]}, hv=lambda v: v["tau"])
+    assert plots.png(plots.sweep_figure(fields, cells, title=name)).startswith(b"\x89PNG")

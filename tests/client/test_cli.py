@@ -168,7 +168,7 @@ def test_cancel_and_sweeps(cli):
         "--set",
         "episodes=3",
         "--set",
-        "n_rays=2",
+        "n_rays=3",
         "--set",
         "eval_starts=2",
         "--grid",
@@ -389,7 +389,9 @@ def test_compare_jobs_names_the_differing_fields_and_overlays_their_curves(cli, 
     base = ["--set", "episodes=20", "--set", "n_rays=3", "--set", "eval_starts=2"]
     probed = [*base, "--set", "probe_every=5", "--set", "probe_starts=2"]
     a = json.loads(cli("submit", *probed, "--tau", "1.5", "--name", "a", "--json").stdout)["id"]
-    b = json.loads(cli("submit", *probed, "--tau", "4.0", "--name", "b", "--json").stdout)["id"]
+    # a name that is not math text: drawn as it is
+    b = json.loads(cli("submit", *probed, "--tau", "4.0", "--name", "$\\foo$", "--json").stdout)
+    b = b["id"]
     for job in (a, b):
         cli("wait", job, "--timeout", "120")
     out = tmp_path / "compare.png"
@@ -401,3 +403,21 @@ def test_compare_jobs_names_the_differing_fields_and_overlays_their_curves(cli, 
     assert out.read_bytes().startswith(b"\x89PNG")
     same = json.loads(cli("compare-jobs", a, a, "--json").stdout)
     assert same["differences"] == {} and same["figure"] is None
+
+
+def test_names_are_printed_with_their_control_characters_escaped(cli, mofql):
+    """A name with terminal sequences (a colour, a window title, a carriage return that
+    overwrites the line, a right-to-left override) prints as visible escapes, never as
+    instructions to the terminal."""
+    name = "\x1b[31mred\x1b]0;owned\x07\rover\u202eevil"
+    job = mofql.jobs.submit({**TINY, "episodes": 2}, name=name).id
+    sweep = mofql.sweeps.create({**TINY, "episodes": 2}, {"seed": [1]}, name=name).id
+    for printed in (
+        cli("list", "--limit", "200").stdout,
+        cli("status", job).stdout,
+        cli("sweep", "list", "--limit", "200").stdout,
+        cli("sweep", "status", sweep).stdout,
+    ):
+        assert not any(ch in printed for ch in "\x1b\x07\r\u202e")
+        assert "\\x1b[31mred\\x1b]0;owned\\x07\\rover\\u202eevil" in printed
+    assert json.loads(cli("status", job, "--json").stdout)["name"] == name  # JSON: as it is

@@ -3,12 +3,14 @@ figure processes of their own behind a bounded queue."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
 
+import httpx
 import pytest
 
 from mofql import plots
@@ -77,6 +79,24 @@ def test_curve_png_of_a_probed_job_draws_its_probes(client, finished_job):
     served, drawn = _curve(client, job, "probed-curve")
     assert served == drawn
     assert served != _curve(client, finished_job, "shared")[0]
+
+
+def test_names_are_drawn_as_text_in_the_curve_and_the_sweep_figure(client, finished_job):
+    """A name that math text cannot parse (an unknown command, a nesting too deep for it)
+    is drawn as it is: 200, the core's drawing of the same title."""
+    nested = "$" + "x^{" * 45 + "x" + "}" * 45 + "$"  # 183 characters
+    for name in ("$\\foo$", nested):
+        job = wait_for(client, submit(client, {**TINY, "episodes": 3}, name=name)["id"])
+        served, drawn = _curve(client, job, name)
+        assert served == drawn
+    body = {"base": {**TINY, "episodes": 3}, "grid": {"tau": [1.0, 5.0]}, "name": "$\\foo$"}
+    sweep = client.post("/v1/sweeps", json=body).json()
+    deadline = time.monotonic() + 60
+    while not sweep["done"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+        sweep = client.get(f"/v1/sweeps/{sweep['id']}").json()
+    _png(client.get(f"/v1/sweeps/{sweep['id']}/figure.png"))
 
 
 def test_a_sweep_over_alpha_and_seed_draws_alpha_on_an_axis(client):
@@ -185,3 +205,32 @@ def test_a_figure_process_that_dies_is_replaced(small_queue):
         assert _png(c.get(url)) == expected  # drawn by its replacement
         (replacement,) = _figure_processes(service)
         assert replacement != killed
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_sigterm_stops_the_service_within_seconds_with_a_figure_in_flight(tmp_path):
+    """A figure being drawn (its process held stopped here, as a long figure would hold it)
+    does not keep a SIGTERM of the service from ending it: exit within 10 s."""
+    service = Service(tmp_path, workers=1)
+    service.start()
+    try:
+        with service.client() as c:
+            job = wait_for(c, submit(c)["id"])
+            url = f"/v1/policies/{job['id']}/trajectories.png"
+            _png(c.get(url))  # the figure process exists
+            (drawer,) = _figure_processes(service)
+            os.kill(drawer, signal.SIGSTOP)
+            with ThreadPoolExecutor(1) as pool:
+                in_flight = pool.submit(lambda: httpx.get(f"{service.url}{url}", timeout=60))
+                time.sleep(1)
+                assert not in_flight.done()
+                began = time.monotonic()
+                service.process.send_signal(signal.SIGTERM)
+                service.process.wait(30)
+                took = time.monotonic() - began
+                assert took < 10, f"exit took {took:.1f} s"
+                # its request is not answered with a figure: the service went away
+                with contextlib.suppress(httpx.TransportError):
+                    assert in_flight.result().status_code >= 500
+    finally:
+        service.stop()

@@ -24,11 +24,17 @@ export function movingMean(values) {
   return [xs, ys];
 }
 
+// Text for Plotly, which reads a subset of HTML in its strings (<b>, <a href>, <br>): a
+// name a user gave shows as it is written, its < > & as characters, never as markup.
+function plain(text) {
+  return text.replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+}
+
 // A job's learning curve data from GET /v1/jobs/{id}/metrics (every page).
 export async function run(job) {
   const episodes = await every(`jobs/${job.id}/metrics`);
   return {
-    label: job.name ? `${job.id} (${job.name})` : job.id,
+    label: plain(job.name ? `${job.id} (${job.name})` : job.id),
     hypervolumes: episodes.map((e) => e.global_hypervolume),
     probes: episodes.filter((e) => e.probe).map((e) => [e.episode, e.probe]),
   };
