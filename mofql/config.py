@@ -2,9 +2,11 @@
 
 One flat, frozen dataclass (so that a sweep can vary any field by name).
 `TrainConfig.preset("paper")` gives the paper's values. The project's defaults differ from
-them in the learning rate and in what the ablation of docs/algorithm.md chose (a decision
+them in the learning rate, in what the ablation of docs/algorithm.md chose (a decision
 every 5 steps, walls, the bearing inputs, the linear preference measure, min-max
-exploration, gamma 0.97 per decision, 5000 episodes); that page says why.
+exploration, gamma 0.97 per decision, 5000 episodes) and in what the learner's measurements
+there chose (the axis preferences among the training rays, a falling step size, training
+against the seven scenarios' pursuers and starts); that page says why.
 """
 
 from __future__ import annotations
@@ -49,6 +51,9 @@ BEFORE_SETTING: dict[str, Any] = {
     "arena_edge": "end",
     "preference_measure": "ray",
     "exploration": "boltzmann",
+    "ray_layout": "spread",
+    "alpha_decay": 0.0,
+    "train_scenarios": (),
 }
 MAX_RULES = 50_000  # the Q-tables hold rules x actions x H points
 
@@ -173,8 +178,9 @@ class TrainConfig:
         None, "explicit (theta, phi) per ray; default: the rays of ray_layout", "rays"
     )
     ray_layout: str = _setting(
-        "spread",
-        "where the n_rays training rays lie when rays is not given: spread the even "
+        "vertices",
+        "where the n_rays training rays lie when rays is not given (given rays are used as "
+        "they are): spread the even "
         "spread over the octant; vertices the three axis preferences (evade only, target "
         "only, obstacle only) and the even spread of n_rays - 3",
         "choice",
@@ -193,7 +199,7 @@ class TrainConfig:
     gamma: float = _setting(0.97, "discount factor (per decision)", "float", 0, 1, open_high=True)
     alpha: float = _setting(0.2, "learning rate (the paper: 0.01)", "float", 0, 1, open_low=True)
     alpha_decay: float = _setting(
-        0.0,
+        0.5,
         "kappa: each rule's action learns at alpha / (1 + n)^kappa, n the summed firing "
         "strength of its updates so far; 0 keeps alpha constant (the paper)",
         "float",
@@ -243,10 +249,11 @@ class TrainConfig:
     )
     probe_starts: int = _setting(20, "held-out starts of each probe", "int", 1, 1000)
     train_scenarios: tuple = _setting(
-        (),
+        tuple(SCENARIOS),
         "named scenarios (mofql.scenarios.SCENARIOS) that training episodes draw from, "
-        "one uniformly per episode: its pursuer strategy and speed and its starts; empty: "
-        "every episode is the config's own game",
+        "one uniformly per episode: its pursuer strategy and speed and its starts (the "
+        "default: all seven); empty: every episode is the config's own game (its pursuer "
+        "and start settings, which otherwise set only the evaluation starts and probes)",
         "scenarios",
     )
 
@@ -275,12 +282,11 @@ class TrainConfig:
                 f"n_rays ({self.n_rays}) must equal the number of rays given in rays "
                 f"({len(self.rays)})"
             )
-        if self.rays is not None and self.ray_layout != "spread":
-            errors.append(
-                f"ray_layout {self.ray_layout!r} places the default rays: give it or rays, not both"
-            )
         if self.rays is None and self.ray_layout == "vertices" and self.n_rays < 3:
-            errors.append(f"ray_layout 'vertices' needs n_rays >= 3, got {self.n_rays}")
+            errors.append(
+                f"ray_layout 'vertices' needs n_rays >= 3, got {self.n_rays} (ray_layout "
+                "'spread' places fewer rays)"
+            )
         if self.start_evader_y_min > self.start_evader_y_max:
             errors.append("start_evader_y_min must not exceed start_evader_y_max")
         if not 0 <= self.start_evader_x <= self.arena_width:
@@ -430,6 +436,7 @@ class TrainConfig:
             "tau": 2.0,
             "gamma": 0.9,
             "n_rays": 10,
+            "ray_layout": "spread",
             "alpha_decay": 0.0,
             "train_scenarios": (),
         }

@@ -123,7 +123,7 @@ def test_act_from_a_state_and_from_an_observation(policy_file, capsys):
 def test_act_takes_as_many_observation_values_as_the_policys_inputs(tmp_path, capsys):
     # the inputs other than the default's (bearings, 5 values): the paper's 4, with the heading
     path = tmp_path / "paper.npz"
-    train = ["train", "--episodes", "2", "--rays", "2", "--set", "inputs=paper", "--quiet"]
+    train = ["train", "--episodes", "2", "--rays", "3", "--set", "inputs=paper", "--quiet"]
     assert main([*train, "--set", "eval_starts=1", "--out", str(path)]) == 0
     capsys.readouterr()
     act = ["act", str(path), "--theta", "0.3", "--phi", "1.2", "--json", "--observation"]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mofql.config import BEFORE_SETTING, TrainConfig, fields_documentation
+from mofql.scenarios import SCENARIOS
 
 
 def test_defaults_are_the_spec_scenario_with_the_projects_agent_settings():
@@ -23,8 +24,14 @@ def test_defaults_are_the_spec_scenario_with_the_projects_agent_settings():
     assert (c.decision_interval, c.arena_edge, c.inputs) == (5, "wall", "bearings")
     assert (c.preference_measure, c.exploration) == ("linear", "minmax")
     assert (c.gamma, c.episodes) == (0.97, 5000)
-    # a decision sums 5 steps' rewards: R = -5 rmax / (1 - gamma)
-    np.testing.assert_allclose(c.reference_point, [-35.0, -50 / 3, -50 / 3])
+    # the learner's (docs/algorithm.md, "The learner on the yardstick"): the axis
+    # preferences trained, a falling step, every scenario's pursuer met in training
+    assert (c.ray_layout, c.serving, c.alpha_decay) == ("vertices", "preference", 0.5)
+    assert c.train_scenarios == tuple(SCENARIOS)
+    assert c.ray_angles[:3].tolist() == [[math.pi / 2, 0], [math.pi / 2, math.pi / 2], [0, 0]]
+    # a decision sums 5 steps' rewards: R = -5 rmax / (1 - gamma), rmax of the fastest
+    # pursuer training meets (1.3 m/s: the evade reward is at most 0.1 (1 + 1.3) a step)
+    np.testing.assert_allclose(c.reference_point, [-115 / 3, -50 / 3, -50 / 3])
     np.testing.assert_allclose(c.actions, np.linspace(-math.pi / 3, math.pi / 3, 7))
     assert c.rule_count() == 6**5
 
@@ -34,7 +41,8 @@ def test_the_paper_preset_keeps_the_papers_values():
     assert (p.alpha, p.tau, p.gamma, p.n_rays, p.episodes) == (0.01, 2.0, 0.9, 10, 1000)
     assert (p.decision_interval, p.arena_edge, p.inputs) == (1, "end", "paper")
     assert (p.preference_measure, p.exploration) == ("ray", "boltzmann")
-    assert (p.alpha_decay, p.train_scenarios) == (0.0, ())  # a constant alpha, one game
+    # a constant alpha, one game, the even spread of rays
+    assert (p.alpha_decay, p.train_scenarios, p.ray_layout) == (0.0, (), "spread")
     np.testing.assert_allclose(p.reference_point, [-2.1, -1.0, -1.0])
     assert p.rule_count() == 6**3 * 5
     # otherwise the project's defaults: the same scenario
@@ -70,7 +78,8 @@ def test_scenario_settings_default_to_the_projects_game_and_scale_the_reference(
     paper = TrainConfig.preset("paper")
     assert (paper.decision_interval, paper.arena_edge) == (1, "end")
     # a decision's reward sums k steps' rewards: R moves out k times as far
-    one, five = TrainConfig(decision_interval=1, gamma=0.9), TrainConfig(gamma=0.9)
+    one = TrainConfig(decision_interval=1, gamma=0.9, train_scenarios=())
+    five = TrainConfig(gamma=0.9, train_scenarios=())
     np.testing.assert_allclose(one.reference_point, [-2.1, -1.0, -1.0])
     np.testing.assert_allclose(five.reference_point, [-10.5, -5.0, -5.0])
     again = TrainConfig(decision_interval=4, arena_edge="end")
@@ -134,11 +143,7 @@ def test_every_setting_is_documented():
         ({"train_scenarios": ["lead", "lead"]}, "names a scenario twice"),
         ({"ray_layout": "corners"}, "ray_layout must be one of spread, vertices"),
         ({"serving": "nearest"}, "serving must be one of preference, nearest_ray"),
-        ({"ray_layout": "vertices", "n_rays": 2}, "ray_layout 'vertices' needs n_rays >= 3"),
-        (
-            {"ray_layout": "vertices", "n_rays": 1, "rays": [[0.5, 0.5]]},
-            "ray_layout 'vertices' places the default rays: give it or rays, not both",
-        ),
+        ({"n_rays": 2}, "ray_layout 'vertices' needs n_rays >= 3, got 2 \\(ray_layout 'spread'"),
         ({"start_min_distance": 50.0}, "farthest a pursuer can start from the evader"),
     ],
 )
@@ -183,7 +188,7 @@ def test_training_scenarios_round_trip_and_a_faster_pursuer_lowers_the_reference
     config = TrainConfig(train_scenarios=["straight", "fast_pursuer"], alpha_decay=0.5)
     assert config.train_scenarios == ("straight", "fast_pursuer")
     assert TrainConfig.from_json(config.to_json()) == config
-    plain = TrainConfig()
+    plain = TrainConfig(train_scenarios=())
     # the evade reward of a 1.3 m/s pursuer reaches (1 + 1.3) dt a step, not (1 + 1.1) dt
     assert config.reference_point[0] < plain.reference_point[0]
     np.testing.assert_array_equal(config.reference_point[1:], plain.reference_point[1:])
@@ -196,9 +201,10 @@ def test_the_vertices_layout_trains_the_three_axis_preferences_first():
     np.testing.assert_allclose(
         config.ray_directions[:3], np.eye(3), atol=1e-12
     )  # evade only, target only, obstacle only
-    np.testing.assert_array_equal(config.ray_angles[3:], TrainConfig(n_rays=7).ray_angles)
-    # the default spread has no ray near an axis: its largest target weight is 0.81
-    spread = TrainConfig().ray_directions
+    spread_of = TrainConfig(n_rays=7, ray_layout="spread")
+    np.testing.assert_array_equal(config.ray_angles[3:], spread_of.ray_angles)
+    # the spread of 10 has no ray near an axis: its largest target weight is 0.81
+    spread = TrainConfig(ray_layout="spread").ray_directions
     assert (spread[:, 1] / spread.sum(axis=1)).max() < 0.82
     assert TrainConfig.from_json(config.to_json()) == config
     assert TrainConfig(ray_layout="vertices", n_rays=3).ray_angles.shape == (3, 2)

@@ -24,7 +24,13 @@ SHAPES = [
     {},
     {"n_rays": 3, "n_actions": 2},
     {"inputs": "paper", "distance_sets": 3, "angle_sets": 4, "n_actions": 11, "n_rays": 17},
-    {"inputs": "bearings_obstacle", "distance_sets": 2, "bearing_sets": 3, "n_rays": 1},
+    {
+        "inputs": "bearings_obstacle",
+        "distance_sets": 2,
+        "bearing_sets": 3,
+        "n_rays": 1,
+        "ray_layout": "spread",
+    },
 ]
 
 

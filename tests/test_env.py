@@ -126,7 +126,7 @@ def test_the_env_observes_what_the_policy_observes(inputs):
     from mofql.train import run
 
     config = TrainConfig(
-        inputs=inputs, bearing_sets=4, episodes=2, n_rays=2, eval_starts=1, probe_every=0
+        inputs=inputs, bearing_sets=4, episodes=2, n_rays=3, eval_starts=1, probe_every=0
     )
     policy = run(config).policy
     env = PursuitEvasionEnv(config)

@@ -8,7 +8,7 @@ from tests.service import TINY
 
 
 def test_a_sweep_runs_one_job_per_cell_and_tabulates_them(client):
-    grid = {"n_rays": [2, 3], "tau": [1.0, 5.0]}
+    grid = {"n_rays": [3, 4], "tau": [1.0, 5.0]}
     answer = client.post(
         "/v1/sweeps", json={"base": {**TINY, "episodes": 5}, "grid": grid, "name": "grid"}
     )
@@ -16,10 +16,10 @@ def test_a_sweep_runs_one_job_per_cell_and_tabulates_them(client):
     sweep = answer.json()
     assert sweep["fields"] == ["n_rays", "tau"]
     assert [c["values"] for c in sweep["cells"]] == [
-        {"n_rays": 2, "tau": 1.0},
-        {"n_rays": 2, "tau": 5.0},
         {"n_rays": 3, "tau": 1.0},
         {"n_rays": 3, "tau": 5.0},
+        {"n_rays": 4, "tau": 1.0},
+        {"n_rays": 4, "tau": 5.0},
     ]
     deadline = time.monotonic() + 60
     while not sweep["done"] and time.monotonic() < deadline:
