@@ -56,6 +56,14 @@ BEFORE_SETTING: dict[str, Any] = {
     "train_scenarios": (),
 }
 MAX_RULES = 50_000  # the Q-tables hold rules x actions x H points
+# physical bounds of the game's numbers, far beyond any game of this kind and far below what
+# overflows a float64 in its arithmetic (a squared distance, a hypervolume of returns): a
+# length or position at most 10 km, a speed at most 1 km/s, a bonus or reference coordinate
+# at most 1e6 or 1e9 in size
+MAX_METRES = 10_000.0
+MAX_SPEED = 1000.0
+MAX_BONUS = 1e6
+MAX_REFERENCE = 1e9
 
 
 def _setting(default: Any, doc: str, kind: str, low=None, high=None, **extra) -> Any:
@@ -73,10 +81,10 @@ class TrainConfig:
 
     # --- scenario (docs/algorithm.md, "The game") ---
     arena_width: float = _setting(
-        10.0, "arena width (m); x in [0, width]", "float", 0, None, open_low=True
+        10.0, "arena width (m); x in [0, width]", "float", 0, MAX_METRES, open_low=True
     )
     arena_height: float = _setting(
-        10.0, "arena height (m); y in [0, height]", "float", 0, None, open_low=True
+        10.0, "arena height (m); y in [0, height]", "float", 0, MAX_METRES, open_low=True
     )
     arena_edge: str = _setting(
         "wall",
@@ -87,10 +95,12 @@ class TrainConfig:
     )
     dt: float = _setting(0.1, "Euler time step (s)", "float", 0, 10, open_low=True)
     wheelbase: float = _setting(
-        0.5, "wheelbase L of both players (m)", "float", 0, None, open_low=True
+        0.5, "wheelbase L of both players (m)", "float", 0, MAX_METRES, open_low=True
     )
-    evader_speed: float = _setting(1.0, "evader speed v_E (m/s)", "float", 0, None, open_low=True)
-    pursuer_speed: float = _setting(1.1, "pursuer speed v_P (m/s)", "float", 0, None)
+    evader_speed: float = _setting(
+        1.0, "evader speed v_E (m/s)", "float", 0, MAX_SPEED, open_low=True
+    )
+    pursuer_speed: float = _setting(1.1, "pursuer speed v_P (m/s)", "float", 0, MAX_SPEED)
     max_steering: float = _setting(
         math.pi / 3,
         "steering limit: psi in [-max, max] (rad)",
@@ -99,15 +109,17 @@ class TrainConfig:
         math.pi / 2,
         open_low=True,
     )
-    target_x: float = _setting(10.0, "target centre x (m)", "float")
-    target_y: float = _setting(5.0, "target centre y (m)", "float")
+    target_x: float = _setting(10.0, "target centre x (m)", "float", -MAX_METRES, MAX_METRES)
+    target_y: float = _setting(5.0, "target centre y (m)", "float", -MAX_METRES, MAX_METRES)
     target_radius: float = _setting(
-        2.0, "target reached when |E - centre| <= radius (m)", "float", 0, None
+        2.0, "target reached when |E - centre| <= radius (m)", "float", 0, MAX_METRES
     )
-    obstacle_x: float = _setting(5.0, "obstacle centre x (m)", "float")
-    obstacle_y: float = _setting(5.0, "obstacle centre y (m)", "float")
-    obstacle_radius: float = _setting(1.0, "obstacle disc radius (m)", "float", 0, None)
-    capture_radius: float = _setting(0.5, "captured when d_EP <= radius (m)", "float", 0, None)
+    obstacle_x: float = _setting(5.0, "obstacle centre x (m)", "float", -MAX_METRES, MAX_METRES)
+    obstacle_y: float = _setting(5.0, "obstacle centre y (m)", "float", -MAX_METRES, MAX_METRES)
+    obstacle_radius: float = _setting(1.0, "obstacle disc radius (m)", "float", 0, MAX_METRES)
+    capture_radius: float = _setting(
+        0.5, "captured when d_EP <= radius (m)", "float", 0, MAX_METRES
+    )
     max_steps: int = _setting(
         400, "time limit of an episode (steps); then outcome timeout", "int", 1, 10_000
     )
@@ -122,18 +134,26 @@ class TrainConfig:
     )
     pursuer: str = _setting("pure_pursuit", "pursuer strategy", "choice", choices=tuple(PURSUERS))
     bonus_target: tuple = _setting(
-        (0.0, 0.0, 0.0), "reward vector added on reaching the target", "vec3"
+        (0.0, 0.0, 0.0), "reward vector added on reaching the target", "vec3", -MAX_BONUS, MAX_BONUS
     )
-    bonus_captured: tuple = _setting((0.0, 0.0, 0.0), "reward vector added on capture", "vec3")
-    bonus_collision: tuple = _setting((0.0, 0.0, 0.0), "reward vector added on collision", "vec3")
+    bonus_captured: tuple = _setting(
+        (0.0, 0.0, 0.0), "reward vector added on capture", "vec3", -MAX_BONUS, MAX_BONUS
+    )
+    bonus_collision: tuple = _setting(
+        (0.0, 0.0, 0.0), "reward vector added on collision", "vec3", -MAX_BONUS, MAX_BONUS
+    )
     bonus_out_of_bounds: tuple = _setting(
-        (0.0, 0.0, 0.0), "reward vector added on leaving the arena", "vec3"
+        (0.0, 0.0, 0.0), "reward vector added on leaving the arena", "vec3", -MAX_BONUS, MAX_BONUS
     )
-    start_evader_x: float = _setting(1.0, "evader start x (m)", "float")
-    start_evader_y_min: float = _setting(1.0, "evader start y ~ U[min, max] (m)", "float")
-    start_evader_y_max: float = _setting(9.0, "evader start y ~ U[min, max] (m)", "float")
+    start_evader_x: float = _setting(1.0, "evader start x (m)", "float", -MAX_METRES, MAX_METRES)
+    start_evader_y_min: float = _setting(
+        1.0, "evader start y ~ U[min, max] (m)", "float", -MAX_METRES, MAX_METRES
+    )
+    start_evader_y_max: float = _setting(
+        9.0, "evader start y ~ U[min, max] (m)", "float", -MAX_METRES, MAX_METRES
+    )
     start_min_distance: float = _setting(
-        3.0, "least start distance pursuer-evader (m)", "float", 0, None
+        3.0, "least start distance pursuer-evader (m)", "float", 0, MAX_METRES
     )
 
     # --- fuzzy inference (docs/algorithm.md, "Fuzzy inference") ---
@@ -143,7 +163,12 @@ class TrainConfig:
     distance_sets: int = _setting(6, "membership functions per distance input", "int", 2, 20)
     angle_sets: int = _setting(5, "membership functions of the heading input", "int", 2, 20)
     distance_max: float = _setting(
-        10.0, "distance inputs are clipped to [0, max] (m)", "float", 0, None, open_low=True
+        10.0,
+        "distance inputs are clipped to [0, max] (m)",
+        "float",
+        0,
+        MAX_METRES,
+        open_low=True,
     )
     angle_max: float = _setting(
         math.pi / 4,
@@ -219,7 +244,11 @@ class TrainConfig:
         0.1, "with exploration = epsilon: the chance of a uniform random action", "float", 0, 1
     )
     reference: tuple | None = _setting(
-        None, "reference point R; default -rmax / (1 - gamma)", "vec3_or_none"
+        None,
+        "reference point R; default -rmax / (1 - gamma)",
+        "vec3_or_none",
+        -MAX_REFERENCE,
+        MAX_REFERENCE,
     )
     preference_measure: str = _setting(
         "linear",
@@ -528,10 +557,17 @@ def _check_range(name: str, value: float, meta: Mapping[str, Any]) -> None:
             raise ValueError(f"{name} must be at most {high}, got {value!r}")
 
 
-def _vector(name: str, value: Any, length: int) -> tuple[float, ...]:
+def _vector(
+    name: str, value: Any, length: int, meta: Mapping[str, Any] | None = None
+) -> tuple[float, ...]:
+    """`length` finite numbers, each within `meta`'s bounds when given."""
     if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != length:
         raise ValueError(f"{name} must be a list of {length} numbers, got {value!r}")
-    return tuple(finite_number(f"{name}[{i}]", v) for i, v in enumerate(value))
+    numbers = tuple(finite_number(f"{name}[{i}]", v) for i, v in enumerate(value))
+    for i, number in enumerate(numbers):
+        if meta is not None:
+            _check_range(f"{name}[{i}]", number, meta)
+    return numbers
 
 
 def _validate(f: dataclasses.Field, value: Any) -> Any:
@@ -551,9 +587,9 @@ def _validate(f: dataclasses.Field, value: Any) -> Any:
             raise ValueError(f"{name} must be one of {', '.join(meta['choices'])}, got {value!r}")
         return value
     if kind == "vec3":
-        return _vector(name, value, 3)
+        return _vector(name, value, 3, meta)
     if kind == "vec3_or_none":
-        return None if value is None else _vector(name, value, 3)
+        return None if value is None else _vector(name, value, 3, meta)
     if kind == "rays":
         if value is None:
             return None

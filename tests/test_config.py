@@ -208,3 +208,56 @@ def test_the_vertices_layout_trains_the_three_axis_preferences_first():
     assert (spread[:, 1] / spread.sum(axis=1)).max() < 0.82
     assert TrainConfig.from_json(config.to_json()) == config
     assert TrainConfig(ray_layout="vertices", n_rays=3).ray_angles.shape == (3, 2)
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"arena_width": 1e308}, "arena_width must be at most 10000.0"),
+        ({"pursuer_speed": 1e308}, "pursuer_speed must be at most 1000.0"),
+        ({"target_x": -1e308}, "target_x must be at least -10000.0"),
+        ({"bonus_target": [0, 1e308, 0]}, "bonus_target\\[1\\] must be at most 1000000.0"),
+        ({"reference": [-1e308, 0, 0]}, "reference\\[0\\] must be at least -1000000000.0"),
+    ],
+)
+def test_finite_but_unphysical_numbers_are_refused(values, message):
+    with pytest.raises(ValueError, match=message):
+        TrainConfig(**values)
+
+
+def test_a_game_at_the_bounds_trains_and_measures_in_finite_numbers():
+    """The largest admissible game (10 km arena, 1 km/s, the largest bonuses) keeps every
+    number the stored evaluation holds finite."""
+    from mofql.quality.stored import evaluate_policy
+    from mofql.train import run
+
+    config = TrainConfig(
+        arena_width=10_000.0,
+        arena_height=10_000.0,
+        evader_speed=1000.0,
+        pursuer_speed=1000.0,
+        target_x=10_000.0,
+        start_evader_y_max=9_999.0,
+        bonus_target=(1e6, 1e6, 1e6),
+        bonus_captured=(-1e6, -1e6, -1e6),
+        episodes=2,
+        max_steps=20,
+        eval_starts=1,
+        probe_every=0,
+        train_scenarios=(),
+    )
+    evaluation = evaluate_policy(run(config).policy, starts=4)
+    numbers = []
+
+    def collect(value):
+        if isinstance(value, dict):
+            for item in value.values():
+                collect(item)
+        elif isinstance(value, list | tuple):
+            for item in value:
+                collect(item)
+        elif isinstance(value, float):
+            numbers.append(value)
+
+    collect(evaluation)
+    assert numbers and all(math.isfinite(n) for n in numbers)

@@ -3,6 +3,7 @@ whose allowed source states come from `states.SOURCES`, so no path can break the
 
 from __future__ import annotations
 
+import math
 import uuid
 from collections.abc import Sequence
 from datetime import datetime
@@ -207,8 +208,29 @@ def latest_checkpoint(session: Session, job_pk: int) -> Checkpoint | None:
     return session.get(Checkpoint, job_pk)
 
 
+def _non_finite(value: Any, path: str = "evaluation") -> str | None:
+    """The path of the first number in `value` (JSON types) that is NaN or infinite."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"{path} = {value!r}"
+    if isinstance(value, dict):
+        items: Any = value.items()
+    elif isinstance(value, list | tuple):
+        items = enumerate(value)
+    else:
+        return None
+    for key, item in items:
+        found = _non_finite(item, f"{path}[{key!r}]" if isinstance(key, int) else f"{path}.{key}")
+        if found is not None:
+            return found
+    return None
+
+
 def store_evaluation(session: Session, job_pk: int, evaluation: dict[str, Any]) -> None:
-    """The harness's evaluation of the job's policy, and its headline figures on the job."""
+    """The harness's evaluation of the job's policy, and its headline figures on the job;
+    refused (ValueError) if it holds a number JSON cannot carry, which no client could read."""
+    found = _non_finite(evaluation)
+    if found is not None:
+        raise ValueError(f"the policy's evaluation holds a non-finite number ({found}): not stored")
     session.add(Evaluation(job_pk=job_pk, data=evaluation))
     session.execute(update(Job).where(Job.pk == job_pk).values(quality=evaluation["headline"]))
 

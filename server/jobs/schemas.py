@@ -30,7 +30,6 @@ _REFERENCE = f"({', '.join(f'{v:g}' for v in QUALITY_REFERENCE)})"
 
 FiniteFloat = Annotated[StrictFloat, Field(allow_inf_nan=False)]
 Angle = Annotated[StrictFloat, Field(ge=0.0, le=math.pi / 2, allow_inf_nan=False)]
-Vector3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
 
 
 def _bounds(meta: dict[str, Any]) -> dict[str, Any]:
@@ -60,10 +59,10 @@ def _config_field(f: dataclasses.Field) -> tuple[Any, Any]:
         return Annotated[StrictInt, Field(**_bounds(meta))], Field(default, description=doc)
     if kind == "choice":
         return Literal[tuple(meta["choices"])], Field(default, description=doc)
-    if kind == "vec3":
-        return Vector3, Field(default, description=doc)
-    if kind == "vec3_or_none":
-        return Vector3 | None, Field(default, description=doc)
+    if kind in ("vec3", "vec3_or_none"):
+        number = Annotated[StrictFloat, Field(allow_inf_nan=False, **_bounds(meta))]
+        vector = tuple[number, number, number]  # type: ignore[valid-type]
+        return vector if kind == "vec3" else vector | None, Field(default, description=doc)
     if kind == "rays":
         return Annotated[list[tuple[Angle, Angle]], Field(min_length=1)] | None, Field(
             default, description=doc

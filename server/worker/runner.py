@@ -20,6 +20,8 @@ import uuid
 from collections.abc import Iterator
 from typing import Any
 
+import sqlalchemy.exc
+
 from mofql.config import TrainConfig
 from mofql.quality.stored import evaluate_policy
 from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
@@ -48,6 +50,14 @@ def metric_row(metrics: EpisodeMetrics) -> dict[str, Any]:
         "return_eo": eo,
         "probe": metrics.probe,
     }
+
+
+def stored_message(error: BaseException) -> str:
+    """What a job's row says of the error that ended its attempt: its type and message, of
+    a database error the driver's own (the statement and its parameters stay in the log)."""
+    if isinstance(error, sqlalchemy.exc.StatementError) and error.orig is not None:
+        return f"database error: {type(error.orig).__name__}: {error.orig}"
+    return f"{type(error).__name__}: {error}"
 
 
 def warm_up(threads: int = 1) -> None:
@@ -275,7 +285,7 @@ class JobRunner:
             raise
         except Exception as error:
             log.error("job %s failed: %s", job.id, traceback.format_exc())
-            message = f"{type(error).__name__}: {error}"
+            message = stored_message(error)
             final = tries >= self.settings.max_attempts
             self._finish(job, JobStatus.failed if final else JobStatus.queued, message)
 

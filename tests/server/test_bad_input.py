@@ -31,8 +31,8 @@ def _wrong_values(name: str) -> list:
         return values
     if kind == "choice":
         return ["no-such-choice", 3, None]
-    if kind in ("vec3", "vec3_or_none"):
-        return [[1, 2], [1, 2, "x"], "abc", 5]
+    if kind in ("vec3", "vec3_or_none"):  # and a coordinate past the bound
+        return [[1, 2], [1, 2, "x"], "abc", 5, [0, meta["high"] * 10, 0]]
     if kind == "rays":
         return [[], [[0.1]], [[0.1, 3.0]], "rays"]
     if kind == "scenarios":
@@ -55,6 +55,22 @@ def test_every_config_field_refuses_wrong_types_and_ranges(client, name, value):
     problem = answer.json()
     assert problem["status"] == 422 and problem["title"]
     assert any(e["field"].startswith(f"config.{name}") for e in problem["errors"]), problem
+
+
+def test_every_number_of_the_config_schema_is_bounded(client):
+    """The schema tells a client each number's finite range, vectors' coordinates too (a
+    finite 1e308 once passed in 40 fields and broke a job later)."""
+    properties = client.get("/openapi.json").json()["components"]["schemas"]["TrainConfig"]
+    for name, spec in properties["properties"].items():
+        options = spec.get("anyOf", [spec])
+        numbers = [o for o in options if o.get("type") == "number"]
+        numbers += [item for o in options for item in o.get("prefixItems", [])]
+        for number in numbers:
+            assert {"maximum", "exclusiveMaximum"} & set(number), name
+            assert {"minimum", "exclusiveMinimum"} & set(number), name
+    answer = client.post("/v1/jobs", json={"config": {"reference": [0, 0, -1e308]}})
+    assert answer.status_code == 422
+    assert answer.json()["errors"][0]["field"] == "config.reference.2"
 
 
 def test_nan_and_infinity_are_refused(client):

@@ -210,3 +210,42 @@ def test_no_worker_outlives_a_service_killed_at_any_moment_of_its_start_up(tmp_p
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(pid, signal.SIGKILL)
     assert left == {}
+
+
+def test_a_database_error_is_stored_without_its_statement_or_parameters(tmp_path):
+    """What a failed attempt leaves on the job's row names the driver's error, not the SQL
+    statement and the values it carried (which the worker's log keeps)."""
+    import sqlalchemy
+    from sqlalchemy import text
+
+    from server.worker.runner import stored_message
+
+    engine = sqlalchemy.create_engine(f"sqlite:///{tmp_path / 'x.db'}")
+    with engine.begin() as connection:
+        connection.execute(text("CREATE TABLE t (k INTEGER PRIMARY KEY)"))
+        connection.execute(text("INSERT INTO t VALUES (1)"))
+    with pytest.raises(sqlalchemy.exc.IntegrityError) as raised, engine.begin() as connection:
+        connection.execute(text("INSERT INTO t VALUES (:secret)"), {"secret": 1})
+    engine.dispose()
+    assert "INSERT" in str(raised.value)  # the full message has the statement
+    message = stored_message(raised.value)
+    assert message == "database error: IntegrityError: UNIQUE constraint failed: t.k"
+    assert stored_message(ValueError("not a mofql checkpoint")) == (
+        "ValueError: not a mofql checkpoint"
+    )
+
+
+def test_an_evaluation_with_a_non_finite_number_is_refused_not_stored(service):
+    from server.db import Database
+    from server.jobs import repository as jobs
+    from server.settings import Settings
+
+    db = Database(Settings(database_url=service.database_url))
+    stored = service.sql("SELECT count(*) FROM evaluations")
+    try:
+        evaluation = {"headline": {"return_hypervolume": float("nan")}, "preferences": []}
+        with pytest.raises(ValueError, match=r"evaluation.headline.return_hypervolume = nan"):
+            db.transaction(lambda s: jobs.store_evaluation(s, 1, evaluation))
+        assert service.sql("SELECT count(*) FROM evaluations") == stored
+    finally:
+        db.dispose()
