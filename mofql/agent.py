@@ -137,6 +137,22 @@ def new_tables(n_rules: int, n_actions: int, n_rays: int) -> QTables:
     )
 
 
+def stored_tables(tables: QTables) -> QTables:
+    """`tables` as a file stores them: copies with every entry past a set's count (a Q-set's
+    `counts`, a front's `front_counts`) zero, as `new_tables` leaves it. Those entries are
+    never read, but a run that was resumed and one that was not leave different ones there:
+    stored this way their files are equal byte for byte."""
+    n_rays, front_size = tables.points.shape[2], tables.front_points.shape[1]
+    past = np.arange(n_rays) >= tables.counts[..., None]
+    points = tables.points.copy()
+    points[past] = 0.0
+    past_front = np.arange(front_size) >= tables.front_counts[:, None]
+    front_points, front_actions = tables.front_points.copy(), tables.front_actions.copy()
+    front_points[past_front] = 0.0
+    front_actions[past_front] = 0
+    return tables._replace(points=points, front_points=front_points, front_actions=front_actions)
+
+
 def initial_tables(config) -> QTables:
     agent = agent_params(config)
     tables = new_tables(config.rule_grid().n_rules, config.n_actions, agent.directions.shape[0])

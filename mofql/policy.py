@@ -41,11 +41,13 @@ from mofql.agent import (
     new_tables,
     refresh_all,
     rule_action_for_ray,
+    stored_tables,
 )
 from mofql.config import TrainConfig
 from mofql.fuzzy import fire, fire_rules
 from mofql.game import OUTCOMES, observe
 from mofql.game import game_state as game_state  # its home is mofql.game; README imports it here
+from mofql.npz import npz_bytes
 from mofql.pareto import ray_direction, served_directions
 from mofql.rollouts import RULE_TABLE, play_greedy
 from mofql.starts import evaluation_starts
@@ -391,10 +393,9 @@ class Policy:
     def to_bytes(self) -> bytes:
         """The policy file's content."""
         header = {"format": FORMAT, "version": FORMAT_VERSION, "config": self.config.to_dict()}
-        arrays = {name: getattr(self.tables, name) for name in _ARRAYS}
-        buffer = io.BytesIO()
-        np.savez_compressed(
-            buffer,
+        stored = stored_tables(self.tables)
+        arrays = {name: getattr(stored, name) for name in _ARRAYS}
+        return npz_bytes(
             header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
             grid_lows=self.grid.lows,
             grid_highs=self.grid.highs,
@@ -404,7 +405,6 @@ class Policy:
             actions=self._agent.action_values,
             **arrays,
         )
-        return buffer.getvalue()
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Policy:

@@ -26,10 +26,12 @@ from mofql.agent import (
     new_tables,
     refresh_all,
     run_episode,
+    stored_tables,
 )
 from mofql.config import TrainConfig
 from mofql.evaluation import held_out_starts, probe
 from mofql.game import OUTCOMES
+from mofql.npz import npz_bytes
 from mofql.policy import Policy
 from mofql.starts import TrainingGames, episode_preference, evaluation_firing
 
@@ -62,20 +64,17 @@ class Checkpoint:
     tables: QTables
 
     def to_bytes(self) -> bytes:
-        buffer = io.BytesIO()
         header = {
             "config": self.config.to_dict(),
             "episodes_done": self.episodes_done,
             "total_steps": self.total_steps,
         }
-        np.savez_compressed(
-            buffer,
+        return npz_bytes(
             header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
-            points=self.tables.points,
+            points=stored_tables(self.tables).points,
             counts=self.tables.counts,
             visits=self.tables.visits,
         )
-        return buffer.getvalue()
 
     @classmethod
     def from_bytes(cls, data: bytes) -> Checkpoint:

@@ -8,6 +8,7 @@ import zipfile
 import numpy as np
 import pytest
 
+from mofql.agent import stored_tables
 from mofql.config import BEFORE_SETTING, TrainConfig
 from mofql.policy import Policy, game_state
 from mofql.train import Checkpoint, run
@@ -83,11 +84,12 @@ def test_save_and_load_round_trip(small_result, tmp_path):
     policy.save(path)
     loaded = Policy.load(path)
     assert loaded.config == policy.config
+    stored = stored_tables(policy.tables)  # what lies past a set's count is not kept
     for name in policy.tables._fields:
         if name == "visits":  # training state: a checkpoint's, not the policy file's
             assert not loaded.tables.visits.any() and policy.tables.visits.any()
             continue
-        np.testing.assert_array_equal(getattr(loaded.tables, name), getattr(policy.tables, name))
+        np.testing.assert_array_equal(getattr(loaded.tables, name), getattr(stored, name))
     x = [5.0, 4.0, 2.0, -0.3, 1.2]  # the default inputs [d_ET, d_EP, d_EO, beta_T, beta_P]
     assert loaded.act(x, 0.3, 1.1) == policy.act(x, 0.3, 1.1)
 

@@ -1,16 +1,22 @@
 from __future__ import annotations
 
+import time
+
 import numba
 import numpy as np
 import pytest
 
+from mofql.agent import stored_tables
 from mofql.config import TrainConfig
+from mofql.policy import Policy
 from mofql.train import Checkpoint, Reporter, run
 
 
 def assert_same_q_sets(a, b):
+    """The same Q-sets: counts, and the points within them (past a set's count a table
+    holds what no one reads: `stored_tables` zeroes it)."""
     np.testing.assert_array_equal(a.tables.counts, b.tables.counts)
-    np.testing.assert_array_equal(a.tables.points, b.tables.points)
+    np.testing.assert_array_equal(stored_tables(a.tables).points, stored_tables(b.tables).points)
 
 
 class Recorder(Reporter):
@@ -72,6 +78,18 @@ def test_resumed_run_ends_with_the_q_sets_of_an_uninterrupted_one(small_config, 
     assert [m.episode for m in rest.seen] == list(range(6, small_config.episodes))
     assert rest.seen == small_result.metrics[6:]
     assert_same_q_sets(resumed.policy, small_result.policy)
+    # and its policy file is the uninterrupted run's, byte for byte (nothing stale past a
+    # set's count, no time of writing in the archive)
+    assert resumed.policy.to_bytes() == small_result.policy.to_bytes()
+
+
+def test_a_policy_and_a_checkpoint_written_twice_are_the_same_bytes(small_result):
+    policy = small_result.policy
+    checkpoint = Checkpoint(policy.config, 3, 100, policy.tables)
+    first = policy.to_bytes(), checkpoint.to_bytes()
+    time.sleep(2.1)  # a zip member's time has a resolution of 2 s
+    assert (policy.to_bytes(), checkpoint.to_bytes()) == first
+    assert Policy.from_bytes(first[0]).to_bytes() == first[0]  # read back, written again
 
 
 def test_a_resume_keeps_the_visit_counts_of_falling_step_sizes_and_the_scenario_draws(

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import mofql
+from mofql.agent import stored_tables
 from mofql.policy import Policy
 from server.testing import free_port
 from tests.service import (
@@ -54,10 +55,14 @@ def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_se
         assert lost["worker_id"] != resumed["worker_id"] and lost["error"]
         assert lost["ended_at"] <= resumed["started_at"] <= resumed["ended_at"]
 
-        served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
+        downloaded = client.get(f"/v1/policies/{job['id']}/download").content
+        served = Policy.from_bytes(downloaded)
         uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"]))
+        assert downloaded == uninterrupted.policy.to_bytes()  # the same file, byte for byte
         np.testing.assert_array_equal(served.tables.counts, uninterrupted.policy.tables.counts)
-        np.testing.assert_array_equal(served.tables.points, uninterrupted.policy.tables.points)
+        np.testing.assert_array_equal(
+            served.tables.points, stored_tables(uninterrupted.policy.tables).points
+        )
         served_metrics = client.get(f"/v1/jobs/{job['id']}/metrics").json()["items"]
         assert served_metrics == [  # the probes too (every 50 episodes), across the resumption
             {**m.to_dict(), "episode_return": list(m.episode_return)} for m in uninterrupted.metrics

@@ -17,6 +17,7 @@ import pytest
 
 import mofql
 from client import _models as client_models
+from mofql.agent import stored_tables
 from mofql.policy import Policy
 from tests.service import TINY, Service, kill_worker_of, submit, wait_episode, wait_for
 
@@ -390,7 +391,7 @@ def test_a_worker_on_two_threads_trains_the_serial_policy(tmp_path):
     local = mofql.run(mofql.TrainConfig.from_dict(done["config"])).policy
     assert local.tables.counts.max() > 1
     np.testing.assert_array_equal(served.tables.counts, local.tables.counts)
-    np.testing.assert_array_equal(served.tables.points, local.tables.points)
+    np.testing.assert_array_equal(served.tables.points, stored_tables(local.tables).points)
 
 
 # --- managing work: delete, resume, the checkpoint as a policy, retention ---
@@ -514,7 +515,9 @@ def test_a_cancelled_job_resumed_ends_as_an_uninterrupted_run(backend_service):
         assert f"episode-{at}.npz" in running.headers["content-disposition"]
         policy = Policy.from_bytes(running.content)
         assert isinstance(policy.act(np.array(ACT["observation"]), 0.5, 0.5), float)
-        np.testing.assert_array_equal(policy.tables.points, _tables_after(config, at).points)
+        np.testing.assert_array_equal(
+            policy.tables.points, stored_tables(_tables_after(config, at)).points
+        )
 
         assert client.post(f"/v1/jobs/{job['id']}/resume").status_code == 409  # running
         client.post(f"/v1/jobs/{job['id']}/cancel")
@@ -543,7 +546,9 @@ def test_a_cancelled_job_resumed_ends_as_an_uninterrupted_run(backend_service):
         assert done["steps"] == sum(m.steps for m in uninterrupted.metrics)  # none redone
         served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
         np.testing.assert_array_equal(served.tables.counts, uninterrupted.policy.tables.counts)
-        np.testing.assert_array_equal(served.tables.points, uninterrupted.policy.tables.points)
+        np.testing.assert_array_equal(
+            served.tables.points, stored_tables(uninterrupted.policy.tables).points
+        )
         attempts = service.sql(
             "SELECT result, resumed_from FROM job_attempts WHERE job_pk = :pk ORDER BY attempt",
             pk=_job_pk(service, job["id"]),
@@ -593,7 +598,9 @@ def test_a_failed_job_resumes_with_fresh_tries_from_its_checkpoint(tmp_path):
             uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"]))
             assert _served_metrics(client, job["id"]) == _local_metrics(uninterrupted)
             served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
-            np.testing.assert_array_equal(served.tables.points, uninterrupted.policy.tables.points)
+            np.testing.assert_array_equal(
+                served.tables.points, stored_tables(uninterrupted.policy.tables).points
+            )
     finally:
         service.stop()
 
@@ -656,6 +663,6 @@ def test_a_job_trains_against_a_mixture_of_scenarios_with_falling_step_sizes(cli
     assert done["config"]["alpha_decay"] == 0.5
     served = Policy.from_bytes(client.get(f"/v1/policies/{done['id']}/download").content)
     local = mofql.run(mofql.TrainConfig.from_dict(done["config"])).policy
-    np.testing.assert_array_equal(served.tables.points, local.tables.points)
+    np.testing.assert_array_equal(served.tables.points, stored_tables(local.tables).points)
     constant = mofql.run(mofql.TrainConfig.from_dict({**done["config"], "alpha_decay": 0.0}))
     assert not np.array_equal(constant.policy.tables.points, local.tables.points)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from mofql.agent import stored_tables
 from mofql.policy import Policy, game_state
 from tests.service import TINY, submit
 
@@ -27,7 +28,7 @@ def test_the_downloaded_policy_is_the_one_the_config_trains(policy, finished_job
 
     local = mofql.run(mofql.TrainConfig.from_dict(finished_job["config"])).policy
     np.testing.assert_array_equal(policy.tables.counts, local.tables.counts)
-    np.testing.assert_array_equal(policy.tables.points, local.tables.points)
+    np.testing.assert_array_equal(policy.tables.points, stored_tables(local.tables).points)
 
 
 @pytest.mark.parametrize("theta, phi", [(0.0, 0.0), (math.pi / 2, math.pi / 2), (0.7, 0.3)])

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import mofql
+from mofql.agent import stored_tables
 from mofql.policy import Policy
 from tests.service import TINY, Service, submit, wait_for
 
@@ -39,7 +40,7 @@ def _same_q_sets_as_a_local_run(client, job: dict) -> None:
     served = Policy.from_bytes(client.get(f"/v1/policies/{job['id']}/download").content)
     local = mofql.run(mofql.TrainConfig.from_dict(job["config"])).policy
     np.testing.assert_array_equal(served.tables.counts, local.tables.counts)
-    np.testing.assert_array_equal(served.tables.points, local.tables.points)
+    np.testing.assert_array_equal(served.tables.points, stored_tables(local.tables).points)
 
 
 def _holder(service: Service, job_id: str) -> tuple[str, int]:
