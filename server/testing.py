@@ -5,10 +5,12 @@ launcher of the tests and the benchmarks (and of anyone's integration tests).
         httpx.get(f"{service.url}/v1/version")
 
 The process runs in a session of its own; `stop` sends SIGTERM (the workers finish their
-episode and hand their jobs back) and SIGKILLs the group after 30 s."""
+episode and hand their jobs back) and SIGKILLs the group after 30 s. Should the process
+that started it die first (a test run killed mid-way), it gets a SIGTERM on Linux."""
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import socket
@@ -19,6 +21,8 @@ from pathlib import Path
 from typing import IO
 
 import httpx
+
+from server.lifeline import signal_on_parent_death
 
 MOFQL = str(Path(sys.executable).with_name("mofql"))  # the installed command line
 
@@ -88,6 +92,10 @@ class ServeProcess:
             stdout=self._log_file,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            # a test run killed mid-way takes its services with it (a SIGTERM: the service
+            # stops its workers); the thread that starts one must outlive it (Linux ties the
+            # signal to the starting thread)
+            preexec_fn=functools.partial(signal_on_parent_death, signal.SIGTERM),
         )
         if not wait:
             return

@@ -254,3 +254,46 @@ def test_an_evaluation_with_a_non_finite_number_is_refused_not_stored(service):
         assert service.sql("SELECT count(*) FROM evaluations") == stored
     finally:
         db.dispose()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_test_run_takes_its_service_and_workers_with_it(tmp_path):
+    """A process that started a service (as a test run does) and is then SIGKILLed leaves
+    no `mofql serve` and no worker behind."""
+    starter = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from pathlib import Path; from server.testing import ServeProcess; "
+            "s = ServeProcess(Path(sys.argv[1]), workers=1); s.start(); "
+            "print(s.process.pid, flush=True); time.sleep(600)",
+            str(tmp_path),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    serve = int(starter.stdout.readline())
+    children = [int(p) for p in os.listdir("/proc") if p.isdigit() and _parent(int(p)) == serve]
+    assert children, "the service started no worker"
+    starter.kill()
+    starter.wait()
+    deadline = time.monotonic() + 30
+    while any(_alive(pid) for pid in (serve, *children)):
+        assert time.monotonic() < deadline, "the service outlived the run that started it"
+        time.sleep(0.2)
+
+
+def _parent(pid: int) -> int | None:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
