@@ -10,15 +10,27 @@ from collections.abc import Callable
 from mofql.policy import Policy
 
 
+class _Load:
+    """One policy being read from the database, which every query that wants it awaits."""
+
+    def __init__(self) -> None:
+        self.done = threading.Event()
+        self.policy: Policy | None = None
+        self.error: BaseException | None = None
+
+
 class PolicyCache:
     """The policies of recent queries, least recently used dropped first, holding at most
     `budget` bytes of Q-tables (a policy larger than the budget is answered, not kept).
     `load(job_id)` gives a job's policy file (`server.policies.service.policy_file`), or
-    raises the problem that it has none."""
+    raises the problem that it has none. A policy is read once however many queries want
+    it at the same time: the first reads it, the others wait for its copy (single flight),
+    so concurrent first queries hold one policy's memory, not one each."""
 
     def __init__(self, load: Callable[[str], bytes], budget: int) -> None:
         self.load, self.budget = load, budget
         self._policies: OrderedDict[str, Policy] = OrderedDict()
+        self._loading: dict[str, _Load] = {}
         self._held = 0
         self._lock = threading.Lock()
 
@@ -32,7 +44,31 @@ class PolicyCache:
             if policy is not None:
                 self._policies.move_to_end(job_id)
                 return policy
-        policy = Policy.from_bytes(self.load(job_id), source=f"the policy of job {job_id}")
+            loading = self._loading.get(job_id)
+            reader = loading is None
+            if loading is None:
+                loading = self._loading[job_id] = _Load()
+        if not reader:
+            loading.done.wait()
+            if loading.error is not None:
+                raise loading.error
+            assert loading.policy is not None
+            return loading.policy
+        try:
+            policy = Policy.from_bytes(self.load(job_id), source=f"the policy of job {job_id}")
+        except BaseException as error:
+            loading.error = error
+            raise
+        else:
+            loading.policy = policy
+            self._keep(job_id, policy)
+            return policy
+        finally:
+            with self._lock:
+                del self._loading[job_id]
+            loading.done.set()
+
+    def _keep(self, job_id: str, policy: Policy) -> None:
         size = policy_bytes(policy)
         with self._lock:
             if size <= self.budget and job_id not in self._policies:
@@ -41,7 +77,6 @@ class PolicyCache:
                 while self._held > self.budget:
                     _, dropped = self._policies.popitem(last=False)
                     self._held -= policy_bytes(dropped)
-        return policy
 
     def forget(self, job_id: str) -> None:
         """Drop the policy of a deleted job, so no query answers it from memory."""

@@ -87,6 +87,18 @@ def cost_errors(cost: Cost, settings: Settings, where: str) -> None:
                 "cost",
             )
         )
+    elif 0 < settings.policy_cache_bytes < cost.table_bytes:  # a job that fits, its policy not
+        errors.append(
+            field_error(
+                [where],
+                f"this job's policy would hold {format_bytes(cost.table_bytes)} in memory "
+                "(its Q-tables: rules x n_actions x n_rays, the rules set by the *_sets "
+                "fields), more than this server keeps of policies "
+                f"({format_bytes(settings.policy_cache_bytes)}, MOFQL_POLICY_CACHE_BYTES): "
+                "every query would read it anew",
+                "cost",
+            )
+        )
     if cost.seconds > settings.max_job_seconds:
         errors.append(
             field_error(

@@ -5,7 +5,9 @@ holds at most its budget of bytes."""
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
@@ -84,7 +86,7 @@ def test_a_sweep_is_limited_by_its_total_and_each_cell_by_its_own(limited, http)
     assert "the 40 cells could need" in error["message"]
     assert "allows 2.0 hours per sweep" in error["message"]
     # one cell over the job limit is named by its cell
-    cell = http.post("/v1/sweeps", json={"base": HUGE_TABLES, "grid": {"n_rays": [2, 200]}})
+    cell = http.post("/v1/sweeps", json={"base": HUGE_TABLES, "grid": {"n_rays": [3, 200]}})
     (error,) = _refused(cell, "grid[n_rays=200]")
     assert "GiB of memory" in error["message"]
     assert limited.sql("SELECT COUNT(*) FROM jobs")[0][0] == before
@@ -163,5 +165,46 @@ def test_each_token_has_its_own_quota_of_queued_jobs(tmp_path):
             a.post(f"/v1/jobs/{queued[0]['id']}/cancel")
             assert a.post("/v1/jobs", json={"config": TINY}).status_code == 201
             a.post(f"/v1/jobs/{running['id']}/cancel")
+    finally:
+        service.stop()
+
+
+def _memory(pid: int, field: str) -> int:
+    """`VmRSS` or `VmHWM` (the peak) of a process, in bytes."""
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) * 1024
+    raise AssertionError(field)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_concurrent_first_queries_read_a_policy_once_and_a_larger_one_is_refused(tmp_path):
+    """20 acts at once on a cold 64 MiB policy read it once (the API's peak grows by less
+    than the cache's budget and one policy: measured 115 MiB, 1388 MiB when each query read
+    its own copy); a job whose policy could not be kept in
+    the cache at all is refused at submission, naming both sizes."""
+    budget = 100 * 1024**2
+    service = Service(tmp_path, workers=1, MOFQL_POLICY_CACHE_BYTES=str(budget))
+    service.start()
+    try:
+        with service.client() as http:
+            big = {**TINY, "episodes": 2, "max_steps": 20, "n_rays": 20}  # 64 MiB of tables
+            job = wait_for(http, submit(http, big)["id"], timeout=300)["id"]
+            larger = http.post("/v1/jobs", json={"config": {**big, "n_rays": 40}})
+            (error,) = _refused(larger, "config")
+            assert "policy would hold 127.1 MiB in memory" in error["message"]
+            assert "(100.0 MiB, MOFQL_POLICY_CACHE_BYTES)" in error["message"]
+        api = service.process.pid
+        before = _memory(api, "VmRSS")
+        body = {"observation": [5.0, 4.0, 2.0, -0.3, 1.2], "theta": 0.5, "phi": 0.5}
+        url = f"{service.url}/v1/policies/{job}/act"
+        with ThreadPoolExecutor(20) as pool:
+            answers = list(pool.map(lambda _: httpx.post(url, json=body, timeout=120), range(20)))
+        assert {a.status_code for a in answers} == {200}
+        assert len({a.json()["steering"] for a in answers}) == 1
+        grown = _memory(api, "VmHWM") - before
+        one = 64.2 * 1024**2
+        assert grown < budget + one, f"the API's peak grew by {grown / 1024**2:.0f} MiB"
     finally:
         service.stop()
