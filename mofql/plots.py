@@ -377,20 +377,27 @@ def curve_figure(
     probes: Sequence[tuple[int, Mapping[str, float]]] = (),
     probe_every: int = 0,
     probe_starts: int = 0,
+    stride: int = 1,
 ) -> Any:
     """Global hypervolume per episode, with a moving average; beside it the probes of the
     policy during training (`(episode, probe)` pairs, `mofql.evaluation.probe`): the rate
     of the wanted outcome at each axis preference, and the return hypervolume on an axis of
-    its own. Without probes the second panel says why there are none."""
+    its own. Without probes the second panel says why there are none. With `stride` > 1
+    each value is the mean of `stride` consecutive episodes (a long job's curve)."""
     plt = load_pyplot()
     values = np.asarray(hypervolumes, dtype=np.float64)
+    episodes = np.arange(len(values)) * stride
     figure, (ax, probe_ax) = plt.subplots(1, 2, figsize=(12.5, 4.4))
-    ax.plot(values, color="tab:blue", alpha=0.4, linewidth=0.8, label="per episode")
+    raw = "per episode" if stride == 1 else f"mean of each {stride} episodes"
+    ax.plot(episodes, values, color="tab:blue", alpha=0.4, linewidth=0.8, label=raw)
     window = max(1, len(values) // 20)
     if len(values) >= window > 1:
         smooth = np.convolve(values, np.ones(window) / window, mode="valid")
         ax.plot(
-            np.arange(window - 1, len(values)), smooth, color="tab:blue", label=f"mean of {window}"
+            episodes[window - 1 :],
+            smooth,
+            color="tab:blue",
+            label=f"mean of {window * stride}",
         )
     ax.set_xlabel("episode")
     ax.set_ylabel("global hypervolume (m³)")
@@ -426,7 +433,7 @@ def curve_figure(
     else:
         probe_ax.set_xlabel("episode")
         probe_ax.set_xlim(ax.get_xlim())
-        episodes = [episode for episode, _ in probes]
+        probed = [episode for episode, _ in probes]
         marker = len(probes) <= 60  # markers only while they stay apart
         for key, label, colour, symbol in (
             ("target_only.target", "target only: reached the target", "tab:green", "o"),
@@ -434,7 +441,7 @@ def curve_figure(
             ("evade_only.captured", "evade only: captured", "tab:red", "^"),
         ):
             probe_ax.plot(
-                episodes,
+                probed,
                 [probe[key] for _, probe in probes],
                 color=colour,
                 marker=symbol if marker else None,
@@ -445,7 +452,7 @@ def curve_figure(
         probe_ax.set_ylabel(f"rate over {probe_starts} held-out starts" if probe_starts else "rate")
         hv_ax = probe_ax.twinx()
         hv_ax.plot(
-            episodes,
+            probed,
             [probe["return_hypervolume"] for _, probe in probes],
             color="tab:purple",
             linestyle="--",

@@ -57,11 +57,15 @@ class Figures:
         self._seconds = 1.0  # a recent figure's drawing time, until one is measured
         self._pool: ProcessPoolExecutor | None = None
 
+    def check_room(self) -> None:
+        """The 503 of a full queue, for a route to ask before it reads what it would draw."""
+        if self._given >= self.capacity:
+            raise busy(math.ceil(self._seconds * self._given / self.processes))
+
     async def png(self, figure: str, *args: Any, policy_of: str | None = None) -> Response:
         """The PNG of `mofql.plots.<figure>(*args)`, with the policy of job `policy_of`
         first among the arguments when given."""
-        if self._given >= self.capacity:
-            raise busy(math.ceil(self._seconds * self._given / self.processes))
+        self.check_room()
         self._given += 1
         try:
             data, seconds = await self._draw(figure, policy_of, args)

@@ -78,6 +78,12 @@ class Settings(BaseSettings):
     token_cache_seconds: float = Field(
         2.0, ge=0, description="how long the API trusts its in-memory copy of the tokens"
     )
+    curve_points: int = Field(
+        10_000,
+        ge=10,
+        description="most values a learning-curve figure draws: a longer job's curve is the "
+        "mean of each run of consecutive episodes",
+    )
     forwarded_allow_ips: str = Field(
         "",
         description="proxies whose X-Forwarded-For and X-Forwarded-Proto are believed "

@@ -150,8 +150,11 @@ def job_evaluation(job_id: JobID, db: DatabaseDep) -> EvaluationRead:
 @router.get("/{job_id}/curve.png", summary="Learning curve", response_class=Response, responses=PNG)
 async def job_curve(job_id: JobID, db: DatabaseDep, request: Request) -> Response:
     """Global hypervolume per episode so far (a running job too), and beside it the probes
-    of the policy: outcome rates at the axis preferences and their return hypervolume."""
-    curve = await run_in_threadpool(service.curve, db, job_id)
+    of the policy: outcome rates at the axis preferences and their return hypervolume. A
+    long job is drawn in at most `MOFQL_CURVE_POINTS` values (means of consecutive episodes)."""
+    request.app.state.figures.check_room()  # a full queue is a 503 before anything is read
+    points = request.app.state.settings.curve_points
+    curve = await run_in_threadpool(service.curve, db, job_id, points)
     title = f"Learning curve of {curve.name}"
     args = (curve.hypervolumes, title, curve.probes, curve.probe_every, curve.probe_starts)
-    return await render(request, "curve_figure", *args)
+    return await render(request, "curve_figure", *args, curve.stride)

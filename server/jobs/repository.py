@@ -247,6 +247,36 @@ def metrics(session: Session, job_pk: int, start: int, limit: int) -> list[Episo
     )
 
 
+def curve_series(
+    session: Session, job_pk: int, points: int, probe_every: int
+) -> tuple[int, list[float], list[tuple[int, dict[str, float]]]]:
+    """A job's learning curve in at most `points` values, whatever its episodes: `stride`
+    and the mean global hypervolume of each `stride` consecutive episodes (stride 1: every
+    episode), and at most `points` of its probes (every probe, or every m-th). Averaged and
+    thinned in SQL, so memory and time stay bounded by `points`."""
+    done = session.scalar(
+        select(func.count()).select_from(EpisodeMetric).where(EpisodeMetric.job_pk == job_pk)
+    )
+    stride = max(1, -(-int(done or 0) // points))
+    bucket = EpisodeMetric.episode // stride
+    means = session.execute(
+        select(func.avg(EpisodeMetric.global_hypervolume))
+        .where(EpisodeMetric.job_pk == job_pk)
+        .group_by(bucket)
+        .order_by(bucket)
+    ).scalars()
+    hypervolumes = [float(v) for v in means]
+    probed = select(EpisodeMetric.episode, EpisodeMetric.probe).where(
+        EpisodeMetric.job_pk == job_pk, EpisodeMetric.probe.is_not(None)
+    )
+    if probe_every > 0:
+        # the probes fall on episodes e with (e + 1) % probe_every == 0: keep every m-th
+        every = probe_every * max(1, -(-int(done or 0) // (probe_every * points)))
+        probed = probed.where((EpisodeMetric.episode + 1) % every == 0)
+    rows = session.execute(probed.order_by(EpisodeMetric.episode).limit(points)).all()
+    return stride, hypervolumes, [(int(e), p) for e, p in rows]
+
+
 def evaluation_data(session: Session, job_pk: int) -> dict[str, Any] | None:
     return session.scalar(select(Evaluation.data).where(Evaluation.job_pk == job_pk))
 

@@ -475,23 +475,27 @@ class Curve:
     """What a job's learning curve draws."""
 
     name: str
-    hypervolumes: list[float]  # the global hypervolume per episode so far
+    hypervolumes: list[float]  # the mean global hypervolume of each `stride` episodes so far
     probes: list[tuple[int, dict[str, float]]]  # (episode, probe) of the probed episodes
     probe_every: int
     probe_starts: int
+    stride: int = 1  # episodes a value of `hypervolumes` averages
 
 
-def curve(db: Database, job_id: str) -> Curve:
-    """The learning curve of a job so far (a running job too); 409 before its first episode."""
+def curve(db: Database, job_id: str, points: int) -> Curve:
+    """The learning curve of a job so far (a running job too), in at most `points` values
+    (`repository.curve_series`); 409 before its first episode."""
     with db.read() as session:
         job = job_or_404(session, job_id)
-        rows = repository.metrics(session, job.pk, 0, job.total_episodes)
-    if not rows:
+        probe_every = job.config.get("probe_every", 0)  # a job older than probes had none
+        stride, hypervolumes, probes = repository.curve_series(session, job.pk, points, probe_every)
+    if not hypervolumes:
         raise conflict(f"job {job_id} has no finished episode yet")
     return Curve(
         job.name or job.id,
-        [m.global_hypervolume for m in rows],
-        [(m.episode, m.probe) for m in rows if m.probe is not None],
-        job.config.get("probe_every", 0),  # a job older than probes had none
+        hypervolumes,
+        probes,
+        probe_every,
         job.config.get("probe_starts", 0),
+        stride,
     )

@@ -55,5 +55,6 @@ def delete_sweep(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Respon
 async def sweep_figure(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Response:
     """The final global hypervolume and the wall time against each swept field: the other
     swept fields as series, over the seeds the mean with min to max (`mofql.plots`)."""
+    request.app.state.figures.check_room()  # a full queue is a 503 before anything is read
     args = await run_in_threadpool(service.figure_cells, db, sweep_id)
     return await render(request, "sweep_figure", *args)

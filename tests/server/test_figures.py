@@ -234,3 +234,32 @@ def test_sigterm_stops_the_service_within_seconds_with_a_figure_in_flight(tmp_pa
                     assert in_flight.result().status_code >= 500
     finally:
         service.stop()
+
+
+def test_a_long_curve_is_drawn_from_means_of_consecutive_episodes(tmp_path):
+    """Past MOFQL_CURVE_POINTS episodes the curve is the mean of each run of consecutive
+    episodes and every m-th probe, averaged in the database: the figure of a 10^6-episode
+    job reads 10^4 values, not 10^6 rows (here 45 episodes in at most 10 values)."""
+    service = Service(tmp_path, workers=1, MOFQL_CURVE_POINTS="10")
+    service.start()
+    try:
+        with service.client() as c:
+            config = {**TINY, "episodes": 45, "probe_every": 2, "probe_starts": 2}
+            job = wait_for(c, submit(c, config, name="long")["id"])
+            metrics = c.get(f"/v1/jobs/{job['id']}/metrics", params={"limit": 200}).json()
+            values = [m["global_hypervolume"] for m in metrics["items"]]
+            assert len(values) == 45
+            served = _png(c.get(f"/v1/jobs/{job['id']}/curve.png"))
+        stride = 5  # 45 episodes in at most 10 values
+        means = [sum(values[i : i + stride]) / len(values[i : i + stride]) for i in range(0, 45, 5)]
+        probes = [  # 22 probes thinned to every third: episodes 5, 11, ..., 41
+            (m["episode"], m["probe"]) for m in metrics["items"] if (m["episode"] + 1) % 6 == 0
+        ]
+        assert len(probes) == 7
+        figure = plots.curve_figure(means, "Learning curve of long", probes, 2, 2, stride)
+        (line,) = figure.axes[0].get_lines()  # 9 values: too few for a moving mean
+        assert line.get_label() == "mean of each 5 episodes"
+        assert list(line.get_xdata()) == list(range(0, 45, 5))
+        assert served == plots.png(figure)
+    finally:
+        service.stop()
