@@ -5,8 +5,8 @@ One flat, frozen dataclass (so that a sweep can vary any field by name).
 them in the learning rate, in what the ablation of docs/algorithm.md chose (a decision
 every 5 steps, walls, the bearing inputs, the linear preference measure, min-max
 exploration, gamma 0.97 per decision, 5000 episodes) and in what the learner's measurements
-there chose (the axis preferences among the training rays, a falling step size, training
-against the seven scenarios' pursuers and starts); that page says why.
+there chose (training against the seven scenarios' pursuers and starts); that page says
+why.
 """
 
 from __future__ import annotations
@@ -51,8 +51,6 @@ BEFORE_SETTING: dict[str, Any] = {
     "arena_edge": "end",
     "preference_measure": "ray",
     "exploration": "boltzmann",
-    "ray_layout": "spread",
-    "alpha_decay": 0.0,
     "train_scenarios": (),
 }
 MAX_RULES = 50_000  # the Q-tables hold rules x actions x H points
@@ -203,7 +201,7 @@ class TrainConfig:
         None, "explicit (theta, phi) per ray; default: the rays of ray_layout", "rays"
     )
     ray_layout: str = _setting(
-        "vertices",
+        "spread",
         "where the n_rays training rays lie when rays is not given (given rays are used as "
         "they are): spread the even "
         "spread over the octant; vertices the three axis preferences (evade only, target "
@@ -224,7 +222,7 @@ class TrainConfig:
     gamma: float = _setting(0.97, "discount factor (per decision)", "float", 0, 1, open_high=True)
     alpha: float = _setting(0.2, "learning rate (the paper: 0.01)", "float", 0, 1, open_low=True)
     alpha_decay: float = _setting(
-        0.5,
+        0.0,
         "kappa: each rule's action learns at alpha / (1 + n)^kappa, n the summed firing "
         "strength of its updates so far; 0 keeps alpha constant (the paper)",
         "float",

@@ -43,14 +43,11 @@ from tests.reference import ReferenceAgent
         # the bearings of the target and the pursuer in place of the heading: 5 inputs
         paper_game(n_rays=4, alpha=0.3, seed=1, inputs="bearings"),
         # the project's defaults: a decision every 5 physics steps, walls, the bearings, the
-        # linear measure, minmax exploration, the axis preferences among the rays, a falling
-        # step, the seven scenarios' mixture
+        # linear measure, minmax exploration, the seven scenarios' mixture
         TrainConfig(n_rays=3, alpha=0.3, seed=0),
         # visit-count step sizes alone: alpha / (1 + n(l, a))^kappa; seed 0, as its first
         # episode leaves the arena when the edge ends the game (seed 1's collides)
-        TrainConfig(
-            n_rays=3, alpha=0.5, seed=0, alpha_decay=0.7, ray_layout="spread", train_scenarios=()
-        ),
+        TrainConfig(n_rays=3, alpha=0.5, seed=0, alpha_decay=0.7, train_scenarios=()),
         # a mixture of scenarios: each episode its pursuer, its speed and its starts
         TrainConfig(
             n_rays=3,
@@ -59,7 +56,7 @@ from tests.reference import ReferenceAgent
             train_scenarios=("straight", "slow_pursuer", "close_starts"),
         ),
         # the axis preferences among the training rays alone: the vertices, then the spread
-        TrainConfig(n_rays=5, alpha=0.3, seed=0, alpha_decay=0.0, train_scenarios=()),
+        TrainConfig(n_rays=5, alpha=0.3, seed=0, ray_layout="vertices", train_scenarios=()),
     ],
     ids=[
         "H3",

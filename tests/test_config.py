@@ -24,11 +24,11 @@ def test_defaults_are_the_spec_scenario_with_the_projects_agent_settings():
     assert (c.decision_interval, c.arena_edge, c.inputs) == (5, "wall", "bearings")
     assert (c.preference_measure, c.exploration) == ("linear", "minmax")
     assert (c.gamma, c.episodes) == (0.97, 5000)
-    # the learner's (docs/algorithm.md, "The learner on the yardstick"): the axis
-    # preferences trained, a falling step, every scenario's pursuer met in training
-    assert (c.ray_layout, c.serving, c.alpha_decay) == ("vertices", "preference", 0.5)
+    # the learner's (docs/algorithm.md, "The learner's settings"): every scenario's pursuer
+    # met in training; the spread of rays and a constant step (on the selection stream the
+    # vertices cost target only under the mixture, a falling step collapsed the fronts)
+    assert (c.ray_layout, c.serving, c.alpha_decay) == ("spread", "preference", 0.0)
     assert c.train_scenarios == tuple(SCENARIOS)
-    assert c.ray_angles[:3].tolist() == [[math.pi / 2, 0], [math.pi / 2, math.pi / 2], [0, 0]]
     # a decision sums 5 steps' rewards: R = -5 rmax / (1 - gamma), rmax of the fastest
     # pursuer training meets (1.3 m/s: the evade reward is at most 0.1 (1 + 1.3) a step)
     np.testing.assert_allclose(c.reference_point, [-115 / 3, -50 / 3, -50 / 3])
@@ -143,7 +143,10 @@ def test_every_setting_is_documented():
         ({"train_scenarios": ["lead", "lead"]}, "names a scenario twice"),
         ({"ray_layout": "corners"}, "ray_layout must be one of spread, vertices"),
         ({"serving": "nearest"}, "serving must be one of preference, nearest_ray"),
-        ({"n_rays": 2}, "ray_layout 'vertices' needs n_rays >= 3, got 2 \\(ray_layout 'spread'"),
+        (
+            {"n_rays": 2, "ray_layout": "vertices"},
+            "ray_layout 'vertices' needs n_rays >= 3, got 2 \\(ray_layout 'spread'",
+        ),
         ({"start_min_distance": 50.0}, "farthest a pursuer can start from the evader"),
     ],
 )
