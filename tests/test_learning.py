@@ -21,12 +21,11 @@ def test_the_default_policy_does_what_each_preference_asks():
     evade, target, obstacle = (episodes.outcome_rates(p) for p in range(3))
     controller = play_batch(game, starts, DISCOUNT, controller=CONTROLLERS["go_to_target"])
     # target only: about as often at the target as the controller that sees positions
-    # (measured: 65% against the controller's 59% from these starts; evade only 2%)
+    # (measured: 57% against the controller's 59% from these starts; evade only 1%)
     assert target["target"] >= controller.outcome_rates(0)["target"] - 0.1
     assert target["target"] >= evade["target"] + 0.3
-    # obstacle only: collides at most once in these 100 episodes (measured: once, seed 0;
-    # 0 to 1% over seeds on the test stream, docs/quality.md), and keeps farther from the
-    # obstacle than target only
-    assert obstacle["collision"] <= 0.01
+    # obstacle only: never collides, and keeps farther from the obstacle than target only
+    # (measured: least distance 2.94 m against 1.36 m)
+    assert obstacle["collision"] == 0
     least = episodes.least_obstacle_distance.mean(axis=1)
     assert least[2] >= least[1] + 0.3
