@@ -529,7 +529,8 @@ def test_a_cancelled_job_resumed_ends_as_an_uninterrupted_run(backend_service):
         last = client.get(f"/v1/jobs/{job['id']}/checkpoint/policy")
         assert last.status_code == 200 and int(last.headers["checkpoint-episodes"]) == stopped
         np.testing.assert_array_equal(
-            Policy.from_bytes(last.content).tables.points, _tables_after(config, stopped).points
+            Policy.from_bytes(last.content).tables.points,
+            stored_tables(_tables_after(config, stopped)).points,
         )
 
         resumed = client.post(f"/v1/jobs/{job['id']}/resume")
@@ -587,7 +588,7 @@ def test_a_failed_job_resumes_with_fresh_tries_from_its_checkpoint(tmp_path):
             assert at >= 10
             np.testing.assert_array_equal(
                 Policy.from_bytes(checkpoint.content).tables.points,
-                _tables_after(config, at).points,
+                stored_tables(_tables_after(config, at)).points,
             )
 
             resumed = client.post(f"/v1/jobs/{job['id']}/resume")
