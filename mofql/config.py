@@ -562,8 +562,8 @@ def _vector(
     if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != length:
         raise ValueError(f"{name} must be a list of {length} numbers, got {value!r}")
     numbers = tuple(finite_number(f"{name}[{i}]", v) for i, v in enumerate(value))
-    for i, number in enumerate(numbers):
-        if meta is not None:
+    if meta is not None:
+        for i, number in enumerate(numbers):
             _check_range(f"{name}[{i}]", number, meta)
     return numbers
 

@@ -145,11 +145,12 @@ class DocsPolicy:
 
         await self.app(scope, receive, with_policy)
 
-    @classmethod
-    def policy(cls, html: bytes) -> bytes:
+    @staticmethod
+    @functools.lru_cache(maxsize=8)  # the pages are the same bytes every time: hash once
+    def policy(html: bytes) -> bytes:
         scripts = ["'self'"] + [
             "'sha256-" + base64.b64encode(hashlib.sha256(script).digest()).decode() + "'"
-            for script in cls._INLINE.findall(html)
+            for script in DocsPolicy._INLINE.findall(html)
         ]
         return (
             f"default-src 'self'; script-src {' '.join(scripts)}; style-src 'self' "
