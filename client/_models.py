@@ -158,7 +158,7 @@ class MetricList(_Model):
 
 class Attempt(_Model):
     """One claim of a job by a worker, and how it ended (`result`: succeeded, failed,
-    cancelled, released, lost; None while it runs)."""
+    cancelled, released, paused, lost; None while it runs)."""
 
     attempt: int
     worker_id: str

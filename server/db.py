@@ -13,6 +13,7 @@ import os
 import sqlite3
 import tempfile
 import time
+import urllib.parse
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -53,12 +54,23 @@ class DatabaseUnusable(RuntimeError):
     """The database cannot be read, or is not mofql's; the message says which and what to do."""
 
 
+class DatabaseGone(RuntimeError):
+    """The SQLite file the service opened was deleted or replaced while it ran: nothing is
+    read from or written to whatever file now has its name."""
+
+
 T = TypeVar("T")
 
 
 def make_engine(settings: Settings) -> Engine:
     url = settings.database_url
     if url.startswith("sqlite"):
+        path = sqlite_file(url)
+        if path is not None:  # opened read-write, never created: only a migration creates it
+            url = make_url(url).set(
+                database=f"file:{urllib.parse.quote(str(path))}",
+                query={**make_url(url).query, "mode": "rw", "uri": "true"},
+            )
         engine = create_engine(
             url, connect_args={"timeout": settings.busy_timeout_seconds, "check_same_thread": False}
         )
@@ -136,8 +148,11 @@ def check_usable(database_url: str) -> None:
     mofql's) is refused, so that no migration runs into it. This reads only: a plain
     connection without the service's pragmas, which would turn a foreign file to WAL mode.
     """
-    engine = create_engine(database_url, poolclass=NullPool)
     where = describe(database_url)
+    path = sqlite_file(database_url)
+    if path is not None and not path.exists():
+        return  # a new database (a migration creates it)
+    engine = create_engine(database_url, poolclass=NullPool)
     try:
         with engine.connect() as connection:
             tables = set(inspect(connection).get_table_names())
@@ -213,11 +228,19 @@ def downgrade(database_url: str, revision: str) -> None:
 
 
 class Database:
-    """An engine and its session factory."""
+    """An engine and its session factory. On a SQLite file, every connection taken from the
+    pool first checks that the file is still the one the first connection opened (its device
+    and inode): a file deleted or replaced under a running service raises `DatabaseGone`
+    rather than splitting the writes between the old file and a new one."""
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.engine = make_engine(settings)
+        self.file = sqlite_file(settings.database_url)
+        self._identity: tuple[int, int] | None = None
+        if self.file is not None:
+            for moment in ("do_connect", "checkout"):  # a new connection, a pooled one
+                event.listen(self.engine, moment, lambda *_: self.check_file())
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
         self.read_sessions = sessionmaker(
             self.engine.execution_options(mofql_read_only=True), expire_on_commit=False
@@ -247,14 +270,43 @@ class Database:
                 time.sleep(0.05 * 2**attempt)
         raise AssertionError("unreachable")
 
+    def check_file(self) -> None:
+        """Raise `DatabaseGone` if the SQLite file was deleted or replaced since the first
+        connection (an os.stat: microseconds)."""
+        assert self.file is not None
+        try:
+            stat = os.stat(self.file)
+        except FileNotFoundError:
+            if self._identity is None:
+                return  # not created yet: the connection fails to open it, saying so
+            raise DatabaseGone(
+                f"the database file {self.file} was deleted while the service ran: nothing "
+                "is written until it is restored (from a backup: `mofql db backup` makes "
+                "one) and the service restarted"
+            ) from None
+        identity = (stat.st_dev, stat.st_ino)
+        if self._identity is None:
+            self._identity = identity
+        elif identity != self._identity:
+            raise DatabaseGone(
+                f"the database file {self.file} was replaced by another file while the "
+                "service ran: nothing is written to either; restart the service to open the "
+                "new one"
+            )
+
     def check_schema(self) -> None:
         """Raise `SchemaNotAtHead`, naming the command that fixes it, unless at head."""
+        if self.file is not None and not self.file.exists():
+            raise SchemaNotAtHead(
+                f"there is no database file {self.file}: run `mofql db upgrade` first (it "
+                "creates it)"
+            )
         current, head = current_revision(self.engine), head_revision()
         if current != head:
             state = "has no mofql schema" if current is None else f"is at revision {current}"
             raise SchemaNotAtHead(
-                f"the database {self.engine.url.render_as_string(hide_password=True)} {state}, "
-                f"not at the migrations' head {head}: run `mofql db upgrade` first"
+                f"{describe(self.settings.database_url)} {state}, not at the migrations' head "
+                f"{head}: run `mofql db upgrade` first"
             )
 
     def dispose(self) -> None:

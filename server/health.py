@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 import mofql
 from mofql.policy import FORMAT_VERSION
+from server import storage
 from server.db import current_revision, head_revision
 from server.deps import DatabaseDep, SettingsDep
 from server.models import Worker, utcnow
@@ -25,9 +26,14 @@ async def healthz() -> dict[str, str]:
     return {"status": "ok"}
 
 
-@health.get("/readyz", summary="Database reachable, schema at head, a worker ready")
+@health.get("/readyz", summary="Database reachable, schema at head, room to write, a worker ready")
 def readyz(db: DatabaseDep, settings: SettingsDep) -> JSONResponse:
-    checks: dict[str, str] = {"database": "ok", "schema": "unknown", "workers": "unknown"}
+    checks: dict[str, str] = {
+        "database": "ok",
+        "schema": "unknown",
+        "workers": "unknown",
+        "storage": storage.free_space_problem(settings) or storage.recent() or "ok",
+    }
     n = 0
     try:
         with db.read() as session:
@@ -39,8 +45,8 @@ def readyz(db: DatabaseDep, settings: SettingsDep) -> JSONResponse:
             if warming:  # loading (after an install: compiling) the kernels a job runs
                 checks["workers"] += f", {warming} warming up"
     except Exception as error:
-        checks["database"] = f"unreachable: {type(error).__name__}"
-    if checks["database"] == "ok" and checks["schema"] == "ok" and n > 0:
+        checks["database"] = storage.fault(error) or f"unreachable: {type(error).__name__}"
+    if all(checks[k] == "ok" for k in ("database", "schema", "storage")) and n > 0:
         return JSONResponse({"status": "ready", "checks": checks})
     failing = ", ".join(f"{k}: {v}" for k, v in checks.items())
     return JSONResponse(

@@ -68,8 +68,9 @@ class Job(Base):
     wall_time: Mapped[float] = mapped_column(Float, default=0.0)
     error: Mapped[str | None] = mapped_column(Text)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
-    # `attempts` when a user last resumed the job (0: never): the tries since then count
-    # against MOFQL_MAX_ATTEMPTS, while `attempts` and `job_attempts` keep the whole history
+    # the attempts that do not count against MOFQL_MAX_ATTEMPTS: `attempts` when a user last
+    # resumed the job (0: never), plus one for each later attempt a storage fault ended
+    # (`server.storage`); `attempts` and `job_attempts` keep the whole history
     resumed_after_attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     lease_owner: Mapped[str | None] = mapped_column(String(80))

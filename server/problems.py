@@ -3,8 +3,8 @@
 Every error the API answers goes through here: a `Problem` raised by a service, a request
 that failed validation (422, each bad field named), a body that is not JSON (400, saying
 why), an HTTP error of the framework (404 for an unknown route, 405 with every method of the
-path in `Allow`), and anything unexpected (500, without internals; `ServerErrors`). Each
-has a `urn:mofql:*` type."""
+path in `Allow`), a storage fault (503, saying what is wrong) and anything unexpected (500,
+without internals; both `ServerErrors`). Each has a `urn:mofql:*` type."""
 
 from __future__ import annotations
 
@@ -21,8 +21,10 @@ from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from mofql.config import closest_field
+from server import storage
 
 MEDIA_TYPE = "application/problem+json"
+STORAGE_RETRY_SECONDS = 30  # the Retry-After of a 503 for a storage fault
 log = logging.getLogger("server")
 
 _TEXT = {"type": "string"}
@@ -224,12 +226,26 @@ def install(app: FastAPI) -> None:
         return respond(request, problem)
 
 
+def storage_unavailable(reason: str) -> Problem:
+    """A 503 for a request that met a storage fault (`server.storage`): its transaction
+    rolled back, so it changed nothing."""
+    return Problem(
+        503,
+        "Service Unavailable",
+        f"the database cannot be used now, so nothing was changed: {reason}",
+        "urn:mofql:storage",
+        headers={"Retry-After": str(STORAGE_RETRY_SECONDS)},
+    )
+
+
 class ServerErrors:
     """ASGI middleware: anything unexpected is logged and answered 500, and the connection
     stays open. (Starlette's own handler of unexpected errors answers, then raises the error
     again for the server to log; uvicorn then closes the connection, and a client's next
     request on it fails.) An error after the answer was complete is logged only; one in the
-    middle of an answer is raised, since only closing the connection can tell the client."""
+    middle of an answer is raised, since only closing the connection can tell the client. A
+    storage fault (`server.storage`: the disk full, the database file gone) is a 503 instead,
+    logged once a minute, not once a request."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -250,7 +266,12 @@ class ServerErrors:
 
         try:
             await self.app(scope, receive, tracked_send)
-        except Exception:
+        except Exception as error:
+            reason = storage.fault(error)
+            if reason is not None and not started:  # the database's, not the request's
+                storage.say(reason)
+                await send_raw(send, storage_unavailable(reason), scope["path"])
+                return
             log.exception("unexpected error on %s %s", scope["method"], scope["path"])
             if started and not complete:
                 raise

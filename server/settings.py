@@ -52,7 +52,15 @@ class Settings(BaseSettings):
     )
     poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for work")
     checkpoint_every: int = Field(25, ge=1, description="episodes between checkpoints")
-    max_attempts: int = Field(3, ge=1, description="tries before a job ends failed")
+    max_attempts: int = Field(
+        3, ge=1, description="tries before a job ends failed (a storage fault counts none)"
+    )
+    min_free_disk_bytes: int = Field(
+        64 * 1024**2,
+        ge=0,
+        description="the queue pauses while the filesystem of a SQLite database has less free "
+        "(0: never)",
+    )
     retention_days: float | None = Field(
         None,
         gt=0,

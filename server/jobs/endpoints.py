@@ -132,7 +132,8 @@ def job_metrics_csv(job_id: JobID, db: DatabaseDep) -> StreamingResponse:
 def job_attempts(job_id: JobID, db: DatabaseDep) -> AttemptList:
     """Each time a worker claimed the job: which worker, from which episode (its checkpoint),
     when, and how it ended (succeeded, failed with its error, cancelled, released to another
-    worker, lost when the worker's lease expired)."""
+    worker, paused by a storage fault (not counted against the attempts), lost when the
+    worker's lease expired)."""
     return service.attempts(db, job_id)
 
 

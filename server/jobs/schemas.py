@@ -183,9 +183,10 @@ class AttemptRead(BaseModel):
     ended_at: datetime | None = Field(description="null while it runs")
     result: str | None = Field(
         description="succeeded, failed, cancelled, released (its worker stopped and handed "
-        "the job back), lost (its lease expired), or null while it runs"
+        "the job back), paused (a storage fault ended it; not counted against the attempts), "
+        "lost (its lease expired), or null while it runs"
     )
-    error: str | None = Field(description="what went wrong, when it failed")
+    error: str | None = Field(description="what went wrong, when it failed or paused")
 
 
 class AttemptList(BaseModel):

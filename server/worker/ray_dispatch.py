@@ -16,6 +16,7 @@ from its last checkpoint. Ray's own task retries are off: resumption is the data
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import socket
@@ -23,6 +24,7 @@ import threading
 import time
 from typing import Any
 
+from server import storage
 from server.db import Database
 from server.settings import Settings
 from server.worker import repository as workers
@@ -50,6 +52,7 @@ class Dispatcher:
         self.settings = settings
         self.id = new_worker_id("dispatcher-")
         self.db = Database(settings)
+        self.gate = storage.Gate(settings)  # shut while the storage cannot take a job
 
     def serve_forever(self, stop: threading.Event) -> None:
         ray = _ray()
@@ -73,25 +76,33 @@ class Dispatcher:
         last_beat = 0.0
         try:
             while not stop.is_set():
-                if time.monotonic() - last_beat > min(1.0, self.settings.lease_seconds / 3):
-                    self.db.transaction(lambda s: self._beat(s, running))
-                    last_beat = time.monotonic()
-                self._collect(ray, running)
-                while len(running) < capacity and not stop.is_set():
-                    owner = f"{self.id}-task-{os.urandom(4).hex()}"
-                    job = self.db.transaction(
-                        lambda s, owner=owner: workers.claim(s, owner, self.settings.lease_seconds)
-                    )
-                    if job is None:
-                        break
-                    running[task.remote(self.settings.model_dump(), job.pk, owner)] = (
-                        job.pk,
-                        owner,
-                    )
-                    log.info("job %s runs as a Ray task (%s)", job.id, owner)
+                try:
+                    if time.monotonic() - last_beat > min(1.0, self.settings.lease_seconds / 3):
+                        self.db.transaction(lambda s: self._beat(s, running))
+                        last_beat = time.monotonic()
+                    self._collect(ray, running)
+                    while len(running) < capacity and not stop.is_set():
+                        if self.gate.closed() is not None:
+                            break
+                        owner = f"{self.id}-task-{os.urandom(4).hex()}"
+                        job = self.db.transaction(
+                            lambda s, o=owner: workers.claim(s, o, self.settings.lease_seconds)
+                        )
+                        if job is None:
+                            break
+                        running[task.remote(self.settings.model_dump(), job.pk, owner)] = (
+                            job.pk,
+                            owner,
+                        )
+                        log.info("job %s runs as a Ray task (%s)", job.id, owner)
+                except Exception as error:  # a claim or a beat the storage refused
+                    if (reason := storage.fault(error)) is None:
+                        raise
+                    self.gate.pause(reason)
                 stop.wait(self.settings.poll_seconds)
         finally:
-            self.db.transaction(lambda s: workers.stopped(s, self.id))
+            with contextlib.suppress(Exception):  # the storage may be what stops it
+                self.db.transaction(lambda s: workers.stopped(s, self.id))
             self.db.dispose()
             ray.shutdown()
 

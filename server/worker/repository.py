@@ -209,11 +209,16 @@ def finish(
     worker_id: str,
     target: JobStatus,
     error: str | None = None,
+    counted: bool = True,
 ) -> None:
     """End the running job in `target` (a terminal state, or queued to release it). Its
-    checkpoint goes once it has succeeded; a cancelled or failed job keeps its last."""
+    checkpoint goes once it has succeeded; a cancelled or failed job keeps its last.
+    `counted=False` releases it without counting this attempt against `max_attempts` (a
+    storage fault ended it: `server.storage`), its attempt's result "paused"."""
     now = utcnow()
     values: dict[str, Any] = {"lease_owner": None, "lease_expires_at": None}
+    if not counted:
+        values["resumed_after_attempts"] = Job.resumed_after_attempts + 1
     if target != JobStatus.queued:
         values["finished_at"] = now
     if error is not None:
@@ -229,7 +234,7 @@ def finish(
     )
     if moved.rowcount != 1:
         raise LeaseLost(job_pk)
-    result = "released" if target == JobStatus.queued else target.value
+    result = target.value if target != JobStatus.queued else "released" if counted else "paused"
     _end_attempt(session, job_pk, result, error)
     if target == JobStatus.succeeded:  # a cancelled or failed job keeps it, to be resumed
         session.execute(delete(Checkpoint).where(Checkpoint.job_pk == job_pk))

@@ -25,6 +25,7 @@ import sqlalchemy.exc
 from mofql.config import TrainConfig
 from mofql.quality.stored import evaluate_policy
 from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
+from server import storage
 from server.db import Database
 from server.jobs import repository as jobs
 from server.models import Job
@@ -185,6 +186,7 @@ class JobRunner:
         self.stop = stop or threading.Event()
         self.worker_id = worker_id or new_worker_id()
         self.db = Database(settings)
+        self.gate = storage.Gate(settings)  # shut while the storage cannot take a job
 
     def run_claimed(self, job_pk: int) -> None:
         """Run one job already claimed for this runner's worker id (how a task of a
@@ -221,13 +223,20 @@ class JobRunner:
             )
             last_beat = time.monotonic()
             while not self.stop.is_set():
-                if not self.run_one():
+                try:
+                    if self.gate.closed() is None and self.run_one():
+                        continue
                     if time.monotonic() - last_beat > 1.0:
                         self.db.transaction(lambda s: workers.heartbeat(s, self.worker_id, None))
                         last_beat = time.monotonic()
-                    self.stop.wait(self.settings.poll_seconds)
+                except Exception as error:  # a claim or a heartbeat the storage refused
+                    if (reason := storage.fault(error)) is None:
+                        raise
+                    self.gate.pause(reason)
+                self.stop.wait(self.settings.poll_seconds)
         finally:
-            self.db.transaction(lambda s: workers.stopped(s, self.worker_id))
+            with contextlib.suppress(Exception):  # the storage may be what stops it
+                self.db.transaction(lambda s: workers.stopped(s, self.worker_id))
             self.db.dispose()
 
     @contextlib.contextmanager
@@ -284,10 +293,40 @@ class JobRunner:
         except workers.LeaseLost:
             raise
         except Exception as error:
+            if (reason := storage.fault(error)) is not None:
+                self.gate.pause(reason)
+                self._hand_back(job, reason)
+                return
             log.error("job %s failed: %s", job.id, traceback.format_exc())
             message = stored_message(error)
             final = tries >= self.settings.max_attempts
             self._finish(job, JobStatus.failed if final else JobStatus.queued, message)
+        else:
+            self.gate.clear()
+
+    def _hand_back(self, job: Job, reason: str) -> None:
+        """Queue the job again without counting this attempt, as soon as the storage takes
+        the write (retried every few seconds: only this worker's lease holds it meanwhile;
+        should the lease expire first, the worker that claims it counts an attempt)."""
+        log.warning("job %s handed back, this attempt not counted: %s", job.id, reason)
+        message = f"paused: {reason}"
+        delay = 0.5
+        while True:
+            try:
+                self.db.transaction(
+                    lambda s: workers.finish(
+                        s, job.pk, self.worker_id, JobStatus.queued, message, counted=False
+                    )
+                )
+                return
+            except workers.LeaseLost:
+                return
+            except Exception as error:
+                if storage.fault(error) is None:
+                    raise
+            if self.stop.wait(delay):
+                return  # shutting down: the lease expires and the job is claimed again
+            delay = min(2 * delay, 5.0)
 
     def _train(self, job: Job) -> None:
         config = TrainConfig.from_stored(job.config)

@@ -51,8 +51,11 @@ def test_serve_and_worker_refuse_a_schema_not_at_head(tmp_path, database_url):
     for verb in (["serve", "--no-upgrade", "--port", "0"], ["worker"]):
         refused = service.command(*verb, check=False)
         assert refused.returncode == 2
-        assert "no mofql schema" in refused.stderr
+        # a SQLite file is not created by them: only a migration makes it
+        missing = "there is no database file" if service.database else "has no mofql schema"
+        assert missing in refused.stderr
         assert "run `mofql db upgrade` first" in refused.stderr
+        assert service.database is None or not service.database.exists()
     upgraded = service.command("db", "upgrade")
     assert f"revision {head_revision()}" in upgraded.stdout
 
