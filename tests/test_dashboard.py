@@ -258,6 +258,10 @@ def test_the_job_page_draws_its_learning_curves(tab, client, trained, shots):
     tab.open(f"#/jobs/{job['id']}")
     tab.page.wait_for_selector("#curves .main-svg")
     tab.page.wait_for_selector("#curves[data-episodes='60']", state="attached")
+    # read in one request of at most 2000 values, however long the job: no metrics page
+    curve_reads = [url for _, url in tab.requests if f"/v1/jobs/{job['id']}/curve" in url]
+    assert curve_reads and "points=2000" in curve_reads[0]
+    assert not [url for _, url in tab.requests if "/metrics" in url]
     # the four panels: global hypervolume's moving mean and three probe series
     assert tab.page.locator("#curves .cartesianlayer > .subplot").count() == 4
     config = tab.page.locator("table.config tr", has_text="n_rays")

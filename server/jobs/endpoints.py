@@ -4,15 +4,25 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Request
+from fastapi import APIRouter, Header, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response, StreamingResponse
 
 from server.deps import DatabaseDep, JobID, SettingsDep, TokenDep
 from server.figures import PNG, render
 from server.jobs import service
-from server.jobs.schemas import AttemptList, EvaluationRead, JobCreate, JobList, JobRead, MetricList
+from server.jobs.schemas import (
+    AttemptList,
+    CurveProbe,
+    CurveRead,
+    EvaluationRead,
+    JobCreate,
+    JobList,
+    JobRead,
+    MetricList,
+)
 from server.pagination import Cursor, JobsLimit, MetricsLimit
+from server.problems import field_error, invalid
 from server.states import JobStatus
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -146,6 +156,33 @@ def job_evaluation(job_id: JobID, db: DatabaseDep) -> EvaluationRead:
     """Greedy episodes of the policy from the harness's held-out starts at every preference,
     the front of their returns and the headline figures (409 until the job has succeeded)."""
     return service.evaluation(db, job_id)
+
+
+@router.get("/{job_id}/curve", response_model=CurveRead, summary="Learning curve values")
+def job_curve_values(
+    job_id: JobID,
+    db: DatabaseDep,
+    settings: SettingsDep,
+    points: Annotated[
+        int | None,
+        Query(ge=10, description="at most this many values (default and most: MOFQL_CURVE_POINTS)"),
+    ] = None,
+) -> CurveRead:
+    """What curve.png draws, as numbers, in at most `points` values whatever the episodes
+    (a running job too; 409 before its first episode): past that, the mean of each `stride`
+    consecutive episodes and every m-th probe, averaged and thinned in the database."""
+    most = settings.curve_points
+    if points is not None and points > most:
+        raise invalid(
+            [field_error(["query", "points"], f"at most {most} (MOFQL_CURVE_POINTS)", "points")]
+        )
+    curve = service.curve(db, job_id, points or most)
+    return CurveRead(
+        episodes=curve.episodes,
+        stride=curve.stride,
+        global_hypervolume=curve.hypervolumes,
+        probes=[CurveProbe(episode=e, probe=p) for e, p in curve.probes],
+    )
 
 
 @router.get("/{job_id}/curve.png", summary="Learning curve", response_class=Response, responses=PNG)

@@ -249,11 +249,11 @@ def metrics(session: Session, job_pk: int, start: int, limit: int) -> list[Episo
 
 def curve_series(
     session: Session, job_pk: int, points: int, probe_every: int
-) -> tuple[int, list[float], list[tuple[int, dict[str, float]]]]:
-    """A job's learning curve in at most `points` values, whatever its episodes: `stride`
-    and the mean global hypervolume of each `stride` consecutive episodes (stride 1: every
-    episode), and at most `points` of its probes (every probe, or every m-th). Averaged and
-    thinned in SQL, so memory and time stay bounded by `points`."""
+) -> tuple[int, int, list[float], list[tuple[int, dict[str, float]]]]:
+    """A job's learning curve in at most `points` values, whatever its episodes: the
+    episodes done, `stride` and the mean global hypervolume of each `stride` consecutive
+    episodes (stride 1: every episode), and at most `points` of its probes (every probe, or
+    every m-th). Averaged and thinned in SQL, so memory and time stay bounded by `points`."""
     done = session.scalar(
         select(func.count()).select_from(EpisodeMetric).where(EpisodeMetric.job_pk == job_pk)
     )
@@ -274,7 +274,7 @@ def curve_series(
         every = probe_every * max(1, -(-int(done or 0) // (probe_every * points)))
         probed = probed.where((EpisodeMetric.episode + 1) % every == 0)
     rows = session.execute(probed.order_by(EpisodeMetric.episode).limit(points)).all()
-    return stride, hypervolumes, [(int(e), p) for e, p in rows]
+    return int(done or 0), stride, hypervolumes, [(int(e), p) for e, p in rows]
 
 
 def evaluation_data(session: Session, job_pk: int) -> dict[str, Any] | None:

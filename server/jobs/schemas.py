@@ -198,6 +198,28 @@ class MetricList(BaseModel):
     next_cursor: str | None = Field(description="pass as `cursor` for the next page")
 
 
+class CurveProbe(BaseModel):
+    episode: int = Field(description="the probed episode (from 0)")
+    probe: dict[str, float] = Field(description="as in the episode's metrics")
+
+
+class CurveRead(BaseModel):
+    """A job's learning curve in at most `points` values, whatever its episodes."""
+
+    episodes: int = Field(description="episodes finished so far")
+    stride: int = Field(
+        description="episodes each value of `global_hypervolume` averages (1: one an episode)"
+    )
+    global_hypervolume: list[float] = Field(
+        description="the mean global hypervolume (m^3) of each `stride` consecutive episodes, "
+        "from episode 0"
+    )
+    probes: list[CurveProbe] = Field(
+        description="the probes in order: every one, or every m-th when there are more than "
+        "`points`"
+    )
+
+
 class PreferenceEvaluation(BaseModel):
     """Greedy episodes of one preference from every held-out start."""
 

@@ -480,6 +480,7 @@ class Curve:
     probe_every: int
     probe_starts: int
     stride: int = 1  # episodes a value of `hypervolumes` averages
+    episodes: int = 0  # finished so far
 
 
 def curve(db: Database, job_id: str, points: int) -> Curve:
@@ -488,7 +489,9 @@ def curve(db: Database, job_id: str, points: int) -> Curve:
     with db.read() as session:
         job = job_or_404(session, job_id)
         probe_every = job.config.get("probe_every", 0)  # a job older than probes had none
-        stride, hypervolumes, probes = repository.curve_series(session, job.pk, points, probe_every)
+        done, stride, hypervolumes, probes = repository.curve_series(
+            session, job.pk, points, probe_every
+        )
     if not hypervolumes:
         raise conflict(f"job {job_id} has no finished episode yet")
     return Curve(
@@ -498,4 +501,5 @@ def curve(db: Database, job_id: str, points: int) -> Curve:
         probe_every,
         job.config.get("probe_starts", 0),
         stride,
+        done,
     )

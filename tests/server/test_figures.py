@@ -250,12 +250,20 @@ def test_a_long_curve_is_drawn_from_means_of_consecutive_episodes(tmp_path):
             values = [m["global_hypervolume"] for m in metrics["items"]]
             assert len(values) == 45
             served = _png(c.get(f"/v1/jobs/{job['id']}/curve.png"))
+            numbers = c.get(f"/v1/jobs/{job['id']}/curve").json()  # what it draws, as JSON
+            too_many = c.get(f"/v1/jobs/{job['id']}/curve", params={"points": 11})
+        assert too_many.status_code == 422
+        assert too_many.json()["errors"][0]["field"] == "points"
+        assert "at most 10 (MOFQL_CURVE_POINTS)" in too_many.json()["errors"][0]["message"]
         stride = 5  # 45 episodes in at most 10 values
         means = [sum(values[i : i + stride]) / len(values[i : i + stride]) for i in range(0, 45, 5)]
         probes = [  # 22 probes thinned to every third: episodes 5, 11, ..., 41
             (m["episode"], m["probe"]) for m in metrics["items"] if (m["episode"] + 1) % 6 == 0
         ]
         assert len(probes) == 7
+        assert (numbers["episodes"], numbers["stride"]) == (45, stride)
+        assert numbers["global_hypervolume"] == pytest.approx(means)
+        assert [(p["episode"], p["probe"]) for p in numbers["probes"]] == probes
         figure = plots.curve_figure(means, "Learning curve of long", probes, 2, 2, stride)
         (line,) = figure.axes[0].get_lines()  # 9 values: too few for a moving mean
         assert line.get_label() == "mean of each 5 episodes"

@@ -75,20 +75,6 @@ export async function download(path) {
   return file.name;
 }
 
-// Every page of a list (`items`, `next_cursor`).
-export async function every(path, query = {}) {
-  const items = [];
-  let cursor = null;
-  do {
-    const params = new URLSearchParams(query);
-    if (cursor) params.set("cursor", cursor);
-    const page = await get(`${path}?${params}`);
-    items.push(...page.items);
-    cursor = page.next_cursor;
-  } while (cursor);
-  return items;
-}
-
 // GET /v1/events read with fetch(), so that it carries the Authorization header (an
 // EventSource cannot). `handlers.ready()` runs when the stream is (re)opened and the
 // service has seen the jobs as they are: load what is shown then; `handlers.job(event)`

@@ -1,7 +1,7 @@
 // Learning curves with plotly.js (the plotly package's own bundle, served by the service):
 // the series of mofql.plots.curve_figure and compare_figure.
 
-import { every } from "./api.js";
+import { ApiError, get } from "./api.js";
 
 const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
 export const colour = (i) => COLOURS[i % COLOURS.length];
@@ -30,13 +30,27 @@ function plain(text) {
   return text.replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
 }
 
-// A job's learning curve data from GET /v1/jobs/{id}/metrics (every page).
+// Values a learning curve draws at most, whatever the episodes (GET /v1/jobs/{id}/curve
+// averages consecutive episodes past it, in the database).
+const CURVE_POINTS = 2000;
+
+// A job's learning curve data from GET /v1/jobs/{id}/curve: one request, at most
+// CURVE_POINTS values; empty before the first episode (the service's 409).
 export async function run(job) {
-  const episodes = await every(`jobs/${job.id}/metrics`);
+  const label = plain(job.name ? `${job.id} (${job.name})` : job.id);
+  let curve;
+  try {
+    curve = await get(`jobs/${job.id}/curve?points=${CURVE_POINTS}`);
+  } catch (error) {
+    if (error instanceof ApiError && error.status === 409) return { label, episodes: 0, stride: 1, hypervolumes: [], probes: [] };
+    throw error;
+  }
   return {
-    label: plain(job.name ? `${job.id} (${job.name})` : job.id),
-    hypervolumes: episodes.map((e) => e.global_hypervolume),
-    probes: episodes.filter((e) => e.probe).map((e) => [e.episode, e.probe]),
+    label,
+    episodes: curve.episodes,
+    stride: curve.stride,
+    hypervolumes: curve.global_hypervolume,
+    probes: curve.probes.map((p) => [p.episode, p.probe]),
   };
 }
 
@@ -55,14 +69,16 @@ export function curves(element, runs) {
   runs.forEach((r, i) => {
     const c = colour(i);
     const group = `run${i}`;
+    // value i averages the episodes from i * stride: drawn at their middle
+    const episode = (i) => i * r.stride + (r.stride - 1) / 2;
     if (runs.length === 1 && r.hypervolumes.length) {
       traces.push({
-        x: r.hypervolumes.map((_, e) => e), y: r.hypervolumes, name: "per episode", type: "scatter", mode: "lines",
+        x: r.hypervolumes.map((_, i) => episode(i)), y: r.hypervolumes, name: r.stride > 1 ? `mean of each ${r.stride} episodes` : "per episode", type: "scatter", mode: "lines",
         line: { color: c, width: 1 }, opacity: 0.35, xaxis: "x", yaxis: "y", legendgroup: "raw", hoverinfo: "x+y",
       });
     }
     const [mx, my] = movingMean(r.hypervolumes);
-    traces.push({ x: mx, y: my, name: r.label, type: "scatter", mode: "lines", line: { color: c }, xaxis: "x", yaxis: "y", legendgroup: group });
+    traces.push({ x: mx.map(episode), y: my, name: r.label, type: "scatter", mode: "lines", line: { color: c }, xaxis: "x", yaxis: "y", legendgroup: group });
     PANELS.slice(1).forEach(([key], p) => {
       traces.push({
         x: r.probes.map(([e]) => e), y: r.probes.map(([, probe]) => probe[key]), name: r.label, type: "scatter",
@@ -91,6 +107,6 @@ export function curves(element, runs) {
     }
   }
   element.dataset.runs = String(runs.length);
-  element.dataset.episodes = runs.map((r) => r.hypervolumes.length).join(",");
+  element.dataset.episodes = runs.map((r) => r.episodes).join(",");
   return Plotly.react(element, traces, layout, { displaylogo: false, responsive: true });
 }

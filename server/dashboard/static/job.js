@@ -94,8 +94,9 @@ export function jobPage(main, { id }) {
   const attemptsSlot = h("div", {});
   let shownAttempts = null;
 
-  // while the job trains, every episode's metrics are read again: at most every 2 s, and
-  // less often as they grow (every 10 s at 20,000 episodes)
+  // while the job trains, its curve is read again (one request of at most 2000 values): at
+  // most every 2 s, and less often as the episodes the database averages grow (every 10 s
+  // at 20,000 episodes)
   let wait = 2000;
   let timer = null;
   let last = 0;
@@ -107,7 +108,7 @@ export function jobPage(main, { id }) {
     last = Date.now();
     try {
       const r = await run(job);
-      wait = Math.max(2000, r.hypervolumes.length / 2);
+      wait = Math.max(2000, r.episodes / 2);
       if (!r.hypervolumes.length) {
         chart.replaceChildren(h("p", { class: "empty" }, "No episode yet."));
         return;
