@@ -175,7 +175,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         retention = Retention(db, settings, app.state.policies.forget)
         retention.start()
         app.state.figures = Figures(settings, policy_file)
-        app.state.events = JobEvents(db)  # GET /v1/events: one poll for every listener
+        # GET /v1/events: one poll for every listener
+        app.state.events = JobEvents(
+            db,
+            max_streams=settings.max_event_streams,
+            max_per_token=settings.max_event_streams_per_token,
+        )
         yield
         await app.state.events.close()
         retention.stop()

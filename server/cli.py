@@ -7,6 +7,7 @@ checkpointed). Settings come from `MOFQL_*` variables; flags override them."""
 from __future__ import annotations
 
 import argparse
+import copy
 import logging
 import re
 import signal
@@ -76,12 +77,19 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from server.app import create_app
+    from server.connections import QuietRepeats, connection_limits, protocol_class
     from server.db import upgrade
     from server.worker.executor import make_executor
 
     settings = _settings(args, host=args.host, port=args.port, workers=args.workers)
     _check_threads(settings)
+    try:
+        limits = connection_limits(settings)
+    except ValueError as error:
+        raise UsageError(f"invalid setting MOFQL_MAX_CONNECTIONS: {error}") from None
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(QuietRepeats())
     if not args.no_upgrade:
         _check_usable(settings)
         upgrade(settings.database_url)
@@ -104,6 +112,10 @@ def _serve(args: argparse.Namespace) -> int:
             # open requests (an event stream never ends by itself) get 3 s, then the
             # figures 1 s (`Figures.close`): a SIGTERM ends the service within 10 s
             timeout_graceful_shutdown=3,
+            # the header and body deadlines and the connection cap (server/connections.py)
+            http=protocol_class(limits),
+            backlog=limits.backlog,
+            log_config=_quiet_log_config(),
             # uvicorn's own default believes the headers of any local client
             proxy_headers=bool(settings.forwarded_allow_ips),
             forwarded_allow_ips=settings.forwarded_allow_ips or None,
@@ -111,6 +123,17 @@ def _serve(args: argparse.Namespace) -> int:
     finally:
         executor.stop()
     return 0
+
+
+def _quiet_log_config() -> dict[str, Any]:
+    """uvicorn's logging, its error log held to one of identical records per 10 s
+    (`QuietRepeats`); the access log is whole."""
+    from uvicorn.config import LOGGING_CONFIG
+
+    config = copy.deepcopy(LOGGING_CONFIG)
+    config.setdefault("filters", {})["quiet"] = {"()": "server.connections.QuietRepeats"}
+    config["handlers"]["default"]["filters"] = ["quiet"]
+    return config
 
 
 def _check_port(host: str, port: int) -> None:

@@ -90,6 +90,34 @@ class Settings(BaseSettings):
         "(comma-separated addresses or networks, * for any); empty: none, and the access log "
         "names the connecting peer",
     )
+    # --- connections ---
+    header_timeout_seconds: float = Field(
+        10.0,
+        gt=0,
+        description="a request's headers must arrive within this long of its first byte (of "
+        "the connection, for its first request); later: 408 and the connection closed",
+    )
+    body_timeout_seconds: float = Field(
+        30.0,
+        gt=0,
+        description="a request's declared body must arrive within this long of its headers; "
+        "later: 408 and the connection closed",
+    )
+    max_connections: int | None = Field(
+        None,
+        ge=1,
+        description="most connections the API serves at once; a request on one more is "
+        "answered 503 (unset: 1000, or fewer if the open-file limit leaves room for fewer)",
+    )
+    max_event_streams: int = Field(
+        200, ge=1, description="most open /v1/events streams in all; one more is answered 503"
+    )
+    max_event_streams_per_token: int = Field(
+        10,
+        ge=1,
+        description="most open /v1/events streams of one token; one more is answered 429 "
+        "(while auth is off only the total applies)",
+    )
     busy_timeout_seconds: float = Field(
         30.0, gt=0, description="how long a query waits for a locked SQLite file"
     )

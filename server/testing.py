@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import os
+import resource
 import signal
 import socket
 import subprocess
@@ -33,12 +34,19 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _in_child(open_files: int | None) -> None:
+    signal_on_parent_death(signal.SIGTERM)
+    if open_files is not None:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (open_files, open_files))
+
+
 class ServeProcess:
     """One `mofql serve` (API + `workers` worker processes). Its database is `database_url`
     (or the `MOFQL_DATABASE_URL` of `env`), else a SQLite file in `directory`, which also
     holds its log (`serve.log`); `serve` migrates it. `source` runs the service of another
     source tree (a before/after comparison), `args` are more `serve` options, `env` more
-    settings (`MOFQL_...`)."""
+    settings (`MOFQL_...`); `open_files` sets its open-file limit (soft and hard, as
+    `ulimit -n` would)."""
 
     def __init__(
         self,
@@ -49,6 +57,7 @@ class ServeProcess:
         source: Path | None = None,
         args: tuple[str, ...] = (),
         env: dict[str, str] | None = None,
+        open_files: int | None = None,
     ) -> None:
         settings = dict(env or {})
         self.directory = directory
@@ -57,7 +66,7 @@ class ServeProcess:
             or settings.pop("MOFQL_DATABASE_URL", None)
             or f"sqlite:///{directory / 'mofql.db'}"
         )
-        self.workers, self.args = workers, args
+        self.workers, self.args, self.open_files = workers, args, open_files
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {**os.environ, "MOFQL_DATABASE_URL": self.database_url, **settings}
@@ -95,7 +104,7 @@ class ServeProcess:
             # a test run killed mid-way takes its services with it (a SIGTERM: the service
             # stops its workers); the thread that starts one must outlive it (Linux ties the
             # signal to the starting thread)
-            preexec_fn=functools.partial(signal_on_parent_death, signal.SIGTERM),
+            preexec_fn=functools.partial(_in_child, self.open_files),
         )
         if not wait:
             return

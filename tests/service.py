@@ -51,7 +51,13 @@ class Service(ServeProcess):
     (`MOFQL_...="..."`), and helpers to reach its database."""
 
     def __init__(
-        self, directory: Path, workers: int = 2, *, database_url: str | None = None, **settings: str
+        self,
+        directory: Path,
+        workers: int = 2,
+        *,
+        database_url: str | None = None,
+        open_files: int | None = None,
+        **settings: str,
     ) -> None:
         test_settings = {
             "MOFQL_LEASE_SECONDS": "3",
@@ -60,7 +66,11 @@ class Service(ServeProcess):
             "MOFQL_TOKEN_CACHE_SECONDS": "0",
         }
         super().__init__(
-            directory, workers, database_url=database_url, env={**test_settings, **settings}
+            directory,
+            workers,
+            database_url=database_url,
+            env={**test_settings, **settings},
+            open_files=open_files,
         )
         url = make_url(self.database_url)
         # the SQLite file (for the tests that lock it), None on another database

@@ -43,6 +43,8 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 
+from server.auth import current_token
+from server.auth.service import ANONYMOUS, TokenIdentity
 from server.db import Database
 from server.jobs import repository
 from server.jobs.service import to_read
@@ -78,10 +80,11 @@ def _chunks(values: Iterable[int]) -> Iterable[list[int]]:
 
 
 class Subscriber:
-    """One listening client: its queue of events and the job ids it asked for (None: all)."""
+    """One listening client: its queue of events, the job ids it asked for (None: all) and
+    the token it listens with (None while auth is off)."""
 
-    def __init__(self, job_ids: frozenset[str] | None) -> None:
-        self.job_ids = job_ids
+    def __init__(self, job_ids: frozenset[str] | None, token_pk: int | None = None) -> None:
+        self.job_ids, self.token_pk = job_ids, token_pk
         self.ready = False  # after the first poll that follows its subscription
         self.queue: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue(QUEUE_SIZE)
 
@@ -106,18 +109,50 @@ class Subscriber:
 
 class JobEvents:
     """The shared poll of the jobs table and its subscribers. The poll runs only while
-    someone listens; it starts with the first subscriber and stops after the last."""
+    someone listens; it starts with the first subscriber and stops after the last. At most
+    `max_streams` subscribers in all (one more: 503) and `max_per_token` of one token (429;
+    tokenless subscribers, while auth is off, count only in all)."""
 
-    def __init__(self, db: Database, interval: float = POLL_SECONDS) -> None:
+    def __init__(
+        self,
+        db: Database,
+        interval: float = POLL_SECONDS,
+        max_streams: int = 200,
+        max_per_token: int = 10,
+    ) -> None:
         self.db, self.interval = db, interval
+        self.max_streams, self.max_per_token = max_streams, max_per_token
         self.subscribers: set[Subscriber] = set()
         self.polls = 0  # polls made so far (tests count them)
         self._seen: _Seen | None = None
         self._task: asyncio.Task[None] | None = None
         self._sequence = 0
 
-    def subscribe(self, job_ids: frozenset[str] | None = None) -> Subscriber:
-        subscriber = Subscriber(job_ids)
+    def subscribe(
+        self, job_ids: frozenset[str] | None = None, token: TokenIdentity = ANONYMOUS
+    ) -> Subscriber:
+        """A new subscriber; `Problem` 503 or 429 past the limits (nothing subscribed)."""
+        if len(self.subscribers) >= self.max_streams:
+            raise Problem(
+                503,
+                "Service Unavailable",
+                f"{len(self.subscribers)} event streams are open, the most the service keeps "
+                "at once (MOFQL_MAX_EVENT_STREAMS); try again later",
+                "urn:mofql:busy",
+                headers={"Retry-After": "10"},
+            )
+        if token.pk is not None:
+            own = sum(1 for s in self.subscribers if s.token_pk == token.pk)
+            if own >= self.max_per_token:
+                raise Problem(
+                    429,
+                    "Too Many Requests",
+                    f"token {token.name!r} has {own} event streams open, at most "
+                    f"{self.max_per_token} (MOFQL_MAX_EVENT_STREAMS_PER_TOKEN); close one first",
+                    "urn:mofql:quota",
+                    headers={"Retry-After": "10"},
+                )
+        subscriber = Subscriber(job_ids, token.pk)
         self.subscribers.add(subscriber)
         if self._task is None or self._task.done():
             self._task = asyncio.get_running_loop().create_task(self._run())
@@ -236,7 +271,7 @@ async def job_events(
     each deletion, as server-sent events; `?job=ID` (repeatable) for some jobs only."""
     hub: JobEvents = request.app.state.events
     authorization = request.headers.get("authorization")
-    subscriber = hub.subscribe(frozenset(job) if job else None)
+    subscriber = hub.subscribe(frozenset(job) if job else None, current_token(request))
 
     async def stream() -> AsyncIterator[str]:
         try:
