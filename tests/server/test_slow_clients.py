@@ -1,11 +1,12 @@
 """Slow clients and connection floods against a real `mofql serve`: a request's headers and
 body have deadlines, connections past MOFQL_MAX_CONNECTIONS are answered 503, a flood past
 the open-file limit neither starves the service nor floods its log, and the event streams
-are limited per token and in all."""
+are limited per token and in all; identical log records are held back."""
 
 from __future__ import annotations
 
 import json
+import logging
 import socket
 import time
 from collections.abc import Iterator
@@ -13,6 +14,7 @@ from collections.abc import Iterator
 import httpx
 import pytest
 
+from server.connections import QuietRepeats
 from tests.service import Service
 
 PARTIAL_HEADERS = b"GET /v1/jobs HTTP/1.1\r\nHost: mofql\r\nAccept: application/json\r\n"
@@ -251,3 +253,25 @@ def test_event_streams_are_limited_per_token_and_in_all(slow):
         for s in streams:
             s.close()
         slow.command("token", "auth", "off")
+
+
+def test_identical_log_records_are_held_back_and_counted(caplog):
+    """What keeps any loop from flooding the log (the issue's: asyncio's 'Too many open
+    files' traceback, 172,000 times in 15 s)."""
+    quiet = QuietRepeats(interval=0.5)
+    logger = logging.getLogger("tests.storm")
+    logger.addFilter(quiet)
+    try:
+        with caplog.at_level(logging.ERROR, logger="tests.storm"):
+            for _ in range(10_000):
+                logger.error("socket.accept() out of system resource")
+            logger.error("another message")
+            time.sleep(0.6)
+            logger.error("socket.accept() out of system resource")
+    finally:
+        logger.removeFilter(quiet)
+    assert [r.getMessage() for r in caplog.records] == [
+        "socket.accept() out of system resource",
+        "another message",
+        "socket.accept() out of system resource (and 9999 more like it before, not logged)",
+    ]
