@@ -23,6 +23,8 @@ those results; this harness runs them and lays the parts out in this order:
    throughput beside /healthz at several concurrencies, and 100 concurrent job submissions;
 7. figures: /healthz and GET /v1/jobs/{id} while 45 clients ask for figures
    (`benchmarks/figures.py`);
+   big_policy: /healthz and GET /v1/jobs while 20 clients query the largest admissible
+   policy, cold then warm, and the API's peak memory (`benchmarks/big_policy.py`);
 8. cost: `mofql.cost.estimate` beside measured runs of the same configs
    (`benchmarks/cost.py`);
 9. act_batch: `POST /v1/policies/{id}/act-batch` end to end (`benchmarks/act_batch.py`);
@@ -63,6 +65,7 @@ SECTIONS = (
     "planner",
     "service",
     "figures",
+    "big_policy",
     "cost",
     "act_batch",
     "dashboard",

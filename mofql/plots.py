@@ -464,6 +464,8 @@ def curve_figure(
         _plain(hv_ax)
         hv_ax.tick_params(axis="y", colors="tab:purple")
         every = f" every {probe_every} episodes" if probe_every else ""
+        if probe_every and len(probed) > 1 and probed[1] - probed[0] > probe_every:
+            every += f", drawn every {probed[1] - probed[0]}"  # a long job's, thinned
         probe_ax.set_title(f"Probe of the current policy{every}, greedy", fontsize=9)
         handles = [*probe_ax.get_lines(), *hv_ax.get_lines()]
         # below the axes: the rates span the panel's height, a legend inside covers them

@@ -21,7 +21,10 @@ class _Load:
 
 class PolicyCache:
     """The policies of recent queries, least recently used dropped first, holding at most
-    `budget` bytes of Q-tables (a policy larger than the budget is answered, not kept).
+    `budget` bytes of Q-tables, or the one policy last read when it alone is larger (kept
+    alone, so that the queries of a policy larger than the budget do not each read it
+    again: the memory is at most the budget or one policy, whichever is larger, and the
+    submission limit bounds a policy by the API's budget); a budget of 0 keeps none.
     `load(job_id)` gives a job's policy file (`server.policies.service.policy_file`), or
     raises the problem that it has none. A policy is read once however many queries want
     it at the same time: the first reads it, the others wait for its copy (single flight),
@@ -71,10 +74,10 @@ class PolicyCache:
     def _keep(self, job_id: str, policy: Policy) -> None:
         size = policy_bytes(policy)
         with self._lock:
-            if size <= self.budget and job_id not in self._policies:
+            if self.budget > 0 and job_id not in self._policies:
                 self._policies[job_id] = policy
                 self._held += size
-                while self._held > self.budget:
+                while self._held > self.budget and len(self._policies) > 1:
                     _, dropped = self._policies.popitem(last=False)
                     self._held -= policy_bytes(dropped)
 

@@ -267,6 +267,8 @@ def test_a_long_curve_is_drawn_from_means_of_consecutive_episodes(tmp_path):
         figure = plots.curve_figure(means, "Learning curve of long", probes, 2, 2, stride)
         (line,) = figure.axes[0].get_lines()  # 9 values: too few for a moving mean
         assert line.get_label() == "mean of each 5 episodes"
+        titles = [axes.get_title() for axes in figure.axes]
+        assert "Probe of the current policy every 2 episodes, drawn every 6, greedy" in titles
         assert list(line.get_xdata()) == list(range(0, 45, 5))
         assert served == plots.png(figure)
     finally:

@@ -119,12 +119,19 @@ def test_the_policy_cache_holds_at_most_its_budget_in_bytes(service: Service):
         assert cache.held_bytes == 2 * one
         assert cache.warm(ids[0]) is None  # the least recently used went
         assert cache.warm(ids[2]) is policies[2]
-        # a policy larger than the whole budget is answered, and not kept
+        # a policy larger than the whole budget is answered and kept alone (not read again
+        # by every query of it), whatever else was kept going
         small = PolicyCache(functools.partial(policy_file, db), one - 1)
         observation = policies[1].observe(evaluation_starts(policies[1].config)[0])
         served = small.get(ids[1])
         assert served.act(observation, 0.5, 0.5) == policies[1].act(observation, 0.5, 0.5)
-        assert small.held_bytes == 0 and small.warm(ids[1]) is None
+        assert small.warm(ids[1]) is served and small.held_bytes == one
+        assert small.get(ids[1]) is served  # from memory
+        small.get(ids[2])
+        assert small.warm(ids[1]) is None and small.held_bytes == one  # one at a time
+        none = PolicyCache(functools.partial(policy_file, db), 0)  # a budget of 0 keeps none
+        none.get(ids[0])
+        assert none.held_bytes == 0 and none.warm(ids[0]) is None
     finally:
         db.dispose()
 
