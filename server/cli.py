@@ -24,6 +24,7 @@ from server.settings import Settings
 
 if TYPE_CHECKING:
     from server.db import Database
+    from server.models import ApiToken
 
 
 def _settings(args: argparse.Namespace, **flags: Any) -> Settings:
@@ -221,12 +222,18 @@ def _moment(moment: datetime) -> str:
 def _token_create(args: argparse.Namespace, db: Database, settings: Settings) -> int:
     from server.auth import create_token
 
-    token, row = create_token(db, args.name, read_only=args.read_only, expires_in=args.expires_in)
+    token, row = create_token(
+        db, args.name, read_only=args.read_only, admin=args.admin, expires_in=args.expires_in
+    )
     print(token)
-    scope = "read-only" if row.read_only else "full"
+    scope = _scope(row)
     expiry = "never expires" if row.expires_at is None else f"expires {_moment(row.expires_at)} UTC"
     print(f"(shown once: store it now; id {row.pk}, {scope} scope, {expiry})", file=sys.stderr)
     return 0
+
+
+def _scope(token: ApiToken) -> str:
+    return "admin" if token.admin else "read-only" if token.read_only else "full"
 
 
 def _token_list(args: argparse.Namespace, db: Database, settings: Settings) -> int:
@@ -245,7 +252,7 @@ def _token_list(args: argparse.Namespace, db: Database, settings: Settings) -> i
         else:
             state = "valid"
         expires = "never" if token.expires_at is None else _moment(token.expires_at)
-        scope = "read-only" if token.read_only else "full"
+        scope = _scope(token)
         print(f"{token.pk}\t{token.name}\t{_moment(token.created_at)}\t{scope}\t{expires}\t{state}")
     print(f"(times in UTC; {_auth_state(required, settings)})", file=sys.stderr)
     return 0
@@ -354,10 +361,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "create", parents=[database], help="make a token, print it; turns auth on"
     )
     create.add_argument("--name", default="default", help="a label for the token")
-    create.add_argument(
+    scope = create.add_mutually_exclusive_group()
+    scope.add_argument(
         "--read-only",
         action="store_true",
-        help="only GET requests and policy queries (act, rollout); writes answer 403",
+        help="reads every job and sweep: GET requests and policy queries (act, rollout) "
+        "only; writes answer 403",
+    )
+    scope.add_argument(
+        "--admin",
+        action="store_true",
+        help="sees and manages every token's jobs and sweeps (without it, a token sees only "
+        "its own)",
     )
     create.add_argument(
         "--expires-in",

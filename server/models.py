@@ -18,6 +18,7 @@ from sqlalchemy import (
     String,
     Text,
     false,
+    text,
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
@@ -43,6 +44,11 @@ class Sweep(Base):
     name: Mapped[str | None] = mapped_column(String(200))
     base: Mapped[dict[str, Any]] = mapped_column(JSON)
     grid: Mapped[dict[str, Any]] = mapped_column(JSON)
+    # the token that created it (None: auth was off, or it was created before 0007 by
+    # cells of several tokens or none), which alone sees it unless admin (`TokenIdentity.owns`)
+    token_pk: Mapped[int | None] = mapped_column(
+        ForeignKey("api_tokens.pk", ondelete="SET NULL"), index=True
+    )
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
 
 
@@ -54,6 +60,7 @@ class Job(Base):
         ),
         Index("ix_jobs_status_pk", "status", "pk"),
         Index("ix_jobs_token_pk_status", "token_pk", "status"),
+        Index("ix_jobs_token_pk_pk", "token_pk", "pk"),  # a token's list, newest first
     )
 
     pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -76,7 +83,8 @@ class Job(Base):
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
     sweep_pk: Mapped[int | None] = mapped_column(ForeignKey("sweeps.pk"), index=True)
     sweep_cell: Mapped[dict[str, Any] | None] = mapped_column(JSON)
-    # the token it was submitted with (None: auth was off), for the quota of queued jobs
+    # the token it was submitted with (None: auth was off, or before 0004), for the quota
+    # of queued jobs and for who sees it (`server.auth.TokenIdentity.owns`)
     token_pk: Mapped[int | None] = mapped_column(ForeignKey("api_tokens.pk", ondelete="SET NULL"))
     # the headline figures of the stored evaluation (`Evaluation.data["headline"]`), set
     # with it when the job succeeds: a job reads without loading its whole evaluation
@@ -182,11 +190,33 @@ class FrontPoint(Base):
 
 
 class IdempotencyKey(Base):
-    """The first answer to a submission that carried an `Idempotency-Key`."""
+    """The first answer to a submission that carried an `Idempotency-Key`. A key is the
+    token's own: two tokens may each use "k" (one key per token, and one among the
+    submissions made while auth was off, by the two partial unique indexes)."""
 
     __tablename__ = "idempotency_keys"
+    __table_args__ = (
+        Index(
+            "ix_idempotency_keys_token_pk_key",
+            "token_pk",
+            "key",
+            unique=True,
+            sqlite_where=text("token_pk IS NOT NULL"),
+            postgresql_where=text("token_pk IS NOT NULL"),
+        ),
+        Index(
+            "ix_idempotency_keys_key",
+            "key",
+            unique=True,
+            sqlite_where=text("token_pk IS NULL"),
+            postgresql_where=text("token_pk IS NULL"),
+        ),
+    )
 
-    key: Mapped[str] = mapped_column(String(255), primary_key=True)
+    pk: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    # the token that submitted (None: auth was off); its keys go with its row
+    token_pk: Mapped[int | None] = mapped_column(ForeignKey("api_tokens.pk", ondelete="CASCADE"))
+    key: Mapped[str] = mapped_column(String(255))
     request_hash: Mapped[str] = mapped_column(String(64))
     status_code: Mapped[int] = mapped_column(Integer)
     response: Mapped[dict[str, Any]] = mapped_column(JSON)
@@ -202,8 +232,11 @@ class ApiToken(Base):
     name: Mapped[str] = mapped_column(String(200))
     token_hash: Mapped[str] = mapped_column(String(64), unique=True)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
-    # the read-only scope: reads and policy queries only (`server.auth.service.is_write`)
+    # the read-only scope: reads and policy queries only (`server.auth.service.is_write`),
+    # of every job and sweep
     read_only: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    # the admin scope: sees and manages every job and sweep (`TokenIdentity.owns`)
+    admin: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
     expires_at: Mapped[datetime | None] = mapped_column(DateTime)
     revoked_at: Mapped[datetime | None] = mapped_column(DateTime)
 

@@ -27,6 +27,7 @@ from server.auth.service import (
 from server.problems import Problem, send_raw
 
 __all__ = [
+    "ANONYMOUS",
     "TokenAuth",
     "TokenCache",
     "TokenIdentity",

@@ -5,7 +5,12 @@ hash is enough). Auth is on while the database's switch says so (every `create_t
 it; only `set_auth(db, False)` clears it) or while `MOFQL_TOKEN_REQUIRED` is set. The API
 checks a request against an in-memory copy of every token and of the switch, reloaded at
 most every `token_cache_seconds`: a revoked token is refused within that time, an expired
-one at once (its expiry is compared with the clock on each request)."""
+one at once (its expiry is compared with the clock on each request).
+
+Ownership: a job, a sweep and an idempotency key belong to the token that made them. A
+full-scope token sees and manages its own only (`TokenIdentity.owns`; anything else is a 404,
+as if it did not exist); an admin token sees and manages all; a read-only token reads all
+and writes nothing; while auth is off every request sees all."""
 
 from __future__ import annotations
 
@@ -35,6 +40,21 @@ class TokenIdentity:
     pk: int | None
     name: str | None
     read_only: bool
+    admin: bool = False
+
+    @property
+    def sees_all(self) -> bool:
+        """Every job and sweep is this request's: auth is off, or the token is an admin
+        (reads and manages all) or read-only (reads all; `is_write` keeps it from the rest)."""
+        return self.pk is None or self.admin or self.read_only
+
+    def owns(self, owner: int | None) -> bool:
+        """The rule of ownership: may this request see and act on a job or sweep made by
+        the token `owner` (`jobs.token_pk`, `sweeps.token_pk`; None: made while auth was
+        off, or before tokens were recorded, or by a token since deleted)? Only the admin
+        and read-only scopes, and auth off, see those. `server.auth.repository.owned` is
+        the same rule as a SQL condition."""
+        return self.sees_all or (owner is not None and owner == self.pk)
 
 
 ANONYMOUS = TokenIdentity(pk=None, name=None, read_only=False)
@@ -57,14 +77,22 @@ def hash_token(token: str) -> str:
 
 
 def create_token(
-    db: Database, name: str, *, read_only: bool = False, expires_in: timedelta | None = None
+    db: Database,
+    name: str,
+    *,
+    read_only: bool = False,
+    admin: bool = False,
+    expires_in: timedelta | None = None,
 ) -> tuple[str, ApiToken]:
-    """A new token (in clear, to show once) and its row; creating one turns auth on."""
+    """A new token (in clear, to show once) and its row; creating one turns auth on. Its
+    scope is full (its own jobs and sweeps), `read_only` or `admin`, not both."""
+    if read_only and admin:
+        raise ValueError("a token is read-only or admin, not both")
     token = PREFIX + secrets.token_urlsafe(32)
     expires_at = None if expires_in is None else utcnow() + expires_in
 
     def work(session: Session) -> ApiToken:
-        row = repository.add(session, name, hash_token(token), read_only, expires_at)
+        row = repository.add(session, name, hash_token(token), read_only, admin, expires_at)
         repository.set_auth_required(session, True)
         return row
 
@@ -178,7 +206,7 @@ def _load(db: Database, required: bool) -> Tokens:
         required=on,
         by_hash={
             row.token_hash: _Known(
-                TokenIdentity(row.pk, row.name, row.read_only),
+                TokenIdentity(row.pk, row.name, row.read_only, row.admin),
                 None if row.expires_at is None else row.expires_at.replace(tzinfo=UTC).timestamp(),
                 row.revoked_at is not None,
             )

@@ -14,6 +14,7 @@ import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect, select, text
+from sqlalchemy.exc import IntegrityError
 
 from server.auth import auth_required, create_token, hash_token, revoke_token
 from server.db import Base, Database, downgrade, head_revision, upgrade
@@ -252,5 +253,82 @@ def test_auth_stays_on_through_the_upgrade_and_the_downgrade_gives_no_token_more
         assert len(hashes) == 5  # every row stays, so the 0002 code keeps auth on
         assert {hash_token(t) for t in ("mofql_old", full)} <= hashes
         assert not {hash_token(t) for t in (expiring, reader, revoked)} & hashes
+    finally:
+        db.dispose()
+
+
+def test_0007_gives_sweeps_and_keys_their_token_and_its_downgrade_shares_no_key(database_url):
+    """0007 on a database of 0006: a sweep gets its cells' token when they all have the same
+    one, a key the token of the job it answered. Its downgrade (keys global again) deletes
+    every key that more than one token used, so the older code hands no token another's
+    job, and keeps the rest."""
+    upgrade(database_url, "0006")
+    db = Database(Settings(database_url=database_url))
+
+    def insert(connection, query: str, **values) -> int:
+        return connection.execute(text(query + " RETURNING pk"), values).scalar_one()
+
+    try:
+        with db.engine.begin() as connection:
+            alice, bob = (
+                insert(
+                    connection,
+                    "INSERT INTO api_tokens (name, token_hash, created_at) "
+                    "VALUES (:name, :hash, CURRENT_TIMESTAMP)",
+                    name=name,
+                    hash=hash_token(f"mofql_{name}"),
+                )
+                for name in ("alice", "bob")
+            )
+            sweeps = {}
+            for name, cells in {"alice's": [alice, alice], "mixed": [alice, bob, None]}.items():
+                sweeps[name] = insert(
+                    connection,
+                    "INSERT INTO sweeps (id, name, base, grid, created_at) "
+                    "VALUES (:id, :id, '{}', '{}', CURRENT_TIMESTAMP)",
+                    id=name,
+                )
+                for i, token_pk in enumerate(cells):
+                    connection.execute(
+                        text(
+                            "INSERT INTO jobs (id, status, config, total_episodes, "
+                            "episodes_done, total_steps, wall_time, attempts, cancel_requested, "
+                            "sweep_pk, token_pk, created_at, updated_at) VALUES (:id, 'queued', "
+                            "'{}', 1, 0, 0, 0, 0, false, :sweep, :token, CURRENT_TIMESTAMP, "
+                            "CURRENT_TIMESTAMP)"
+                        ),
+                        {"id": f"job_{name}_{i}", "sweep": sweeps[name], "token": token_pk},
+                    )
+            connection.execute(
+                text(
+                    "INSERT INTO idempotency_keys (key, request_hash, status_code, response, "
+                    "created_at) VALUES ('k', 'h', 201, :answer, CURRENT_TIMESTAMP)"
+                ),
+                {"answer": '{"id": "job_mixed_1"}'},
+            )
+
+        upgrade(database_url)
+        db.check_schema()
+        with db.engine.connect() as connection:
+            owners = dict(connection.execute(text("SELECT id, token_pk FROM sweeps")).all())
+            assert owners == {"alice's": alice, "mixed": None}
+            keys = connection.execute(text("SELECT key, token_pk FROM idempotency_keys")).all()
+            assert [tuple(row) for row in keys] == [("k", bob)]
+            admin = connection.execute(text("SELECT DISTINCT admin FROM api_tokens")).scalars()
+            assert list(admin) == [False]
+        with db.session() as session:  # the same key of another token, and one of alice's only
+            for token_pk, key in ((alice, "k"), (None, "k"), (alice, "alice only")):
+                repository.remember_answer(session, key, token_pk, "h", 201, {"id": "job_x"})
+        with pytest.raises(IntegrityError), db.session() as session:
+            repository.remember_answer(session, "k", None, "h", 201, {"id": "job_x"})
+
+        downgrade(database_url, "0006")
+        with db.engine.connect() as connection:
+            kept = connection.execute(text("SELECT key FROM idempotency_keys")).scalars()
+            assert list(kept) == ["alice only"]
+            assert "admin" not in {c["name"] for c in inspect(connection).get_columns("api_tokens")}
+            assert "token_pk" not in {c["name"] for c in inspect(connection).get_columns("sweeps")}
+        upgrade(database_url)
+        db.check_schema()
     finally:
         db.dispose()
