@@ -15,7 +15,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import mofql
 from server import dashboard, problems
-from server.auth import TokenAuth, TokenCache
+from server.auth import ANONYMOUS, TokenAuth, TokenCache
 from server.db import Database
 from server.figures import Figures
 from server.health import health, version
@@ -169,12 +169,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         db.check_schema()  # refuse to serve a schema this code was not written for
         app.state.db = db
         app.state.policies = PolicyCache(
-            functools.partial(policy_file, db), settings.policy_cache_bytes
+            # every token's: `server.deps.get_policy` checks the request's token
+            functools.partial(policy_file, db, token=ANONYMOUS),
+            settings.policy_cache_bytes,
         )
         app.state.tokens = TokenCache(db, settings.token_cache_seconds, settings.token_required)
         retention = Retention(db, settings, app.state.policies.forget)
         retention.start()
-        app.state.figures = Figures(settings, policy_file)
+        app.state.figures = Figures(settings, functools.partial(policy_file, token=ANONYMOUS))
         app.state.events = JobEvents(db)  # GET /v1/events: one poll for every listener
         yield
         await app.state.events.close()

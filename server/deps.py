@@ -10,6 +10,7 @@ from fastapi.concurrency import run_in_threadpool
 from mofql.policy import Policy
 from server.auth import TokenIdentity, current_token
 from server.db import Database
+from server.policies.service import load_cold, owned_policy
 from server.policy_cache import PolicyCache
 from server.settings import Settings
 
@@ -36,11 +37,17 @@ def get_policies(request: Request) -> PolicyCache:
 PoliciesDep = Annotated[PolicyCache, Depends(get_policies)]
 
 
-async def get_policy(job_id: JobID, policies: PoliciesDep) -> Policy:
+async def get_policy(job_id: JobID, request: Request) -> Policy:
     """The policy of the route's job: from memory when warm (no thread hop, no database),
-    else loaded in a worker thread; a 404 or 409 problem when the job has none."""
-    policy = policies.warm(job_id)
-    return policy if policy is not None else await run_in_threadpool(policies.get, job_id)
+    else loaded in a worker thread; the 404 of no job when it is not the request's token's
+    to see (`TokenIdentity.owns`), a 409 problem when the job has no policy."""
+    policies: PolicyCache = request.app.state.policies
+    token = current_token(request)
+    held = policies.warm(job_id)
+    if held is None:
+        db = request.app.state.db
+        held = await run_in_threadpool(load_cold, db, policies, job_id, token)
+    return owned_policy(held, job_id, token)
 
 
 PolicyDep = Annotated[Policy, Depends(get_policy)]

@@ -37,7 +37,7 @@ from fastapi.responses import Response
 
 from server.db import Database
 from server.lifeline import signal_on_parent_death
-from server.policy_cache import PolicyCache
+from server.policy_cache import PolicyCache, PolicyFile
 from server.problems import Problem
 from server.settings import Settings
 
@@ -47,9 +47,10 @@ PNG: dict[int | str, dict[str, Any]] = {200: {"content": {"image/png": {}}}}
 class Figures:
     """The figure processes of one API process, and the count of figures given to them."""
 
-    def __init__(self, settings: Settings, load: Callable[[Database, str], bytes]) -> None:
+    def __init__(self, settings: Settings, load: Callable[[Database, str], PolicyFile]) -> None:
         """`load(db, job_id)`: a job's policy file (`server.policies.service.policy_file`,
-        handed in: the policies domain stands above this module)."""
+        handed in: the policies domain stands above this module). It asks no token: a route
+        finds the policy for its token (`server.deps.get_policy`) before it draws."""
         self.settings, self.load = settings, load
         self.processes = settings.figure_processes
         self.capacity = settings.figure_processes + settings.figure_queue
@@ -142,7 +143,7 @@ _policies: Any = None  # the process's PolicyCache
 
 
 def _start(
-    settings_values: dict[str, Any], parent: int, load: Callable[[Database, str], bytes]
+    settings_values: dict[str, Any], parent: int, load: Callable[[Database, str], PolicyFile]
 ) -> None:
     signal_on_parent_death(signal.SIGKILL)
     if os.getppid() != parent:  # the API died before the signal was asked for
@@ -163,7 +164,7 @@ def _figure_png(figure: str, job_id: str | None, args: tuple) -> tuple[bytes, fl
 
     began = time.perf_counter()
     if job_id is not None:
-        args = (_policies.get(job_id), *args)
+        args = (_policies.get(job_id).policy, *args)
     try:
         data = plots.png(getattr(plots, figure)(*args))
     except plots.FiguresUnavailable as error:

@@ -6,8 +6,24 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
+from typing import NamedTuple
 
 from mofql.policy import Policy
+
+
+class PolicyFile(NamedTuple):
+    """A job's stored policy file, and the token its job belongs to (`jobs.token_pk`)."""
+
+    data: bytes
+    owner: int | None
+
+
+class Held(NamedTuple):
+    """A loaded policy and the token its job belongs to: a query checks the owner from
+    memory (`server.deps.get_policy`), as the job's owner never changes."""
+
+    policy: Policy
+    owner: int | None
 
 
 class _Load:
@@ -15,35 +31,36 @@ class _Load:
 
     def __init__(self) -> None:
         self.done = threading.Event()
-        self.policy: Policy | None = None
+        self.held: Held | None = None
         self.error: BaseException | None = None
 
 
 class PolicyCache:
     """The policies of recent queries, least recently used dropped first, holding at most
     `budget` bytes of Q-tables (a policy larger than the budget is answered, not kept).
-    `load(job_id)` gives a job's policy file (`server.policies.service.policy_file`), or
-    raises the problem that it has none. A policy is read once however many queries want
+    `load(job_id)` gives a job's policy file and its owner
+    (`server.policies.service.policy_file`), or raises the problem that it has none; the
+    cache asks no token, its caller does. A policy is read once however many queries want
     it at the same time: the first reads it, the others wait for its copy (single flight),
     so concurrent first queries hold one policy's memory, not one each."""
 
-    def __init__(self, load: Callable[[str], bytes], budget: int) -> None:
+    def __init__(self, load: Callable[[str], PolicyFile], budget: int) -> None:
         self.load, self.budget = load, budget
-        self._policies: OrderedDict[str, Policy] = OrderedDict()
+        self._policies: OrderedDict[str, Held] = OrderedDict()
         self._loading: dict[str, _Load] = {}
         self._held = 0
         self._lock = threading.Lock()
 
-    def warm(self, job_id: str) -> Policy | None:
+    def warm(self, job_id: str) -> Held | None:
         """The policy if it is in memory (no lock: a dict read is atomic)."""
         return self._policies.get(job_id)
 
-    def get(self, job_id: str) -> Policy:
+    def get(self, job_id: str) -> Held:
         with self._lock:
-            policy = self._policies.get(job_id)
-            if policy is not None:
+            held = self._policies.get(job_id)
+            if held is not None:
                 self._policies.move_to_end(job_id)
-                return policy
+                return held
             loading = self._loading.get(job_id)
             reader = loading is None
             if loading is None:
@@ -52,38 +69,39 @@ class PolicyCache:
             loading.done.wait()
             if loading.error is not None:
                 raise loading.error
-            assert loading.policy is not None
-            return loading.policy
+            assert loading.held is not None
+            return loading.held
         try:
-            policy = Policy.from_bytes(self.load(job_id), source=f"the policy of job {job_id}")
+            data, owner = self.load(job_id)
+            held = Held(Policy.from_bytes(data, source=f"the policy of job {job_id}"), owner)
         except BaseException as error:
             loading.error = error
             raise
         else:
-            loading.policy = policy
-            self._keep(job_id, policy)
-            return policy
+            loading.held = held
+            self._keep(job_id, held)
+            return held
         finally:
             with self._lock:
                 del self._loading[job_id]
             loading.done.set()
 
-    def _keep(self, job_id: str, policy: Policy) -> None:
-        size = policy_bytes(policy)
+    def _keep(self, job_id: str, held: Held) -> None:
+        size = policy_bytes(held.policy)
         with self._lock:
             if size <= self.budget and job_id not in self._policies:
-                self._policies[job_id] = policy
+                self._policies[job_id] = held
                 self._held += size
                 while self._held > self.budget:
                     _, dropped = self._policies.popitem(last=False)
-                    self._held -= policy_bytes(dropped)
+                    self._held -= policy_bytes(dropped.policy)
 
     def forget(self, job_id: str) -> None:
         """Drop the policy of a deleted job, so no query answers it from memory."""
         with self._lock:
-            policy = self._policies.pop(job_id, None)
-            if policy is not None:
-                self._held -= policy_bytes(policy)
+            held = self._policies.pop(job_id, None)
+            if held is not None:
+                self._held -= policy_bytes(held.policy)
 
     @property
     def held_bytes(self) -> int:

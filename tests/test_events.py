@@ -17,9 +17,10 @@ import pytest
 
 from mofql.config import TrainConfig
 from server import db as database
+from server.auth import ANONYMOUS
 from server.db import Database
 from server.jobs import repository
-from server.jobs.events import JobEvents
+from server.jobs.events import JobEvent, JobEvents
 from server.models import Job
 from server.settings import Settings
 from tests.service import TINY, Service, submit, wait_for
@@ -199,7 +200,7 @@ def test_one_poll_serves_every_subscriber(tmp_path):
 
     async def listen() -> tuple[int, int]:
         hub = JobEvents(db, interval=0.5)
-        subscribers = [hub.subscribe() for _ in range(10)]
+        subscribers = [hub.subscribe(ANONYMOUS) for _ in range(10)]
         await asyncio.sleep(2.05)
         polls = hub.polls
         for subscriber in subscribers:
@@ -259,11 +260,11 @@ def test_the_poll_finds_each_change_once_on_each_database(database_url):
             lambda s: (lambda j: (j.pk, j.id))(repository.add_job(s, config, name))
         )
 
-    def seen(events: list[dict]) -> list[tuple[str, str, str | None]]:
+    def seen(events: list[JobEvent]) -> list[tuple[str, str, str | None]]:
         return [
-            (e["type"], e["job"]["id"], e["job"]["status"])
-            if e["type"] == "changed"
-            else (e["type"], e["job_id"], None)
+            (e.data["type"], e.data["job"]["id"], e.data["job"]["status"])
+            if e.data["type"] == "changed"
+            else (e.data["type"], e.data["job_id"], None)
             for e in events
         ]
 
@@ -275,7 +276,8 @@ def test_the_poll_finds_each_change_once_on_each_database(database_url):
         _, second = add("second")
         events = hub.poll()
         assert seen(events) == [("changed", second, "queued")]
-        assert events[0]["job"]["name"] == "second" and events[0]["job"]["config"] == config
+        assert events[0].data["job"]["name"] == "second"
+        assert events[0].data["job"]["config"] == config
         assert hub.poll() == []
         db.transaction(lambda s: repository.cancel_queued(s, first_pk))
         assert seen(hub.poll()) == [("changed", first, "cancelled")]
@@ -287,11 +289,11 @@ def test_the_poll_finds_each_change_once_on_each_database(database_url):
         assert hub.poll() == []
         burst = [add(f"cell {i}") for i in range(1200)]
         events = hub.poll()
-        assert [e["job"]["id"] for e in events] == [job_id for _, job_id in burst]
+        assert [e.data["job"]["id"] for e in events] == [job_id for _, job_id in burst]
         for pk, _ in burst:  # each finishes: found among the unfinished of the last poll
             db.transaction(lambda s, pk=pk: repository.cancel_queued(s, pk))
         events = hub.poll()
-        assert len(events) == 1200 and {e["job"]["status"] for e in events} == {"cancelled"}
+        assert len(events) == 1200 and {e.data["job"]["status"] for e in events} == {"cancelled"}
         assert hub.poll() == []
     finally:
         db.dispose()

@@ -43,20 +43,25 @@ def submit_job(
 
 @router.get("", response_model=JobList, summary="List jobs, newest first")
 def list_jobs(
-    db: DatabaseDep, limit: JobsLimit, status: JobStatus | None = None, cursor: Cursor = None
+    db: DatabaseDep,
+    token: TokenDep,
+    limit: JobsLimit,
+    status: JobStatus | None = None,
+    cursor: Cursor = None,
 ) -> JobList:
-    items, next_cursor = service.list_jobs(db, status, cursor, limit)
+    """The jobs this token may see: its own (an admin or read-only token: every job)."""
+    items, next_cursor = service.list_jobs(db, status, cursor, limit, token)
     return JobList(items=items, next_cursor=next_cursor)
 
 
 @router.get("/{job_id}", response_model=JobRead, summary="A job's status and progress")
-def get_job(job_id: JobID, db: DatabaseDep) -> JobRead:
-    return service.get(db, job_id)
+def get_job(job_id: JobID, db: DatabaseDep, token: TokenDep) -> JobRead:
+    return service.get(db, job_id, token)
 
 
 @router.post("/{job_id}/cancel", response_model=JobRead, summary="Cancel a job")
-def cancel_job(job_id: JobID, db: DatabaseDep) -> JobRead:
-    return service.cancel(db, job_id)
+def cancel_job(job_id: JobID, db: DatabaseDep, token: TokenDep) -> JobRead:
+    return service.cancel(db, job_id, token)
 
 
 @router.delete(
@@ -65,19 +70,19 @@ def cancel_job(job_id: JobID, db: DatabaseDep) -> JobRead:
     response_class=Response,
     summary="Delete a finished job and all it owns",
 )
-def delete_job(job_id: JobID, db: DatabaseDep, request: Request) -> Response:
+def delete_job(job_id: JobID, db: DatabaseDep, token: TokenDep, request: Request) -> Response:
     """Its policy, metrics, Q-sets, front, checkpoint, evaluation and attempts go with it; a
     queued or running job is a 409 (cancel it first)."""
-    service.delete(db, job_id)
+    service.delete(db, job_id, token)
     request.app.state.policies.forget(job_id)
     return Response(status_code=204)
 
 
 @router.post("/{job_id}/resume", response_model=JobRead, summary="Resume a cancelled or failed job")
-def resume_job(job_id: JobID, db: DatabaseDep, settings: SettingsDep) -> JobRead:
+def resume_job(job_id: JobID, db: DatabaseDep, settings: SettingsDep, token: TokenDep) -> JobRead:
     """Queued again; a worker continues it from its last checkpoint, to the result an
     uninterrupted run gives."""
-    return service.resume(db, settings, job_id)
+    return service.resume(db, settings, job_id, token)
 
 
 @router.get(
@@ -86,10 +91,10 @@ def resume_job(job_id: JobID, db: DatabaseDep, settings: SettingsDep) -> JobRead
     response_class=Response,
     responses={200: {"content": {"application/octet-stream": {}}}},
 )
-def checkpoint_policy(job_id: JobID, db: DatabaseDep) -> Response:
+def checkpoint_policy(job_id: JobID, db: DatabaseDep, token: TokenDep) -> Response:
     """A policy file (`mofql.Policy.from_bytes` reads it) of a running, cancelled or failed
     job as of its last checkpoint; `Checkpoint-Episodes` says how many episodes it had done."""
-    checkpoint = service.checkpoint_policy(db, job_id)
+    checkpoint = service.checkpoint_policy(db, job_id, token)
     episodes = checkpoint.episodes_done
     return Response(
         checkpoint.data,
@@ -105,9 +110,9 @@ def checkpoint_policy(job_id: JobID, db: DatabaseDep) -> Response:
 
 @router.get("/{job_id}/metrics", response_model=MetricList, summary="Per-episode metrics")
 def job_metrics(
-    job_id: JobID, db: DatabaseDep, limit: MetricsLimit, cursor: Cursor = None
+    job_id: JobID, db: DatabaseDep, token: TokenDep, limit: MetricsLimit, cursor: Cursor = None
 ) -> MetricList:
-    items, next_cursor = service.metrics(db, job_id, cursor, limit)
+    items, next_cursor = service.metrics(db, job_id, token, cursor, limit)
     return MetricList(items=items, next_cursor=next_cursor)
 
 
@@ -117,23 +122,23 @@ def job_metrics(
     response_class=StreamingResponse,
     responses={200: {"content": {"text/csv": {}}}},
 )
-def job_metrics_csv(job_id: JobID, db: DatabaseDep) -> StreamingResponse:
+def job_metrics_csv(job_id: JobID, db: DatabaseDep, token: TokenDep) -> StreamingResponse:
     """A header, then one row an episode in order: the columns of the JSON metrics (the
     return as `return_ep`, `return_et`, `return_eo`) and each probe value in a column of its
     own, empty on an episode without a probe. Streamed 10,000 episodes at a time."""
     return StreamingResponse(
-        service.metrics_csv(db, job_id),
+        service.metrics_csv(db, job_id, token),
         media_type="text/csv; charset=utf-8",
         headers={"Content-Disposition": f'attachment; filename="metrics-{job_id}.csv"'},
     )
 
 
 @router.get("/{job_id}/attempts", response_model=AttemptList, summary="Every claim of the job")
-def job_attempts(job_id: JobID, db: DatabaseDep) -> AttemptList:
+def job_attempts(job_id: JobID, db: DatabaseDep, token: TokenDep) -> AttemptList:
     """Each time a worker claimed the job: which worker, from which episode (its checkpoint),
     when, and how it ended (succeeded, failed with its error, cancelled, released to another
     worker, lost when the worker's lease expired)."""
-    return service.attempts(db, job_id)
+    return service.attempts(db, job_id, token)
 
 
 @router.get(
@@ -141,20 +146,20 @@ def job_attempts(job_id: JobID, db: DatabaseDep) -> AttemptList:
     response_model=EvaluationRead,
     summary="The stored evaluation of a succeeded job's policy",
 )
-def job_evaluation(job_id: JobID, db: DatabaseDep) -> EvaluationRead:
+def job_evaluation(job_id: JobID, db: DatabaseDep, token: TokenDep) -> EvaluationRead:
     """Greedy episodes of the policy from the harness's held-out starts at every preference,
     the front of their returns and the headline figures (409 until the job has succeeded)."""
-    return service.evaluation(db, job_id)
+    return service.evaluation(db, job_id, token)
 
 
 @router.get("/{job_id}/curve.png", summary="Learning curve", response_class=Response, responses=PNG)
-async def job_curve(job_id: JobID, db: DatabaseDep, request: Request) -> Response:
+async def job_curve(job_id: JobID, db: DatabaseDep, token: TokenDep, request: Request) -> Response:
     """Global hypervolume per episode so far (a running job too), and beside it the probes
     of the policy: outcome rates at the axis preferences and their return hypervolume. A
     long job is drawn in at most `MOFQL_CURVE_POINTS` values (means of consecutive episodes)."""
     request.app.state.figures.check_room()  # a full queue is a 503 before anything is read
     points = request.app.state.settings.curve_points
-    curve = await run_in_threadpool(service.curve, db, job_id, points)
+    curve = await run_in_threadpool(service.curve, db, job_id, token, points)
     title = f"Learning curve of {curve.name}"
     args = (curve.hypervolumes, title, curve.probes, curve.probe_every, curve.probe_starts)
     return await render(request, "curve_figure", *args, curve.stride)

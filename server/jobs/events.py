@@ -24,7 +24,9 @@ applies every later event, so no change falls between the two. A comment line
 `: keepalive` goes out every 15 s. The stream is authenticated like every /v1 route (the
 middleware checks the `Authorization` header when it opens) and the token is checked again
 every `RECHECK_SECONDS`: a token revoked or expired meanwhile ends the stream with
-`event: unauthorized` and the 401 problem document as its data.
+`event: unauthorized` and the 401 problem document as its data. A stream carries the
+events of the jobs its token may see (`TokenIdentity.owns`: its own; an admin or read-only
+token, or any request while auth is off, every job): the poll keeps each job's token.
 """
 
 from __future__ import annotations
@@ -37,12 +39,13 @@ import time
 from collections.abc import AsyncIterator, Iterable
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, NamedTuple
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 
+from server.auth import TokenIdentity, current_token
 from server.db import Database
 from server.jobs import repository
 from server.jobs.service import to_read
@@ -60,13 +63,21 @@ _CHUNK = 500  # primary keys per IN (...) of a query
 Signature = tuple[str, int, datetime, bool, int]
 
 
+class JobEvent(NamedTuple):
+    """One event of a poll (`data`, as the stream sends it) and the token of its job."""
+
+    owner: int | None
+    data: dict[str, Any]
+
+
 @dataclass
 class _Seen:
-    """What a poll knows of every job: its signature by primary key, and which were
-    unfinished (these are read again at the next poll, to see them finish)."""
+    """What a poll knows of every job: its signature by primary key, its id and token, and
+    which were unfinished (these are read again at the next poll, to see them finish)."""
 
     signatures: dict[int, Signature] = field(default_factory=dict)
     ids: dict[int, str] = field(default_factory=dict)
+    owners: dict[int, int | None] = field(default_factory=dict)
     unfinished: set[int] = field(default_factory=set)
     max_pk: int = 0
 
@@ -78,10 +89,11 @@ def _chunks(values: Iterable[int]) -> Iterable[list[int]]:
 
 
 class Subscriber:
-    """One listening client: its queue of events and the job ids it asked for (None: all)."""
+    """One listening client: its queue of events, its token and the job ids it asked for
+    (None: all it may see)."""
 
-    def __init__(self, job_ids: frozenset[str] | None) -> None:
-        self.job_ids = job_ids
+    def __init__(self, token: TokenIdentity, job_ids: frozenset[str] | None) -> None:
+        self.token, self.job_ids = token, job_ids
         self.ready = False  # after the first poll that follows its subscription
         self.queue: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue(QUEUE_SIZE)
 
@@ -91,9 +103,10 @@ class Subscriber:
             self.queue.get_nowait()
         self.queue.put_nowait(None)
 
-    def offer(self, event: dict[str, Any]) -> bool:
-        if not self.ready:
+    def offer(self, job_event: JobEvent) -> bool:
+        if not self.ready or not self.token.owns(job_event.owner):
             return True
+        event = job_event.data
         job_id = event["job"]["id"] if event["type"] == "changed" else event["job_id"]
         if self.job_ids is not None and job_id not in self.job_ids:
             return True
@@ -116,8 +129,8 @@ class JobEvents:
         self._task: asyncio.Task[None] | None = None
         self._sequence = 0
 
-    def subscribe(self, job_ids: frozenset[str] | None = None) -> Subscriber:
-        subscriber = Subscriber(job_ids)
+    def subscribe(self, token: TokenIdentity, job_ids: frozenset[str] | None = None) -> Subscriber:
+        subscriber = Subscriber(token, job_ids)
         self.subscribers.add(subscriber)
         if self._task is None or self._task.done():
             self._task = asyncio.get_running_loop().create_task(self._run())
@@ -161,23 +174,23 @@ class JobEvents:
             await asyncio.sleep(max(0.0, self.interval - (time.monotonic() - started)))
         self._seen = None  # nobody listens: start afresh with the next subscriber
 
-    def poll(self) -> list[dict[str, Any]]:
+    def poll(self) -> list[JobEvent]:
         """The events since the previous poll (none at the first, which learns the jobs)."""
         self.polls += 1
         with self.db.read() as session:
             seen = self._seen
             if seen is None:
                 seen = _Seen()
-                for pk, job_id, signature in repository.signatures(session):
-                    self._remember(seen, pk, job_id, signature)  # type: ignore[arg-type]
+                for pk, job_id, owner, signature in repository.signatures(session):
+                    self._remember(seen, pk, job_id, owner, signature)  # type: ignore[arg-type]
                 self._seen = seen
                 return []
-            rows: dict[int, tuple[str, Signature]] = {}
+            rows: dict[int, tuple[str, int | None, Signature]] = {}
             found = repository.signatures(session, unfinished_or_after=seen.max_pk)
-            for chunk in _chunks(seen.unfinished - {pk for pk, _, _ in found}):
+            for chunk in _chunks(seen.unfinished - {pk for pk, _, _, _ in found}):
                 found += repository.signatures(session, pks=chunk)
-            for pk, job_id, signature in found:
-                rows[pk] = (job_id, signature)  # type: ignore[assignment]
+            for pk, job_id, owner, signature in found:
+                rows[pk] = (job_id, owner, signature)  # type: ignore[assignment]
             deleted: list[int] = []
             count = repository.count_jobs(session)
             expected = len(seen.signatures) + sum(1 for pk in rows if pk not in seen.signatures)
@@ -185,10 +198,10 @@ class JobEvents:
                 present = repository.job_pks(session)
                 deleted = [pk for pk in seen.signatures if pk not in present]
                 for chunk in _chunks(present - seen.signatures.keys() - rows.keys()):
-                    for pk, job_id, signature in repository.signatures(session, pks=chunk):
-                        rows[pk] = (job_id, signature)  # type: ignore[assignment]
-            changed = [pk for pk, (_, sig) in rows.items() if seen.signatures.get(pk) != sig]
-            events: list[dict[str, Any]] = []
+                    for pk, job_id, owner, sig in repository.signatures(session, pks=chunk):
+                        rows[pk] = (job_id, owner, sig)  # type: ignore[assignment]
+            changed = [pk for pk, (_, _, sig) in rows.items() if seen.signatures.get(pk) != sig]
+            events: list[JobEvent] = []
             if changed:
                 jobs: list[Job] = []
                 for chunk in _chunks(changed):
@@ -196,19 +209,24 @@ class JobEvents:
                 sweeps = repository.sweep_ids(session, {j.sweep_pk for j in jobs if j.sweep_pk})
                 for job in sorted(jobs, key=lambda j: j.pk):
                     read = to_read(job, sweeps.get(job.sweep_pk) if job.sweep_pk else None)
-                    events.append({"type": "changed", "job": read.model_dump(mode="json")})
-        for pk, (job_id, signature) in rows.items():
-            self._remember(seen, pk, job_id, signature)
+                    data = {"type": "changed", "job": read.model_dump(mode="json")}
+                    events.append(JobEvent(job.token_pk, data))
+        for pk, (job_id, owner, signature) in rows.items():
+            self._remember(seen, pk, job_id, owner, signature)
         for pk in deleted:
-            events.append({"type": "deleted", "job_id": seen.ids.pop(pk)})
+            data = {"type": "deleted", "job_id": seen.ids.pop(pk)}
+            events.append(JobEvent(seen.owners.pop(pk), data))
             seen.signatures.pop(pk, None)
             seen.unfinished.discard(pk)
         return events
 
     @staticmethod
-    def _remember(seen: _Seen, pk: int, job_id: str, signature: Signature) -> None:
+    def _remember(
+        seen: _Seen, pk: int, job_id: str, owner: int | None, signature: Signature
+    ) -> None:
         seen.signatures[pk] = signature
         seen.ids[pk] = job_id
+        seen.owners[pk] = owner
         seen.max_pk = max(seen.max_pk, pk)
         if signature[0] in repository.UNFINISHED:
             seen.unfinished.add(pk)
@@ -236,7 +254,7 @@ async def job_events(
     each deletion, as server-sent events; `?job=ID` (repeatable) for some jobs only."""
     hub: JobEvents = request.app.state.events
     authorization = request.headers.get("authorization")
-    subscriber = hub.subscribe(frozenset(job) if job else None)
+    subscriber = hub.subscribe(current_token(request), frozenset(job) if job else None)
 
     async def stream() -> AsyncIterator[str]:
         try:

@@ -75,13 +75,17 @@ def queued_count(session: Session, token_pk: int | None) -> int:
     return int(session.scalar(query) or 0)
 
 
-def get_job(session: Session, job_id: str) -> Job | None:
-    return session.scalar(select(Job).where(Job.id == job_id))
+def get_job(session: Session, job_id: str, *conditions: Any) -> Job | None:
+    """The job of that id, if it meets `conditions` (whose it is:
+    `server.auth.repository.owned`)."""
+    return session.scalar(select(Job).where(Job.id == job_id, *conditions))
 
 
-def list_jobs(session: Session, status: str | None, before_pk: int | None, limit: int) -> list[Job]:
-    """Newest first; `before_pk` is the cursor."""
-    query = select(Job).order_by(Job.pk.desc()).limit(limit)
+def list_jobs(
+    session: Session, status: str | None, before_pk: int | None, limit: int, *conditions: Any
+) -> list[Job]:
+    """Newest first; `before_pk` is the cursor; only those that meet `conditions`."""
+    query = select(Job).where(*conditions).order_by(Job.pk.desc()).limit(limit)
     if status is not None:
         query = query.where(Job.status == status)
     if before_pk is not None:
@@ -190,16 +194,28 @@ def finished_before(session: Session, moment: datetime) -> int | None:
 
 
 # --- idempotency ---
-def idempotent_answer(session: Session, key: str) -> IdempotencyKey | None:
-    return session.get(IdempotencyKey, key)
+def idempotent_answer(session: Session, key: str, token_pk: int | None) -> IdempotencyKey | None:
+    """The token's answer to the key `key` (`token_pk` None: the key as used without a token)."""
+    column = IdempotencyKey.token_pk
+    token = column.is_(None) if token_pk is None else column == token_pk
+    return session.scalar(select(IdempotencyKey).where(IdempotencyKey.key == key, token))
 
 
 def remember_answer(
-    session: Session, key: str, request_hash: str, status_code: int, response: dict[str, Any]
+    session: Session,
+    key: str,
+    token_pk: int | None,
+    request_hash: str,
+    status_code: int,
+    response: dict[str, Any],
 ) -> None:
     session.add(
         IdempotencyKey(
-            key=key, request_hash=request_hash, status_code=status_code, response=response
+            key=key,
+            token_pk=token_pk,
+            request_hash=request_hash,
+            status_code=status_code,
+            response=response,
         )
     )
 
@@ -297,15 +313,18 @@ UNFINISHED = (JobStatus.queued.value, JobStatus.running.value)
 
 def signatures(
     session: Session, *, unfinished_or_after: int | None = None, pks: Sequence[int] | None = None
-) -> list[tuple[int, str, tuple[Any, ...]]]:
-    """(pk, id, signature) of every job; or of those queued, running or with a primary key
-    above `unfinished_or_after`; or of those of `pks`."""
-    query = select(Job.pk, Job.id, *SIGNATURE)
+) -> list[tuple[int, str, int | None, tuple[Any, ...]]]:
+    """(pk, id, token_pk, signature) of every job; or of those queued, running or with a
+    primary key above `unfinished_or_after`; or of those of `pks`."""
+    query = select(Job.pk, Job.id, Job.token_pk, *SIGNATURE)
     if unfinished_or_after is not None:
         query = query.where(or_(Job.status.in_(UNFINISHED), Job.pk > unfinished_or_after))
     if pks is not None:
         query = query.where(Job.pk.in_(pks))
-    return [(pk, job_id, tuple(rest)) for pk, job_id, *rest in session.execute(query)]
+    return [
+        (pk, job_id, token_pk, tuple(rest))
+        for pk, job_id, token_pk, *rest in session.execute(query)
+    ]
 
 
 def count_jobs(session: Session) -> int:

@@ -19,6 +19,8 @@ from mofql.cost import Cost, estimate, format_bytes
 from mofql.evaluation import PROBE_KEYS
 from mofql.policy import Policy
 from mofql.train import Checkpoint
+from server.auth import TokenIdentity
+from server.auth.repository import owned
 from server.db import Database
 from server.jobs import repository
 from server.jobs.schemas import (
@@ -181,8 +183,9 @@ def submit(
     idempotency_key: str | None,
     token_pk: int | None = None,
 ) -> Submitted:
-    """Create a job; with a key, a resubmission of the same body gets the first answer's
-    status and the same job, as it is now, and creates nothing."""
+    """Create a job of the token `token_pk`; with a key, a resubmission of the same body by
+    the same token gets the first answer's status and the same job, as it is now, and
+    creates nothing. A key is the token's own: another token's "k" is another key."""
     config, _ = make_config(body.config.model_dump(exclude_unset=True), body.preset, settings)
     values = config.to_dict()
     request_hash = hashlib.sha256(
@@ -190,7 +193,7 @@ def submit(
     ).hexdigest()
 
     def replay(session: Session) -> Submitted | None:
-        stored = repository.idempotent_answer(session, idempotency_key)  # type: ignore[arg-type]
+        stored = repository.idempotent_answer(session, idempotency_key, token_pk)  # type: ignore[arg-type]
         if stored is None:
             return None
         if stored.request_hash != request_hash:
@@ -214,7 +217,9 @@ def submit(
         job = repository.add_job(session, values, body.name, token_pk=token_pk)
         answer = to_read(job).model_dump(mode="json")
         if idempotency_key is not None:
-            repository.remember_answer(session, idempotency_key, request_hash, 201, answer)
+            repository.remember_answer(
+                session, idempotency_key, token_pk, request_hash, 201, answer
+            )
         return Submitted(201, answer, replayed=False)
 
     try:
@@ -227,24 +232,34 @@ def submit(
         return earlier
 
 
-def get(db: Database, job_id: str) -> JobRead:
+def get(db: Database, job_id: str, token: TokenIdentity) -> JobRead:
     with db.read() as session:
-        return _read(session, job_or_404(session, job_id))
+        return _read(session, job_or_404(session, job_id, token))
 
 
-def job_or_404(session: Session, job_id: str) -> Job:
-    job = repository.get_job(session, job_id)
+def job_or_404(session: Session, job_id: str, token: TokenIdentity) -> Job:
+    """The job, if `token` may see it (`TokenIdentity.owns`); else the same 404 as for a job
+    that does not exist, so that no token learns of another's jobs. Every route that names
+    a job finds it here."""
+    job = repository.get_job(session, job_id, owned(token, Job.token_pk))
     if job is None:
         raise not_found("job", job_id)
     return job
 
 
 def list_jobs(
-    db: Database, status: JobStatus | None, cursor: str | None, limit: int
+    db: Database, status: JobStatus | None, cursor: str | None, limit: int, token: TokenIdentity
 ) -> tuple[list[JobRead], str | None]:
+    """The jobs `token` may see, newest first."""
     before = decode_cursor(cursor)
     with db.read() as session:
-        rows = repository.list_jobs(session, status.value if status else None, before, limit + 1)
+        rows = repository.list_jobs(
+            session,
+            status.value if status else None,
+            before,
+            limit + 1,
+            owned(token, Job.token_pk),
+        )
         page, more = split_page(rows, limit)
         sweeps = repository.sweep_ids(session, {j.sweep_pk for j in page if j.sweep_pk})
         items = [to_read(j, sweeps.get(j.sweep_pk) if j.sweep_pk else None) for j in page]
@@ -259,12 +274,12 @@ def cancel_unfinished(session: Session, job: Job) -> None:
         repository.request_cancel(session, job.pk)
 
 
-def cancel(db: Database, job_id: str) -> JobRead:
+def cancel(db: Database, job_id: str, token: TokenIdentity) -> JobRead:
     """Queued: cancelled at once. Running: its worker stops after the current episode.
     Finished: 409."""
 
     def work(session: Session) -> JobRead:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         if job.status in TERMINAL:
             raise conflict(f"job {job_id} is already {job.status}; it cannot be cancelled")
         cancel_unfinished(session, job)
@@ -274,11 +289,11 @@ def cancel(db: Database, job_id: str) -> JobRead:
     return db.transaction(work)
 
 
-def delete(db: Database, job_id: str) -> None:
+def delete(db: Database, job_id: str, token: TokenIdentity) -> None:
     """Delete a finished job and everything it owns; a queued or running one is a 409."""
 
     def work(session: Session) -> None:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         # the status is a condition of the delete, so a job resumed meanwhile stays
         if not repository.delete_finished(session, Job.pk == job.pk):
             session.refresh(job)
@@ -290,12 +305,12 @@ def delete(db: Database, job_id: str) -> None:
     db.transaction(work)
 
 
-def resume(db: Database, settings: Settings, job_id: str) -> JobRead:
+def resume(db: Database, settings: Settings, job_id: str, token: TokenIdentity) -> JobRead:
     """Queue a cancelled or failed job again; a worker continues it from its last
     checkpoint (from the start if it has none). Any other state is a 409."""
 
     def work(session: Session) -> JobRead:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         if job.status not in RESUMABLE:
             raise conflict(
                 f"job {job_id} is {job.status}: only a cancelled or failed job can be resumed"
@@ -318,11 +333,11 @@ class CheckpointPolicy:
     episodes_done: int
 
 
-def checkpoint_policy(db: Database, job_id: str) -> CheckpointPolicy:
+def checkpoint_policy(db: Database, job_id: str, token: TokenIdentity) -> CheckpointPolicy:
     """The policy of a job's latest checkpoint as a policy file (`Policy.to_bytes`), for a
     running, cancelled or failed job; 409 when it has none."""
     with db.read() as session:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         stored = repository.latest_checkpoint(session, job.pk)
         if stored is None:
             if job.status == JobStatus.succeeded:
@@ -361,11 +376,11 @@ def delete_expired(db: Database, older_than: timedelta) -> str | None:
 
 
 def metrics(
-    db: Database, job_id: str, cursor: str | None, limit: int
+    db: Database, job_id: str, token: TokenIdentity, cursor: str | None, limit: int
 ) -> tuple[list[EpisodeMetricRead], str | None]:
     start = decode_cursor(cursor) or 0
     with db.read() as session:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         rows = repository.metrics(session, job.pk, start, limit + 1)
     page, more = split_page(rows, limit)
     items = [
@@ -396,12 +411,12 @@ METRIC_COLUMNS = (
 CSV_PAGE = 10_000  # episodes read and written at a time: a 1e6-episode job is 100 reads
 
 
-def metrics_csv(db: Database, job_id: str) -> Iterator[str]:
+def metrics_csv(db: Database, job_id: str, token: TokenIdentity) -> Iterator[str]:
     """Every episode's metrics as CSV text, page after page: the header, then one row an
     episode in order, a probe's values in its columns (empty on an episode without one).
     An unknown job is a 404 here, before anything is streamed."""
     with db.read() as session:
-        job_pk = job_or_404(session, job_id).pk
+        job_pk = job_or_404(session, job_id, token).pk
 
     def pages() -> Iterator[str]:
         buffer = io.StringIO()
@@ -435,10 +450,10 @@ def metrics_csv(db: Database, job_id: str) -> Iterator[str]:
     return pages()
 
 
-def attempts(db: Database, job_id: str) -> AttemptList:
+def attempts(db: Database, job_id: str, token: TokenIdentity) -> AttemptList:
     """Every claim of the job by a worker, the first first."""
     with db.read() as session:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         rows = repository.attempts(session, job.pk)
         items = [
             AttemptRead(
@@ -455,10 +470,10 @@ def attempts(db: Database, job_id: str) -> AttemptList:
     return AttemptList(items=items)
 
 
-def evaluation(db: Database, job_id: str) -> EvaluationRead:
+def evaluation(db: Database, job_id: str, token: TokenIdentity) -> EvaluationRead:
     """The stored evaluation of a succeeded job's policy; 409 before it succeeded."""
     with db.read() as session:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         if job.status != JobStatus.succeeded:
             raise conflict(f"job {job_id} is {job.status}: only a succeeded job has an evaluation")
         data = repository.evaluation_data(session, job.pk)
@@ -482,11 +497,11 @@ class Curve:
     stride: int = 1  # episodes a value of `hypervolumes` averages
 
 
-def curve(db: Database, job_id: str, points: int) -> Curve:
+def curve(db: Database, job_id: str, token: TokenIdentity, points: int) -> Curve:
     """The learning curve of a job so far (a running job too), in at most `points` values
     (`repository.curve_series`); 409 before its first episode."""
     with db.read() as session:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         probe_every = job.config.get("probe_every", 0)  # a job older than probes had none
         stride, hypervolumes, probes = repository.curve_series(session, job.pk, points, probe_every)
     if not hypervolumes:

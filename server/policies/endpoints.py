@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
-from server.deps import DatabaseDep, JobID, PoliciesDep, PolicyDep, SettingsDep
+from server.deps import DatabaseDep, JobID, PolicyDep, SettingsDep, TokenDep
 from server.figures import PNG, render
 from server.policies import service
 from server.policies.schemas import (
@@ -100,11 +100,11 @@ StateQuery = Annotated[GameState | None, Depends(state_query)]
 
 @router.get("/{job_id}/front", response_model=FrontResponse, summary="Global Q per ray")
 async def front(
-    job_id: JobID, policy: PolicyDep, db: DatabaseDep, state: StateQuery
+    job_id: JobID, policy: PolicyDep, db: DatabaseDep, token: TokenDep, state: StateQuery
 ) -> FrontResponse:
     """At the given state, or else at the policy's default start state (the first of its
     fixed evaluation starts)."""
-    return await run_in_threadpool(service.front, db, policy, job_id, state)
+    return await run_in_threadpool(service.front, db, policy, job_id, token, state)
 
 
 @router.get(
@@ -155,10 +155,11 @@ def q_sets(
     job_id: JobID,
     policy: PolicyDep,
     db: DatabaseDep,
+    token: TokenDep,
     rule: Annotated[int, Query(description="rule index")],
     action: Annotated[int | None, Query(description="only this action")] = None,
 ) -> QSetsResponse:
-    return service.q_sets(db, policy, job_id, rule, action)
+    return service.q_sets(db, policy, job_id, token, rule, action)
 
 
 @router.get(
@@ -167,10 +168,9 @@ def q_sets(
     response_class=Response,
     responses={200: {"content": {"application/octet-stream": {}}}},
 )
-def download(job_id: JobID, policies: PoliciesDep) -> Response:
-    data = policies.load(job_id)
+def download(job_id: JobID, db: DatabaseDep, token: TokenDep) -> Response:
     return Response(
-        data,
+        service.policy_file(db, job_id, token).data,
         media_type="application/octet-stream",
         headers={"Content-Disposition": f'attachment; filename="policy-{job_id}.npz"'},
     )

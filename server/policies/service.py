@@ -10,6 +10,7 @@ from pydantic_core import to_json
 from mofql.fuzzy import input_kind
 from mofql.pareto import non_dominated
 from mofql.policy import Policy, game_state, state_dict
+from server.auth import TokenIdentity
 from server.db import Database
 from server.jobs.service import job_or_404
 from server.policies import repository
@@ -25,7 +26,8 @@ from server.policies.schemas import (
     RolloutRequest,
     RolloutResponse,
 )
-from server.problems import Problem, conflict, field_error, invalid
+from server.policy_cache import Held, PolicyCache, PolicyFile
+from server.problems import Problem, conflict, field_error, invalid, not_found
 from server.states import JobStatus
 
 
@@ -33,15 +35,34 @@ def _no_policy(job_id: str, status: str) -> Problem:
     return conflict(f"job {job_id} is {status}: only a succeeded job has a policy")
 
 
-def policy_file(db: Database, job_id: str) -> bytes:
-    """The policy file of a succeeded job, from the database (what the API's and the figure
-    processes' `PolicyCache` load); 404 for an unknown job, 409 for one without a policy."""
+def policy_file(db: Database, job_id: str, token: TokenIdentity) -> PolicyFile:
+    """The policy file of a succeeded job and its owner, from the database; 404 for an
+    unknown job or one `token` may not see, 409 for one without a policy. The API's and the
+    figure processes' `PolicyCache` load with `ANONYMOUS` (which sees every job): the cache
+    is shared by every token, so its callers check the token (`owned_policy`)."""
     with db.read() as session:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         data = repository.policy_data(session, job.pk)
         if job.status != JobStatus.succeeded or data is None:
             raise _no_policy(job_id, job.status)
-    return data
+    return PolicyFile(data, job.token_pk)
+
+
+def load_cold(db: Database, policies: PolicyCache, job_id: str, token: TokenIdentity) -> Held:
+    """A policy not in memory, read into the cache `policies`; the job is found for `token`
+    first (`job_or_404`), so that the 409 of a job without a policy says nothing of another
+    token's job."""
+    with db.read() as session:
+        job_or_404(session, job_id, token)
+    return policies.get(job_id)
+
+
+def owned_policy(held: Held, job_id: str, token: TokenIdentity) -> Policy:
+    """The policy, if its job is `token`'s to see (`TokenIdentity.owns`, from the owner kept
+    with it: no database work); else the 404 of a job that does not exist."""
+    if not token.owns(held.owner):
+        raise not_found("job", job_id)
+    return held.policy
 
 
 def _state(state: GameState) -> np.ndarray:
@@ -174,7 +195,9 @@ def start_of(policy: Policy, state: GameState | None) -> np.ndarray:
     return start
 
 
-def front(db: Database, policy: Policy, job_id: str, state: GameState | None) -> FrontResponse:
+def front(
+    db: Database, policy: Policy, job_id: str, token: TokenIdentity, state: GameState | None
+) -> FrontResponse:
     """The global Q of every training ray at `state`, or at the default start state as the
     worker stored it."""
     start = start_of(policy, state)
@@ -182,7 +205,7 @@ def front(db: Database, policy: Policy, job_id: str, state: GameState | None) ->
         rows = policy.front_at(start)
     else:
         with db.read() as session:
-            job = job_or_404(session, job_id)
+            job = job_or_404(session, job_id, token)
             stored = repository.front_points(session, job.pk)
         rows = [{"q_ep": r.q_ep, "q_et": r.q_et, "q_eo": r.q_eo} for r in stored]
     q = np.array([[r["q_ep"], r["q_et"], r["q_eo"]] for r in rows], dtype=np.float64)
@@ -190,7 +213,12 @@ def front(db: Database, policy: Policy, job_id: str, state: GameState | None) ->
 
 
 def q_sets(
-    db: Database, policy: Policy, job_id: str, rule: int, action: int | None
+    db: Database,
+    policy: Policy,
+    job_id: str,
+    token: TokenIdentity,
+    rule: int,
+    action: int | None,
 ) -> QSetsResponse:
     errors = []
     if not 0 <= rule < policy.n_rules:
@@ -203,7 +231,7 @@ def q_sets(
     if errors:
         raise invalid(errors)
     with db.read() as session:
-        job = job_or_404(session, job_id)
+        job = job_or_404(session, job_id, token)
         rows = repository.q_set_points(session, job.pk, rule, action)
     steering = policy.config.actions
     actions = range(n_actions) if action is None else [action]

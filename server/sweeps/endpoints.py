@@ -23,38 +23,43 @@ def create_sweep(
 
 
 @router.get("", response_model=SweepList, summary="List sweeps, newest first")
-def list_sweeps(db: DatabaseDep, limit: SweepsLimit, cursor: Cursor = None) -> SweepList:
-    return service.list_sweeps(db, cursor, limit)
+def list_sweeps(
+    db: DatabaseDep, token: TokenDep, limit: SweepsLimit, cursor: Cursor = None
+) -> SweepList:
+    """The sweeps this token may see: its own (an admin or read-only token: every sweep)."""
+    return service.list_sweeps(db, cursor, limit, token)
 
 
 @router.get("/{sweep_id}", response_model=SweepRead, summary="Every cell's status and result")
-def get_sweep(sweep_id: SweepID, db: DatabaseDep) -> SweepRead:
-    return service.get(db, sweep_id)
+def get_sweep(sweep_id: SweepID, db: DatabaseDep, token: TokenDep) -> SweepRead:
+    return service.get(db, sweep_id, token)
 
 
 @router.post("/{sweep_id}/cancel", response_model=SweepRead, summary="Cancel every unfinished cell")
-def cancel_sweep(sweep_id: SweepID, db: DatabaseDep) -> SweepRead:
+def cancel_sweep(sweep_id: SweepID, db: DatabaseDep, token: TokenDep) -> SweepRead:
     """In one transaction: each queued cell ends cancelled at once, each running one stops
     after its current episode (`cancel_requested`), as a job's cancel does."""
-    return service.cancel(db, sweep_id)
+    return service.cancel(db, sweep_id, token)
 
 
 @router.delete(
     "/{sweep_id}", status_code=204, response_class=Response, summary="Delete a sweep and its jobs"
 )
-def delete_sweep(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Response:
+def delete_sweep(sweep_id: SweepID, db: DatabaseDep, token: TokenDep, request: Request) -> Response:
     """Each job with all it owns, as `DELETE /v1/jobs/{id}`, one a transaction (a large
     sweep takes a while); a sweep with a queued or running cell is a 409 (cancel it first)."""
-    service.delete(db, sweep_id, request.app.state.policies.forget)
+    service.delete(db, sweep_id, token, request.app.state.policies.forget)
     return Response(status_code=204)
 
 
 @router.get(
     "/{sweep_id}/figure.png", summary="The sweep's figures", response_class=Response, responses=PNG
 )
-async def sweep_figure(sweep_id: SweepID, db: DatabaseDep, request: Request) -> Response:
+async def sweep_figure(
+    sweep_id: SweepID, db: DatabaseDep, token: TokenDep, request: Request
+) -> Response:
     """The final global hypervolume and the wall time against each swept field: the other
     swept fields as series, over the seeds the mean with min to max (`mofql.plots`)."""
     request.app.state.figures.check_room()  # a full queue is a 503 before anything is read
-    args = await run_in_threadpool(service.figure_cells, db, sweep_id)
+    args = await run_in_threadpool(service.figure_cells, db, sweep_id, token)
     return await render(request, "sweep_figure", *args)

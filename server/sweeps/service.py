@@ -12,6 +12,8 @@ from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig, closest_field
+from server.auth import TokenIdentity
+from server.auth.repository import owned
 from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.schemas import TrainConfigBody
@@ -92,7 +94,7 @@ def create(
     def work(session: Session) -> SweepRead:
         check_quota(session, settings, token_pk, len(cells))
         sweep = repository.add(
-            session, body.name, body.base.model_dump(exclude_unset=True), body.grid
+            session, body.name, body.base.model_dump(exclude_unset=True), body.grid, token_pk
         )
         for values, config in cells:
             jobs.add_job(session, config, body.name, sweep.pk, values, token_pk)
@@ -127,29 +129,31 @@ def _read(session: Session, sweep: Sweep) -> SweepRead:
     )
 
 
-def _sweep_or_404(session: Session, sweep_id: str) -> Sweep:
-    sweep = repository.get(session, sweep_id)
+def _sweep_or_404(session: Session, sweep_id: str, token: TokenIdentity) -> Sweep:
+    """The sweep, if `token` may see it (`TokenIdentity.owns`); else the 404 of a sweep that
+    does not exist. Every route that names a sweep finds it here."""
+    sweep = repository.get(session, sweep_id, owned(token, Sweep.token_pk))
     if sweep is None:
         raise not_found("sweep", sweep_id)
     return sweep
 
 
-def get(db: Database, sweep_id: str) -> SweepRead:
+def get(db: Database, sweep_id: str, token: TokenIdentity) -> SweepRead:
     with db.read() as session:
-        return _read(session, _sweep_or_404(session, sweep_id))
+        return _read(session, _sweep_or_404(session, sweep_id, token))
 
 
 def _unfinished(session: Session, sweep: Sweep) -> list[Job]:
     return [job for job in repository.cells(session, sweep.pk) if job.status not in TERMINAL]
 
 
-def cancel(db: Database, sweep_id: str) -> SweepRead:
+def cancel(db: Database, sweep_id: str, token: TokenIdentity) -> SweepRead:
     """Cancel every unfinished cell in one transaction, as `POST /v1/jobs/{id}/cancel`
     cancels one (queued: at once; running: after its current episode); 409 when every
     cell has finished."""
 
     def work(session: Session) -> SweepRead:
-        sweep = _sweep_or_404(session, sweep_id)
+        sweep = _sweep_or_404(session, sweep_id, token)
         unfinished = _unfinished(session, sweep)
         if not unfinished:
             raise conflict(f"every cell of sweep {sweep_id} has finished: nothing to cancel")
@@ -161,14 +165,16 @@ def cancel(db: Database, sweep_id: str) -> SweepRead:
     return db.transaction(work)
 
 
-def delete(db: Database, sweep_id: str, forget: Callable[[str], None]) -> None:
+def delete(
+    db: Database, sweep_id: str, token: TokenIdentity, forget: Callable[[str], None]
+) -> None:
     """Delete a sweep and its jobs with all they own, calling `forget` with each deleted
     job's id; a sweep with a queued or running cell is a 409 (cancel it first). Each job
     goes in a transaction of its own: deleting a large job's rows takes up to a second on
     SQLite, whose write lock the workers need meanwhile. The sweep goes with its last job."""
 
     def finished_cells(session: Session) -> list[int]:
-        sweep = _sweep_or_404(session, sweep_id)
+        sweep = _sweep_or_404(session, sweep_id, token)
         unfinished = _unfinished(session, sweep)
         if unfinished:
             raise conflict(
@@ -184,7 +190,7 @@ def delete(db: Database, sweep_id: str, forget: Callable[[str], None]) -> None:
         for job_id in db.transaction(lambda s, pk=job_pk: jobs.delete_finished(s, Job.pk == pk)):
             forget(job_id)
     with db.read() as session:
-        if repository.get(session, sweep_id) is not None:
+        if repository.get(session, sweep_id, owned(token, Sweep.token_pk)) is not None:
             # a cell was resumed meanwhile: the delete (conditional on each job's status)
             # left it, and the sweep with it
             raise conflict(
@@ -193,21 +199,24 @@ def delete(db: Database, sweep_id: str, forget: Callable[[str], None]) -> None:
             )
 
 
-def list_sweeps(db: Database, cursor: str | None, limit: int) -> SweepList:
+def list_sweeps(db: Database, cursor: str | None, limit: int, token: TokenIdentity) -> SweepList:
+    """The sweeps `token` may see, newest first."""
     before = decode_cursor(cursor)
     with db.read() as session:
-        rows = repository.page(session, before, limit + 1)
+        rows = repository.page(session, before, limit + 1, owned(token, Sweep.token_pk))
         page, more = split_page(rows, limit)
         items = [_read(session, s) for s in page]
     return SweepList(items=items, next_cursor=encode_cursor(page[-1].pk) if more else None)
 
 
-def figure_cells(db: Database, sweep_id: str) -> tuple[list[str], list[dict[str, Any]], str]:
+def figure_cells(
+    db: Database, sweep_id: str, token: TokenIdentity
+) -> tuple[list[str], list[dict[str, Any]], str]:
     """The arguments of `mofql.plots.sweep_figure`: the swept fields, each cell's values of
     them, final global hypervolume (None unless it succeeded) and wall time, and a title
     naming the sweep; 409 before a cell has succeeded."""
     with db.read() as session:
-        sweep = _sweep_or_404(session, sweep_id)
+        sweep = _sweep_or_404(session, sweep_id, token)
         cells = [
             {
                 "values": job.sweep_cell or {},

@@ -175,13 +175,14 @@ def test_a_read_only_token_reads_and_queries_policies_but_does_not_write(secured
     with secured.client(headers=bearer(writer)) as full:
         job = wait_for(full, submit(full)["id"])
         assert job["status"] == "succeeded"
-        jobs_before = full.get("/v1/jobs").json()["items"]
         assert full.delete("/v1/jobs/job_nope").status_code == 404  # a write it may make
     assert listed(secured)["reader"][3] == "read-only"
 
     policy = f"/v1/policies/{job['id']}"
     query = {"state": STATE, "theta": 0.5, "phi": 1.0}
     with secured.client(headers=bearer(reader)) as client:
+        jobs_before = client.get("/v1/jobs").json()["items"]  # every token's: it reads all
+        assert job in jobs_before
         for path in ("/v1/jobs", f"/v1/jobs/{job['id']}", f"/v1/jobs/{job['id']}/metrics"):
             assert client.get(path).status_code == 200, path
         assert client.get("/v1/version").status_code == 200
@@ -221,11 +222,12 @@ def test_a_route_sees_the_token_that_authenticated_the_request(tmp_path):
             return (await client.get("/v1/whoami", headers=headers)).json()
 
     async def scenario() -> None:
-        nobody = {"pk": None, "name": None, "read_only": False}
+        nobody = {"pk": None, "name": None, "read_only": False, "admin": False}
         async with app.router.lifespan_context(app):
             assert await who() == nobody  # auth is off
             token, row = create_token(db, "alice", read_only=True)
-            assert await who(bearer(token)) == {"pk": row.pk, "name": "alice", "read_only": True}
+            alice = {"pk": row.pk, "name": "alice", "read_only": True, "admin": False}
+            assert await who(bearer(token)) == alice
             set_auth(db, False)
             assert await who(bearer(token)) == nobody
 

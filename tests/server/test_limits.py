@@ -13,6 +13,7 @@ import httpx
 import pytest
 
 from mofql.starts import evaluation_starts
+from server.auth import ANONYMOUS
 from server.db import Database
 from server.policies.service import policy_file
 from server.policy_cache import PolicyCache, policy_bytes
@@ -113,16 +114,18 @@ def test_the_policy_cache_holds_at_most_its_budget_in_bytes(service: Service):
         ids = [wait_for(http, submit(http, {**TINY, "seed": s})["id"])["id"] for s in range(3)]
     db = Database(Settings(database_url=service.database_url))
     try:
-        one = policy_bytes(PolicyCache(functools.partial(policy_file, db), 0).get(ids[0]))
-        cache = PolicyCache(functools.partial(policy_file, db), 2 * one)  # room for two
-        policies = [cache.get(i) for i in ids]
+        load = functools.partial(policy_file, db, token=ANONYMOUS)
+        one = policy_bytes(PolicyCache(load, 0).get(ids[0]).policy)
+        cache = PolicyCache(load, 2 * one)  # room for two
+        policies = [cache.get(i).policy for i in ids]
         assert cache.held_bytes == 2 * one
         assert cache.warm(ids[0]) is None  # the least recently used went
-        assert cache.warm(ids[2]) is policies[2]
+        warm = cache.warm(ids[2])
+        assert warm is not None and warm.policy is policies[2]
         # a policy larger than the whole budget is answered, and not kept
-        small = PolicyCache(functools.partial(policy_file, db), one - 1)
+        small = PolicyCache(load, one - 1)
         observation = policies[1].observe(evaluation_starts(policies[1].config)[0])
-        served = small.get(ids[1])
+        served = small.get(ids[1]).policy
         assert served.act(observation, 0.5, 0.5) == policies[1].act(observation, 0.5, 0.5)
         assert small.held_bytes == 0 and small.warm(ids[1]) is None
     finally:
