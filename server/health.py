@@ -32,7 +32,7 @@ def readyz(db: DatabaseDep, settings: SettingsDep) -> JSONResponse:
         "database": "ok",
         "schema": "unknown",
         "workers": "unknown",
-        "storage": storage.free_space_problem(settings) or storage.recent() or "ok",
+        "storage": storage.problem(settings) or "ok",
     }
     n = 0
     try:

@@ -5,9 +5,9 @@ A storage fault is not a job's fault, so it does not count against the job's att
 (`MOFQL_MAX_ATTEMPTS`): a worker that meets one hands its job back to the queue uncounted
 and claims nothing until its `Gate` opens again; the API answers a request that meets one
 with a 503 problem document; /readyz says what is wrong. The one check before any fault
-(SQLite only: a database server's disk cannot be seen from here) is the free space of the
-database file's filesystem: below `MOFQL_MIN_FREE_DISK_BYTES` the queue pauses before the
-disk is full, and goes on by itself once there is room again.
+(SQLite only: a database server's disk cannot be seen from here) is the database file's
+filesystem: mounted read-only, or with less than `MOFQL_MIN_FREE_DISK_BYTES` free, the
+queue pauses before a write fails, and goes on by itself once there is room again.
 """
 
 from __future__ import annotations
@@ -96,16 +96,19 @@ def recent(within: float = 30.0) -> str | None:
     return f"{reason} (met {age:.0f} s ago)" if age <= within else None
 
 
-def free_space_problem(settings: Settings) -> str | None:
-    """Why the queue pauses for want of room, or None: the filesystem of a SQLite database
-    file has less than `min_free_disk_bytes` free (for an unprivileged user)."""
+def room_problem(settings: Settings) -> str | None:
+    """Why a SQLite database cannot take writes now, as far as it can be seen without
+    writing, or None: its filesystem is mounted read-only, or has less than
+    `min_free_disk_bytes` free (for an unprivileged user). None for another database."""
     path = sqlite_file(settings.database_url)
-    if path is None or settings.min_free_disk_bytes == 0:
+    if path is None:
         return None
     try:
         stat = os.statvfs(path.parent)
     except OSError as error:
-        return f"cannot read the free space beside {path} ({error.strerror})"
+        return f"cannot read the filesystem of {path} ({error.strerror})"
+    if stat.f_flag & os.ST_RDONLY:
+        return f"the filesystem of {path} is mounted read-only"
     free = stat.f_bavail * stat.f_frsize
     if free >= settings.min_free_disk_bytes:
         return None
@@ -115,8 +118,17 @@ def free_space_problem(settings: Settings) -> str | None:
     )
 
 
+def problem(settings: Settings) -> str | None:
+    """What /readyz says of the storage: on SQLite what `room_problem` sees; on a database
+    server, whose disk cannot be seen from here, the last fault a request of this process
+    met, for 30 s."""
+    if sqlite_file(settings.database_url) is not None:
+        return room_problem(settings)
+    return recent()
+
+
 class Gate:
-    """Whether a worker may claim a job: not while `free_space_problem` says so, nor for a
+    """Whether a worker may claim a job: not while `room_problem` says so, nor for a
     while after a storage fault (`pause`: 1 s, doubling with every fault in a row up to
     `MAX_PAUSE`, since a database server's disk cannot be measured from here; `clear` once
     a job ran without one). Logs when the queue pauses and when it goes on, once each."""
@@ -140,7 +152,7 @@ class Gate:
 
     def closed(self) -> str | None:
         """Why no job may be claimed now, or None."""
-        why = free_space_problem(self.settings)
+        why = room_problem(self.settings)
         if why is None and self.clock() < self._until:
             why = self.reason
         if why is None and self._said is not None:
