@@ -7,9 +7,9 @@ import math
 import uuid
 from collections.abc import Sequence
 from datetime import datetime
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import delete, exists, func, or_, select, update
+from sqlalchemy import CursorResult, Executable, Update, delete, exists, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from server.models import (
@@ -29,7 +29,14 @@ def new_id(prefix: str) -> str:
     return f"{prefix}_{uuid.uuid4().hex}"
 
 
-def move(job_pk: int, target: JobStatus, *conditions: Any, **values: Any):
+def rows_matched(session: Session, statement: Executable) -> int:
+    """The rows an UPDATE or DELETE matched. The ORM answers these with a `CursorResult`
+    (SQLAlchemy's docs), though `Session.execute` is typed as returning a `Result`
+    (sqlalchemy#9185)."""
+    return cast(CursorResult[Any], session.execute(statement)).rowcount
+
+
+def move(job_pk: int, target: JobStatus, *conditions: Any, **values: Any) -> Update:
     """The conditional update that moves a job to `target`."""
     now = utcnow()
     return (
@@ -106,32 +113,35 @@ def sweep_ids(session: Session, sweep_pks: set[int]) -> dict[int, str]:
 
 def cancel_queued(session: Session, job_pk: int) -> bool:
     now = utcnow()
-    moved = session.execute(
+    moved = rows_matched(
+        session,
         move(
             job_pk,
             JobStatus.cancelled,
             Job.status == JobStatus.queued.value,
             finished_at=now,
             cancel_requested=True,
-        )
+        ),
     )
-    return moved.rowcount == 1
+    return moved == 1
 
 
 def request_cancel(session: Session, job_pk: int) -> bool:
     """Ask a running job's worker to stop after its current episode."""
-    done = session.execute(
+    done = rows_matched(
+        session,
         update(Job)
         .where(Job.pk == job_pk, Job.status == JobStatus.running.value)
-        .values(cancel_requested=True, updated_at=utcnow())
+        .values(cancel_requested=True, updated_at=utcnow()),
     )
-    return done.rowcount == 1
+    return done == 1
 
 
 def resume(session: Session, job_pk: int) -> bool:
     """Queue a cancelled or failed job again, to continue from its checkpoint; its tries
     count afresh from here (`resumed_after_attempts`). False when it was in another state."""
-    moved = session.execute(
+    moved = rows_matched(
+        session,
         move(
             job_pk,
             JobStatus.queued,
@@ -142,9 +152,9 @@ def resume(session: Session, job_pk: int) -> bool:
             lease_owner=None,
             lease_expires_at=None,
             resumed_after_attempts=Job.attempts,
-        )
+        ),
     )
-    return moved.rowcount == 1
+    return moved == 1
 
 
 def delete_finished(session: Session, *conditions: Any) -> list[str]:
@@ -290,7 +300,8 @@ def curve_series(
         every = probe_every * max(1, -(-int(done or 0) // (probe_every * points)))
         probed = probed.where((EpisodeMetric.episode + 1) % every == 0)
     rows = session.execute(probed.order_by(EpisodeMetric.episode).limit(points)).all()
-    return int(done or 0), stride, hypervolumes, [(int(e), p) for e, p in rows]
+    probes = [(int(e), cast(dict[str, float], p)) for e, p in rows]  # `probed`: not NULL
+    return int(done or 0), stride, hypervolumes, probes
 
 
 def evaluation_data(session: Session, job_pk: int) -> dict[str, Any] | None:

@@ -11,7 +11,7 @@ from typing import Any
 from sqlalchemy import delete, func, insert, or_, select, update
 from sqlalchemy.orm import Session
 
-from server.jobs.repository import move
+from server.jobs.repository import move, rows_matched
 from server.models import Checkpoint, EpisodeMetric, Job, JobAttempt, Worker, utcnow
 from server.states import JobStatus
 
@@ -70,7 +70,8 @@ def claim(session: Session, worker_id: str, lease_seconds: float) -> Job | None:
     else:
         candidates = candidates.limit(8)
     for job in session.scalars(candidates):
-        won = session.execute(
+        won = rows_matched(
+            session,
             update(Job)
             .where(
                 Job.pk == job.pk,
@@ -84,9 +85,9 @@ def claim(session: Session, worker_id: str, lease_seconds: float) -> Job | None:
                 attempts=Job.attempts + 1,
                 started_at=func.coalesce(Job.started_at, now),
                 updated_at=now,
-            )
+            ),
         )
-        if won.rowcount == 1:
+        if won == 1:
             session.refresh(job)
             return job
     return None
@@ -165,12 +166,13 @@ def record_episodes(
 
 def renew_lease(session: Session, job_pk: int, owner: str, lease_seconds: float) -> bool:
     """Extend `owner`'s lease of a running job; False when it no longer holds it."""
-    renewed = session.execute(
+    renewed = rows_matched(
+        session,
         update(Job)
         .where(Job.pk == job_pk, Job.lease_owner == owner, Job.status == JobStatus.running.value)
-        .values(lease_expires_at=utcnow() + timedelta(seconds=lease_seconds))
+        .values(lease_expires_at=utcnow() + timedelta(seconds=lease_seconds)),
     )
-    return renewed.rowcount == 1
+    return renewed == 1
 
 
 def expire_lease(session: Session, job_pk: int, owner: str) -> None:
@@ -223,16 +225,17 @@ def finish(
         values["finished_at"] = now
     if error is not None:
         values["error"] = error
-    moved = session.execute(
+    moved = rows_matched(
+        session,
         move(
             job_pk,
             target,
             Job.status == JobStatus.running.value,
             Job.lease_owner == worker_id,
             **values,
-        )
+        ),
     )
-    if moved.rowcount != 1:
+    if moved != 1:
         raise LeaseLost(job_pk)
     result = target.value if target != JobStatus.queued else "released" if counted else "paused"
     _end_attempt(session, job_pk, result, error)
