@@ -9,7 +9,7 @@ most, never silently cut (docs/api.md, "Pagination")."""
 import base64
 import binascii
 from collections.abc import Callable, Sequence
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, TypeVar
 
 from fastapi import Depends, Query, Request
 
@@ -47,7 +47,7 @@ def split_page(rows: Sequence[T], limit: int) -> tuple[Sequence[T], bool]:
 
 def page_limit(
     default: int, most: Callable[[Settings], int], description: str = "items per page"
-) -> Any:
+) -> Callable[[Request, int], int]:
     """The `limit` query parameter of a list route, as a dependency: `default` when absent,
     at least 1, at most `most(settings)`."""
 
@@ -62,10 +62,13 @@ def page_limit(
             raise invalid([field_error(["query", "limit"], f"at most {top}", "limit")])
         return limit
 
-    return Annotated[int, Depends(limit_of)]
+    return limit_of
 
 
-JobsLimit = page_limit(50, lambda s: s.max_page_size, "jobs per page")
-SweepsLimit = page_limit(20, lambda s: s.max_page_size, "sweeps per page")
+JobsLimit = Annotated[int, Depends(page_limit(50, lambda s: s.max_page_size, "jobs per page"))]
+SweepsLimit = Annotated[int, Depends(page_limit(20, lambda s: s.max_page_size, "sweeps per page"))]
 # an episode's metrics are small: a page holds up to 10,000 (more if the page size allows)
-MetricsLimit = page_limit(10_000, lambda s: max(10_000, s.max_page_size), "episodes per page")
+MetricsLimit = Annotated[
+    int,
+    Depends(page_limit(10_000, lambda s: max(10_000, s.max_page_size), "episodes per page")),
+]
