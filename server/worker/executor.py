@@ -84,7 +84,7 @@ def _stop_when_orphaned(stop: threading.Event, parent: int) -> None:
 class ProcessExecutor:
     """`count` processes running `target`, restarted when one dies."""
 
-    target: Callable[[dict[str, Any]], None] = staticmethod(worker_main)
+    target: Callable[[dict[str, Any], int], None] = staticmethod(worker_main)
     name = "mofql-worker"
 
     def __init__(self, settings: Settings, count: int, restart_delay: float = 1.0) -> None:
