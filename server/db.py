@@ -66,13 +66,15 @@ def make_engine(settings: Settings) -> Engine:
     url = settings.database_url
     if url.startswith("sqlite"):
         path = sqlite_file(url)
+        sqlite_url = make_url(url)
         if path is not None:  # opened read-write, never created: only a migration creates it
-            url = make_url(url).set(
+            sqlite_url = sqlite_url.set(
                 database=f"file:{urllib.parse.quote(str(path))}",
-                query={**make_url(url).query, "mode": "rw", "uri": "true"},
+                query={**sqlite_url.query, "mode": "rw", "uri": "true"},
             )
         engine = create_engine(
-            url, connect_args={"timeout": settings.busy_timeout_seconds, "check_same_thread": False}
+            sqlite_url,
+            connect_args={"timeout": settings.busy_timeout_seconds, "check_same_thread": False},
         )
 
         @event.listens_for(engine, "connect")

@@ -51,6 +51,8 @@ def _config_field(f: dataclasses.Field) -> tuple[Any, Any]:
     meta = dict(f.metadata)
     kind, doc = meta["kind"], meta["doc"]
     default = f.default
+    if default is dataclasses.MISSING:
+        raise AssertionError(f"setting {f.name} has no default value (a factory is not read here)")
     if kind == "float":
         return Annotated[StrictFloat, Field(allow_inf_nan=False, **_bounds(meta))], Field(
             default, description=doc
@@ -68,8 +70,9 @@ def _config_field(f: dataclasses.Field) -> tuple[Any, Any]:
             default, description=doc
         )
     if kind == "scenarios":
-        names = Annotated[
-            list[Literal[tuple(SCENARIOS)]],
+        names: Any = Annotated[
+            # a Literal of the scenarios' names, built at run time (no static type can say it)
+            list[Literal[tuple(SCENARIOS)]],  # type: ignore[misc]
             Field(max_length=len(SCENARIOS), json_schema_extra={"uniqueItems": True}),
             AfterValidator(_each_once),
         ]

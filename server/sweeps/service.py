@@ -44,8 +44,8 @@ def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
     if unknown:
         raise invalid([field_error(["grid", k], _not_a_field(k), "extra") for k in unknown])
     n_cells = 1
-    for values in body.grid.values():
-        n_cells *= len(values)
+    for choices in body.grid.values():
+        n_cells *= len(choices)
     if n_cells > settings.max_sweep_cells:
         raise invalid(
             [
@@ -187,7 +187,11 @@ def delete(
         return cells
 
     for job_pk in db.transaction(finished_cells):
-        for job_id in db.transaction(lambda s, pk=job_pk: jobs.delete_finished(s, Job.pk == pk)):
+
+        def delete_cell(session: Session, pk: int = job_pk) -> list[str]:
+            return jobs.delete_finished(session, Job.pk == pk)
+
+        for job_id in db.transaction(delete_cell):
             forget(job_id)
     with db.read() as session:
         if repository.get(session, sweep_id, owned(token, Sweep.token_pk)) is not None:

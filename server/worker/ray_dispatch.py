@@ -17,6 +17,7 @@ from its last checkpoint. Ray's own task retries are off: resumption is the data
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import socket
@@ -86,7 +87,11 @@ class Dispatcher:
                             break
                         owner = f"{self.id}-task-{os.urandom(4).hex()}"
                         job = self.db.transaction(
-                            lambda s, o=owner: workers.claim(s, o, self.settings.lease_seconds)
+                            functools.partial(
+                                workers.claim,
+                                worker_id=owner,
+                                lease_seconds=self.settings.lease_seconds,
+                            )
                         )
                         if job is None:
                             break
@@ -129,4 +134,6 @@ class Dispatcher:
                     job_pk,
                     type(error).__name__,
                 )
-                self.db.transaction(lambda s, p=job_pk, o=owner: workers.expire_lease(s, p, o))
+                self.db.transaction(
+                    functools.partial(workers.expire_lease, job_pk=job_pk, owner=owner)
+                )
