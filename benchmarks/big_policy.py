@@ -183,6 +183,24 @@ def big_policy_section(result: dict) -> list[str]:
             f"{j['p50_ms']:.1f} / {j['p99_ms']:.1f} / {j['max_ms']:.0f} | {acts} | "
             f"{r['acts_per_second']:.0f} | {format_bytes(r['peak_growth_bytes'])} |"
         )
+    loaded = [r for phase, r in rows.items() if phase != "idle"]
+    worst = max(max(r["healthz"]["p99_ms"], r["jobs"]["p99_ms"]) for r in loaded)
+    grown = max(r["peak_growth_bytes"] for r in loaded)
+    bound = result["cache_bytes"] + result["table_bytes"]
+    reads = "met" if worst <= result["target_p99_ms"] else "missed"
+    memory = "met" if grown <= bound else "missed"
+    lines += [
+        "",
+        f"Memory: the API's peak grew by {format_bytes(grown)}, within the cache and one "
+        f"policy ({format_bytes(bound)}): {memory}. The reads' p99 under the load: "
+        f"{worst:.0f} ms at worst, against {result['target_p99_ms']:g} ms: {reads}. Why: one "
+        "API process and its GIL. Cold, the one read of the policy (decompressing and "
+        "checking its tables) holds the interpreter for stretches the event loop waits out; "
+        "warm, 20 clients sending their next act the moment one is answered keep the loop "
+        "busy with acts (answered on it, without a thread hop, about 2 ms each), so a read's "
+        "turn comes after theirs, on 2 cores the 22 clients share with the service.",
+        "",
+    ]
     return lines
 
 
