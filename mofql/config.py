@@ -38,11 +38,11 @@ from mofql.pareto import (
     directions_of,
     layout_angles,
 )
+from mofql.presets import PAPER_PRESET, PRESETS
 from mofql.scenarios import SCENARIOS
 from mofql.selection import EXPLORATIONS
 
 BONUS_OUTCOMES = ("target", "captured", "collision", "out_of_bounds")
-PRESETS = ("default", "paper")
 # the value of each setting added after runs were first stored: what every run stored
 # before the setting existed was trained with (TrainConfig.from_stored)
 BEFORE_SETTING: dict[str, Any] = {
@@ -452,22 +452,7 @@ class TrainConfig:
         of the project's defaults leaves the paper preset the paper)."""
         if name not in PRESETS:
             raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-        paper = {
-            "episodes": 1000,
-            "alpha": 0.01,
-            "decision_interval": 1,
-            "arena_edge": "end",
-            "preference_measure": "ray",
-            "inputs": "paper",
-            "exploration": "boltzmann",
-            "tau": 2.0,
-            "gamma": 0.9,
-            "n_rays": 10,
-            "ray_layout": "spread",
-            "alpha_decay": 0.0,
-            "train_scenarios": (),
-        }
-        values: dict[str, Any] = dict(paper) if name == "paper" else {}
+        values: dict[str, Any] = dict(PAPER_PRESET) if name == "paper" else {}
         values.update(overrides)
         return cls.from_dict(values)
 
