@@ -29,7 +29,6 @@ from mofql.cli import (
     print_rollout,
     resolve_policy,
 )
-from mofql.config import TrainConfig
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -113,6 +112,8 @@ def _show_job(job: m.Job, as_json: bool) -> None:
 def _from_job(client: Client, job_id: str) -> dict[str, Any]:
     """The whole config job `job_id` was trained with (a setting newer than the job read as
     the job was trained, `TrainConfig.from_stored`)."""
+    from mofql.config import TrainConfig
+
     config = client.jobs.get(job_id).config
     try:
         return TrainConfig.from_stored(config).to_dict()
@@ -347,6 +348,7 @@ def _remote_rollout(args: argparse.Namespace) -> int:
     if args.plot:
         import numpy as np
 
+        from mofql.config import TrainConfig
         from mofql.plots import save_trajectory
 
         trajectory = np.array(

@@ -3,6 +3,11 @@
 Installed companion packages add their verbs (the service: serve, worker, db, token).
 
 Bad arguments end with one readable line on stderr and exit status 2, never a traceback.
+
+Building the parser loads no learner (numba) and no service (FastAPI): a verb imports what it
+needs when it runs, and `compare`, whose defaults and help come from the learner, adds its
+arguments only when it is the verb parsed (`_Parser.defer`). So `mofql --help` and the
+service's clients start in a fraction of a second (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -14,20 +19,18 @@ import shlex
 import signal
 import sys
 import tomllib
+from collections.abc import Callable
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-import numpy as np
-from tqdm import tqdm
+from mofql.presets import PRESETS
 
-from mofql.config import PRESETS, TrainConfig
-from mofql.evaluation import START_STREAMS
-from mofql.planner import BEAM, PlannerSettings
-from mofql.policy import Policy, game_state
-from mofql.quality.harness import DEFAULT_METHODS, MAIN_SCENARIO
-from mofql.scenarios import SCENARIOS
-from mofql.train import EpisodeMetrics, Reporter, run
+if TYPE_CHECKING:
+    import numpy as np
+
+    from mofql.config import TrainConfig
+    from mofql.policy import Policy
 
 
 class UsageError(Exception):
@@ -39,25 +42,33 @@ class _ArgumentError(UsageError):
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._deferred: list[Callable[[argparse.ArgumentParser], None]] = []
+
+    def defer(self, add_arguments: Callable[[argparse.ArgumentParser], None]) -> None:
+        """Add these arguments only once this parser parses or shows its help: they need
+        modules that building every verb's parser must not import."""
+        self._deferred.append(add_arguments)
+
+    def _complete(self) -> None:
+        while self._deferred:
+            self._deferred.pop(0)(self)
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        self._complete()
+        return super().parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        self._complete()
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self._complete()
+        return super().format_help()
+
     def error(self, message: str) -> NoReturn:
         raise _ArgumentError(f"{self.prog}: error: {message} (see {self.prog} --help)")
-
-
-class _ProgressReporter(Reporter):
-    """A progress bar of episodes with the latest global hypervolume; it stays away when
-    the output is not a terminal."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.bar = tqdm(total=total, unit="ep", disable=None if enabled else True, leave=True)
-
-    def episode(self, metrics: EpisodeMetrics) -> None:
-        self.bar.set_postfix_str(
-            f"HV {metrics.global_hypervolume:.4f} {metrics.outcome}", refresh=False
-        )
-        self.bar.update(1)
-
-    def close(self) -> None:
-        self.bar.close()
 
 
 def _parse_value(text: str) -> Any:
@@ -129,12 +140,17 @@ def config_values(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _config_from_args(args: argparse.Namespace) -> TrainConfig:
+    from mofql.config import TrainConfig
+
     return TrainConfig.preset(args.preset, **config_values(args))
 
 
 def _train(args: argparse.Namespace) -> int:
+    from mofql._progress_bar import ProgressReporter
+    from mofql.train import run
+
     config = _config_from_args(args)
-    progress = _ProgressReporter(config.episodes, enabled=not args.quiet)
+    progress = ProgressReporter(config.episodes, enabled=not args.quiet)
     try:
         result = run(config, progress, threads=args.threads)
     finally:
@@ -174,6 +190,7 @@ def _preference(args: argparse.Namespace) -> list[tuple[float, float]] | None:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from mofql.evaluation import evaluate
+    from mofql.policy import Policy
     from mofql.starts import evaluation_starts
 
     policy = Policy.load(args.policy)
@@ -208,6 +225,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def parse_state(values: list[float] | None) -> np.ndarray:
     """The game state of `--state EX EY EHEADING PX PY [PHEADING]`."""
+    from mofql.game import game_state
+
     if values is None or len(values) not in (5, 6):
         raise UsageError("--state takes EX EY EHEADING PX PY [PHEADING]")
     return game_state(tuple(values[:3]), tuple(values[3:]))  # type: ignore[arg-type]
@@ -245,6 +264,8 @@ def resolve_policy(args: argparse.Namespace) -> None:
 
 
 def _act(args: argparse.Namespace) -> int:
+    from mofql.policy import Policy
+
     resolve_policy(args)
     policy = Policy.load(args.policy)
     _, observation = _state_or_observation(args, policy)
@@ -283,6 +304,8 @@ def print_rollout(outcome: str, steps: int, episode_return, least_distance: floa
 
 
 def _rollout(args: argparse.Namespace) -> int:
+    from mofql.policy import Policy
+
     resolve_policy(args)
     policy = Policy.load(args.policy)
     rollout = policy.rollout(parse_state(args.state), args.theta, args.phi)
@@ -302,6 +325,7 @@ def _rollout(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from mofql.planner import PlannerSettings
     from mofql.quality import harness, report
 
     if args.policy is not None:
@@ -343,6 +367,9 @@ def _compare(args: argparse.Namespace) -> int:
 def _scenario_names(text: str) -> tuple[str, ...]:
     """`--scenarios`: comma-separated names of mofql.scenarios.SCENARIOS, or `all`; the
     standard scenario is always measured, first."""
+    from mofql.quality.harness import MAIN_SCENARIO
+    from mofql.scenarios import SCENARIOS
+
     names = [n.strip() for n in text.split(",") if n.strip()]
     if names == ["all"]:
         names = list(SCENARIOS)
@@ -351,6 +378,7 @@ def _scenario_names(text: str) -> tuple[str, ...]:
 
 def _compare_policy(args: argparse.Namespace) -> int:
     """The harness's measurement of one policy file (what a finished job stores)."""
+    from mofql.policy import Policy
     from mofql.quality.stored import evaluate_policy
 
     evaluation = evaluate_policy(
@@ -447,6 +475,18 @@ def build_parser() -> argparse.ArgumentParser:
         "compare",
         help="MO-FQL beside scalarised FQL and controllers on held-out starts (docs/quality.md)",
     )
+    compare.defer(_add_compare_arguments)
+    compare.set_defaults(handler=_compare)
+    _add_companion_commands(sub)
+    return parser
+
+
+def _add_compare_arguments(compare: argparse.ArgumentParser) -> None:
+    from mofql.evaluation import START_STREAMS
+    from mofql.planner import BEAM
+    from mofql.quality.harness import DEFAULT_METHODS
+    from mofql.scenarios import SCENARIOS
+
     compare.add_argument(
         "--policy", help="measure this policy file alone (what a finished job stores)"
     )
@@ -523,9 +563,6 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", default="quality", help="output folder (default quality)")
     compare.add_argument("--no-figures", action="store_true", help="tables only")
     compare.add_argument("--quiet", action="store_true", help="no progress lines")
-    compare.set_defaults(handler=_compare)
-    _add_companion_commands(sub)
-    return parser
 
 
 def _add_companion_commands(sub: argparse._SubParsersAction) -> None:

@@ -4,7 +4,23 @@
 owned by the Alembic migrations in `migrations/`.
 """
 
-from server.app import create_app
-from server.settings import Settings
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from server.app import create_app
+    from server.settings import Settings
 
 __all__ = ["Settings", "create_app"]
+
+# imported at first use: the `mofql` command reads server.cli for its verbs' names and help,
+# and that must not load FastAPI and SQLAlchemy
+_HOMES = {"create_app": "server.app", "Settings": "server.settings"}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOMES:
+        raise AttributeError(f"module 'server' has no attribute {name!r}")
+    return getattr(import_module(_HOMES[name]), name)

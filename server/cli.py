@@ -18,17 +18,20 @@ from datetime import datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pydantic import ValidationError
-
 from mofql.cli import UsageError
-from server.settings import Settings
 
 if TYPE_CHECKING:
     from server.db import Database
     from server.models import ApiToken
+    from server.settings import Settings
 
 
 def _settings(args: argparse.Namespace, **flags: Any) -> Settings:
+    # here, not at the top: building the `mofql` parser reads this module
+    from pydantic import ValidationError
+
+    from server.settings import Settings
+
     overrides = {k: v for k, v in flags.items() if v is not None}
     if getattr(args, "database_url", None):
         overrides["database_url"] = args.database_url

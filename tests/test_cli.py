@@ -238,3 +238,39 @@ def test_the_ray_count_flag_is_named_after_its_field(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     assert "the ray list itself: --set 'rays=" in " ".join(capsys.readouterr().out.split())
+
+
+# what `mofql` prints its help or asks the service with must not load: the service's app and
+# database layers, the compiled kernels, the plotting
+_HEAVY = ("fastapi", "starlette", "sqlalchemy", "alembic", "uvicorn", "numba", "matplotlib")
+_MODULES_AFTER_MAIN = """
+import sys
+from mofql.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit:
+    pass
+print("\\n".join(sorted(sys.modules)), file=sys.stderr)
+"""
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--help"],
+        ["submit", "--help"],
+        ["list", "--url", "http://127.0.0.1:1"],  # nothing listens there: fails fast
+        ["status", "some-job", "--url", "http://127.0.0.1:1"],
+    ],
+)
+def test_help_and_the_client_verbs_load_no_service_and_no_kernels(args):
+    done = subprocess.run(
+        [sys.executable, "-c", _MODULES_AFTER_MAIN, *args], capture_output=True, text=True
+    )
+    modules = set(done.stderr.splitlines())
+    assert "mofql.cli" in modules, done.stderr
+    heavy = sorted(m for m in modules if m.split(".")[0] in _HEAVY)
+    # of the service, only its verbs' parser (server.cli) is read, for their names and help
+    service = sorted(m for m in modules if m.split(".")[0] == "server")
+    assert not heavy, heavy
+    assert set(service) <= {"server", "server.cli"}, service
