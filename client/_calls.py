@@ -84,6 +84,11 @@ def _text(response: httpx.Response) -> str:
     return response.text
 
 
+def curve(job_id: str, points: int | None) -> Call[m.Curve]:
+    params = {} if points is None else {"points": points}
+    return Call("GET", f"/v1/jobs/{job_id}/curve", model(m.Curve), params=params)
+
+
 def attempts(job_id: str) -> Call[list[m.Attempt]]:
     return Call(
         "GET",

@@ -178,6 +178,12 @@ class Jobs:
         in a column of its own (empty on an episode without a probe)."""
         return self._client._call(calls.metrics_csv(job_id))
 
+    def curve(self, job_id: str, points: int | None = None) -> m.Curve:
+        """The learning curve so far in at most `points` values (the server's
+        `MOFQL_CURVE_POINTS` by default and at most): means of consecutive episodes past
+        that (`Conflict` before the first episode)."""
+        return self._client._call(calls.curve(job_id, points))
+
     def attempts(self, job_id: str) -> builtins.list[m.Attempt]:
         """Every claim of the job by a worker, the first first: from which episode, when,
         and how it ended."""
@@ -412,6 +418,9 @@ class AsyncJobs:
 
     async def metrics_csv(self, job_id: str) -> str:
         return await self._client._call(calls.metrics_csv(job_id))
+
+    async def curve(self, job_id: str, points: int | None = None) -> m.Curve:
+        return await self._client._call(calls.curve(job_id, points))
 
     async def attempts(self, job_id: str) -> builtins.list[m.Attempt]:
         return await self._client._call(calls.attempts(job_id))

@@ -156,6 +156,22 @@ class MetricList(_Model):
     next_cursor: str | None
 
 
+class CurveProbe(_Model):
+    episode: int
+    probe: dict[str, float]
+
+
+class Curve(_Model):
+    """A job's learning curve in at most `points` values: the mean global hypervolume (m^3)
+    of each `stride` consecutive episodes from episode 0, and its probes (every one, or
+    every m-th)."""
+
+    episodes: int
+    stride: int
+    global_hypervolume: list[float]
+    probes: list[CurveProbe]
+
+
 class Attempt(_Model):
     """One claim of a job by a worker, and how it ended (`result`: succeeded, failed,
     cancelled, released, paused, lost; None while it runs)."""

@@ -39,6 +39,12 @@ def test_submit_wait_and_read_a_job(mofql, trained):
     assert [e.episode for e in metrics] == list(range(TINY["episodes"]))
     assert metrics[-1].global_hypervolume == trained.progress.global_hypervolume
     assert all(e.probe is None for e in metrics)  # 20 episodes, a probe every 50
+    # the learning curve in at most 10 values: the means of each 2 episodes
+    curve = mofql.jobs.curve(trained.id, points=10)
+    assert (curve.episodes, curve.stride, curve.probes) == (20, 2, [])
+    values = [e.global_hypervolume for e in metrics]
+    means = [(a + b) / 2 for a, b in zip(values[::2], values[1::2], strict=True)]
+    assert curve.global_hypervolume == pytest.approx(means)
 
 
 def test_a_jobs_attempts_say_who_trained_it_and_how_it_ended(mofql, trained):

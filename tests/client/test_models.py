@@ -24,6 +24,8 @@ PAIRS: dict[type[BaseModel], str] = {
     m.MetricList: "MetricList",
     m.Attempt: "AttemptRead",
     m.AttemptList: "AttemptList",
+    m.Curve: "CurveRead",
+    m.CurveProbe: "CurveProbe",
     m.Action: "ActResponse",
     m.FiredRule: "FiredRule",
     m.Rollout: "RolloutResponse",
