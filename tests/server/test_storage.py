@@ -223,7 +223,8 @@ def test_a_read_only_postgresql_database_pauses_the_queue_and_costs_no_attempt(
         assert done["status"] == "succeeded", done["error"]
         attempts = client.get(f"/v1/jobs/{running['id']}/attempts").json()["items"]
         assert [a["result"] for a in attempts] == ["paused", "succeeded"], attempts
-        assert "read-only" in attempts[0]["error"] or "terminat" in attempts[0]["error"]
+        # the first fault it met: the dropped connection, or the read-only database
+        assert attempts[0]["error"].startswith("paused: the database"), attempts
         metrics = client.get(f"/v1/jobs/{running['id']}/metrics", params={"limit": 1000}).json()[
             "items"
         ]
