@@ -482,7 +482,9 @@ def test_with_tokens_on_no_data_shows_before_a_token_is_given(browser, service, 
     known = [job["id"] for job in client.get("/v1/jobs").json()["items"]]
     if not known:  # run alone: a job to be hidden, then shown
         known = [wait_for(client, submit(client, name="hidden")["id"])["id"]]
-    token = service.command("token", "create", "--name", "ui").stdout.strip().splitlines()[-1]
+    # the jobs made before tokens belong to none: an admin token (or a read-only one) sees them
+    created = service.command("token", "create", "--name", "ui", "--admin")
+    token = created.stdout.strip().splitlines()[-1]
     tab = Tab(browser, service)
     answers: list[tuple[str, int]] = []
     tab.page.on(
