@@ -103,6 +103,17 @@ class Service(ServeProcess):
         return httpx.Client(base_url=self.url, timeout=30, **kwargs)
 
 
+def until(condition, timeout: float = 60.0, what: str = "the condition"):
+    """`condition()`'s first true value, polled every 0.2 s; fails after `timeout` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        assert time.monotonic() < deadline, f"not within {timeout:g} s: {what}"
+        time.sleep(0.2)
+
+
 def wait_for(
     client: httpx.Client,
     job_id: str,

@@ -17,7 +17,7 @@ import pytest
 from sqlalchemy import create_engine
 from sqlalchemy.pool import NullPool
 
-from tests.service import TINY, Service, submit, wait_episode, wait_for
+from tests.service import TINY, Service, submit, until, wait_episode, wait_for
 
 LONG = {**TINY, "episodes": 400, "n_rays": 5, "max_steps": 400}
 
@@ -49,16 +49,6 @@ def fill(path: Path) -> None:
         with contextlib.suppress(OSError):
             while True:  # the last partial MiB
                 ballast.write(b"\0" * 4096)
-
-
-def until(condition, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while True:
-        value = condition()
-        if value:
-            return value
-        assert time.monotonic() < deadline, f"not within {timeout:g} s: {what}"
-        time.sleep(0.2)
 
 
 def test_a_full_disk_pauses_the_queue_and_costs_no_job_an_attempt(tmp_path):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from tests.service import TINY
+from tests.service import TINY, until
 
 
 def test_a_sweep_runs_one_job_per_cell_and_tabulates_them(client):
@@ -63,13 +63,6 @@ def _episodes(client, job_id: str) -> int:
     return client.get(f"/v1/jobs/{job_id}").json()["progress"]["episode"]
 
 
-def _until(check, timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not check():
-        assert time.monotonic() < deadline
-        time.sleep(0.1)
-
-
 def test_a_sweep_is_cancelled_in_one_request_and_then_deleted_with_its_jobs(backend_service):
     service = backend_service
     long = {**TINY, "episodes": 100_000}
@@ -79,7 +72,7 @@ def test_a_sweep_is_cancelled_in_one_request_and_then_deleted_with_its_jobs(back
         sweep_id = sweep.json()["id"]
         jobs = [c["job_id"] for c in sweep.json()["cells"]]
         # two workers: the first two cells run, the last two wait
-        _until(lambda: all(_episodes(client, j) > 0 for j in jobs[:2]))
+        until(lambda: all(_episodes(client, j) > 0 for j in jobs[:2]), what="two cells running")
         waiting = jobs[3]
         assert client.get(f"/v1/jobs/{waiting}").json()["status"] == "queued"
         for method, path, detail in (
@@ -110,7 +103,7 @@ def test_a_sweep_is_cancelled_in_one_request_and_then_deleted_with_its_jobs(back
             id=sweep_id,
         )
         assert [bool(f) for (f,) in flags] == [True] * 4
-        _until(lambda: client.get(f"/v1/sweeps/{sweep_id}").json()["done"], timeout=20)
+        until(lambda: client.get(f"/v1/sweeps/{sweep_id}").json()["done"], 20, "the sweep done")
         done = client.get(f"/v1/sweeps/{sweep_id}").json()
         assert done["counts"]["cancelled"] == 4
         again = client.post(f"/v1/sweeps/{sweep_id}/cancel")
