@@ -193,12 +193,15 @@ def big_policy_section(result: dict) -> list[str]:
         "",
         f"Memory: the API's peak grew by {format_bytes(grown)}, within the cache and one "
         f"policy ({format_bytes(bound)}): {memory}. The reads' p99 under the load: "
-        f"{worst:.0f} ms at worst, against {result['target_p99_ms']:g} ms: {reads}. Why: one "
-        "API process and its GIL. Cold, the one read of the policy (decompressing and "
-        "checking its tables) holds the interpreter for stretches the event loop waits out; "
-        "warm, 20 clients sending their next act the moment one is answered keep the loop "
-        "busy with acts (answered on it, without a thread hop, about 2 ms each), so a read's "
-        "turn comes after theirs, on 2 cores the 22 clients share with the service.",
+        f"{worst:.0f} ms at worst, against {result['target_p99_ms']:g} ms: {reads}. What "
+        "holds them there (one API process, whose event loop answers the acts and whose "
+        "interpreter the threads of the other routes share): the queries yield to the other "
+        "requests (`server/scheduling.py`: at most 4 at once, none begun while another "
+        "request is handled, for at most 50 ms; before it, with 20 clients acting warm, a "
+        "job list waited 255 ms at the median and 607 ms at worst); the policy's caches are "
+        "rebuilt without the interpreter's lock (a 295 ms stop before); and what the service "
+        "made at start is frozen out of the garbage collector's sight (each full collection "
+        "was a 112 ms stop).",
         "",
     ]
     return lines

@@ -168,7 +168,7 @@ def new_scratch(n_actions: int, n_rays: int) -> SetScratch:
     return new_set_scratch(max(n_rays * n_rays, n_actions * n_rays), n_rays)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # loading a policy: the service answers others meanwhile
 def refresh_all(q: QTables, agent: AgentParams) -> None:
     """Recompute every cache from the Q-sets."""
     work = new_scratch(q.points.shape[1], q.points.shape[2])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import functools
+import gc
 import hashlib
 import re
 from collections.abc import AsyncIterator
@@ -26,6 +27,7 @@ from server.jobs.retention import Retention
 from server.policies.endpoints import router as policies_router
 from server.policies.service import policy_file
 from server.policy_cache import PolicyCache
+from server.scheduling import QueryGate
 from server.settings import Settings
 from server.sweeps.endpoints import router as sweeps_router
 
@@ -183,6 +185,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             max_streams=settings.max_event_streams,
             max_per_token=settings.max_event_streams_per_token,
         )
+        # what exists now lives as long as the service: out of the collector's sight, a full
+        # collection (every object the framework, the ORM and numba made at start: 112 ms,
+        # measured) no longer stops every request now and then (docs/performance.md)
+        gc.collect()
+        gc.freeze()
         yield
         await app.state.events.close()
         retention.stop()
@@ -212,6 +219,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(router, prefix="/v1")
     app.add_middleware(TokenAuth, prefix="/v1")
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(QueryGate)  # the policy queries yield to the other requests
     app.add_middleware(problems.ServerErrors)  # a 500 from any layer inside it
     app.add_middleware(DocsPolicy)
     app.add_middleware(NoSniff)  # outermost: on every answer, a 413, 401 or 500 included
