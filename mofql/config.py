@@ -349,6 +349,12 @@ class TrainConfig:
         return directions_of(self.ray_angles)
 
     @property
+    def max_decisions(self) -> int:
+        """The decisions of an episode that runs to the time limit: `max_steps` physics steps
+        at `decision_interval` per decision, the last cut short when they do not divide."""
+        return math.ceil(self.max_steps / self.decision_interval)
+
+    @property
     def actions(self) -> np.ndarray:
         """The steering angle of each action."""
         return np.linspace(-self.max_steering, self.max_steering, self.n_actions)

@@ -14,7 +14,6 @@ It is what the service refuses over-large jobs by, before they run.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from mofql.config import TrainConfig
@@ -99,7 +98,7 @@ def estimate(config: TrainConfig) -> Cost:
         + config.eval_starts * fired * _FIRING_BYTES
         + evaluation_planning_bytes(config, EVALUATION_STARTS)
     )
-    decisions = config.episodes * math.ceil(config.max_steps / config.decision_interval)
+    decisions = config.episodes * config.max_decisions
     front = actions * rays  # the points of a rule's front
     greedy_steps = (probes * config.probe_starts * 3 + _EVALUATION_EPISODES) * config.max_steps
     seconds = (

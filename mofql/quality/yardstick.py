@@ -204,7 +204,7 @@ PLANNER_STEP_SECONDS = 60e-9
 def planning_seconds(config: TrainConfig, starts: int, weights: int, settings: PlannerSettings):
     """The estimated seconds of one core that planning `weights` weight vectors from `starts`
     starts takes: every decision expands the beam by every action, for the decision's steps."""
-    decisions = math.ceil(config.max_steps / config.decision_interval)
+    decisions = config.max_decisions
     steps = decisions * settings.beam * config.n_actions * config.decision_interval
     return starts * weights * steps * PLANNER_STEP_SECONDS
 
@@ -236,7 +236,7 @@ def evaluation_planning_bytes(config: TrainConfig, starts: int) -> int:
     decisions' plans, and as much again for the copy written to the plan cache."""
     if evaluation_planning_seconds(config, starts) == 0.0:
         return 0
-    depth = math.ceil(config.max_steps / config.decision_interval)
+    depth = config.max_decisions
     per_plan = depth * np.dtype(ACTION_DTYPE).itemsize + PLAN_BYTES
     return 2 * (len(preferences()) + 2) * starts * per_plan
 
