@@ -16,6 +16,18 @@ the physics step where an outcome occurs (`info["physics_steps"]` says how many 
 `config.arena_edge = "wall"` the evader is held inside the arena and out_of_bounds never
 happens.
 
+`render_mode="rgb_array"` makes `render()` return a picture of the game so far (an
+`(480, 480, 3)` uint8 array): the arena as the rollout figures draw it, both players' paths
+from the start through every physics step, a dot where each is now, and in the title the
+time played and, at the end, the outcome (`mofql.plots.ArenaFrames`; it needs the `plot`
+extra, matplotlib). `metadata["render_fps"]` is the decision rate in game time,
+`1 / (dt * decision_interval)` steps a second (2 by default), so that a video of a frame
+per step (Gymnasium's `RecordVideo`) plays at the game's own pace. There is no "human" mode
+of the env's own: `gymnasium.make("mofql/PursuitEvasion-v0", render_mode="human")` shows
+the rgb_array frames in a window through Gymnasium's `HumanRendering` wrapper (it needs
+pygame), where a matplotlib window would need an interactive backend, which `mofql.plots`
+(Agg: files only) does not choose, and would be a second way of showing the same drawing.
+
 `DiscreteSteering` (registered, around the same environment, as
 `mofql/PursuitEvasionDiscrete-v0`) turns the action into an index into `config.actions`: the
 form discrete-action multi-objective agents (MORL-Baselines' Envelope Q-learning, GPI-LS)
@@ -48,24 +60,42 @@ from mofql.game import (
     steer_pursuer,
     step_players,
 )
+from mofql.plots import ArenaFrames
 from mofql.scenarios import training_start
 
 PursuerStrategy = Callable[[np.ndarray, GameParams], float]
+RENDER_MODES = ("rgb_array",)
+
+
+def decisions_per_second(config: TrainConfig) -> float:
+    """Steps of the env (decisions) in a second of game time."""
+    return 1.0 / (config.dt * config.decision_interval)
 
 
 class PursuitEvasionEnv(gym.Env):
     """The game of docs/algorithm.md, "The game". Every constant comes from `config` (a
     `TrainConfig`, default its defaults). `pursuer` is a strategy name (`pure_pursuit`,
     `straight`) or a callable `(state, params) -> steering` deciding the pursuer's steering
-    each step."""
+    each step. `render_mode` is None or "rgb_array" (the module's docstring)."""
 
-    metadata = {"render_modes": []}  # noqa: RUF012  (Gymnasium declares it so)
+    # what gymnasium.make reads, at the default config's fps; an env's own has its config's
+    metadata = {  # noqa: RUF012
+        "render_modes": list(RENDER_MODES),
+        "render_fps": decisions_per_second(TrainConfig()),
+    }
 
     def __init__(
         self,
         config: TrainConfig | None = None,
         pursuer: str | PursuerStrategy | None = None,
+        render_mode: str | None = None,
     ) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode must be one of {', '.join(RENDER_MODES)} or None, got "
+                f"{render_mode!r} (a window: gymnasium.wrappers.HumanRendering around an "
+                "rgb_array env)"
+            )
         self.config = config or TrainConfig()
         self._custom_pursuer: PursuerStrategy | None = None
         params = self.config.game_params()
@@ -97,6 +127,12 @@ class PursuitEvasionEnv(gym.Env):
         self.state = np.zeros(6)
         self.steps = 0
         self._next = np.empty(6)
+        self.metadata = {**self.metadata, "render_fps": decisions_per_second(c)}
+        self.render_mode = render_mode
+        # what a frame draws: every physics step's state since the start, and how it ended
+        self._frames: ArenaFrames | None = ArenaFrames(c) if render_mode is not None else None
+        self._trajectory: list[np.ndarray] = []
+        self._outcome: str | None = None
 
     def _info(self, outcome: int, physics_steps: int = 0) -> dict[str, Any]:
         d_et, d_ep, d_eo = distances(self.state, self.params)
@@ -133,6 +169,8 @@ class PursuitEvasionEnv(gym.Env):
                     "x y heading) or {'evader': (x, y, heading), 'pursuer': (x, y[, heading])}"
                 )
         self.steps = 0
+        self._trajectory = [self.state.copy()]
+        self._outcome = None
         return self._observe(), self._info(RUNNING)
 
     def step(self, action):
@@ -162,11 +200,30 @@ class PursuitEvasionEnv(gym.Env):
                 reward += step_reward
             done += 1
             self.state, self._next = self._next, self.state
+            if self._frames is not None:
+                self._trajectory.append(self.state.copy())
             if outcome != RUNNING:
                 break
+        self._outcome = None if outcome == RUNNING else OUTCOMES[outcome]
         terminated = outcome not in (RUNNING, TIMEOUT)
         truncated = outcome == TIMEOUT
         return self._observe(), reward, terminated, truncated, self._info(outcome, done)
+
+    def render(self) -> np.ndarray | None:
+        """The game so far as an RGB array (`render_mode="rgb_array"`); without a render
+        mode, None and Gymnasium's warning, as its own environments do."""
+        if self._frames is None:
+            gym.logger.warn(
+                "render() was called on an env made without a render_mode; "
+                "make it with render_mode='rgb_array'"
+            )
+            return None
+        return self._frames.frame(np.array(self._trajectory), self._outcome)
+
+    def close(self) -> None:
+        """Let the frames' figure go."""
+        if self._frames is not None:
+            self._frames.close()
 
 
 def observation_bounds(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -222,7 +279,8 @@ def discrete_pursuit_evasion(
     config: TrainConfig | None = None,
     pursuer: str | PursuerStrategy | None = None,
     n_actions: int | None = None,
+    render_mode: str | None = None,
 ) -> DiscreteSteering:
     """The entry point of `mofql/PursuitEvasionDiscrete-v0`: `PursuitEvasionEnv(config,
-    pursuer)` wrapped in `DiscreteSteering(n_actions)`."""
-    return DiscreteSteering(PursuitEvasionEnv(config, pursuer), n_actions)
+    pursuer, render_mode)` wrapped in `DiscreteSteering(n_actions)`."""
+    return DiscreteSteering(PursuitEvasionEnv(config, pursuer, render_mode), n_actions)

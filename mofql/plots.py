@@ -4,6 +4,8 @@ covers nothing.
 
 - `trajectory_figure` (`save_trajectory`): one rollout, titled with its preference, its
   outcome and its start;
+- `ArenaFrames`: the same arena as a game is played, a picture (RGB array) per step, for
+  the Gymnasium environment's `render`;
 - `trajectories_figure`: rollouts from one start for the paper's grid of preferences, rows
   theta and columns phi as in docs/algorithm.md's table, with a row theta = pi/2 above the
   paper's that holds evade only (phi = 0) and target only (phi = pi/2); theta = 0 is
@@ -18,7 +20,7 @@ covers nothing.
   sweep varied (the other varied fields as series, the seeds as spread);
 - `synthetic_figure`: the convex / plane / concave fronts with their hypervolumes.
 
-Each returns a matplotlib Figure; `png(figure)` renders it."""
+Each `*_figure` returns a matplotlib Figure; `png(figure)` renders it."""
 
 from __future__ import annotations
 
@@ -52,11 +54,17 @@ class FiguresUnavailable(ValueError):
     """matplotlib is not installed."""
 
 
-def load_pyplot() -> Any:
+def load_matplotlib() -> Any:
+    """matplotlib, or `FiguresUnavailable` when it is not installed."""
     try:
         import matplotlib
     except ImportError:
         raise FiguresUnavailable("figures need matplotlib: pip install 'mofql[plot]'") from None
+    return matplotlib
+
+
+def load_pyplot() -> Any:
+    matplotlib = load_matplotlib()
     matplotlib.use("Agg")  # files only; no display needed
     # every string is drawn as it is: a user's job name "$\\foo$" is text, not math text
     # that fails to parse (no figure here writes math text)
@@ -126,22 +134,24 @@ def _plain(ax: Any) -> None:
             formatter.set_scientific(False)
 
 
-def draw_trajectory(ax: Any, config: TrainConfig, trajectory: np.ndarray) -> None:
+def draw_trajectory(ax: Any, config: TrainConfig, trajectory: np.ndarray) -> tuple[Any, Any]:
     """The arena of `config` on `ax` in metres, with the target, the obstacle, the evader's
     and the pursuer's paths of a `(steps + 1, 6)` trajectory and their start (`game_legend`
-    says which is which)."""
+    says which is which). Returns the evader's and the pursuer's path (matplotlib lines),
+    which `ArenaFrames` moves on as a game goes."""
     from matplotlib.patches import Circle
 
     target = (config.target_x, config.target_y)
     obstacle = (config.obstacle_x, config.obstacle_y)
     ax.add_patch(Circle(target, config.target_radius, color=TARGET_COLOUR, alpha=0.35, lw=0))
     ax.add_patch(Circle(obstacle, config.obstacle_radius, color=OBSTACLE_COLOUR, alpha=0.8, lw=0))
-    ax.plot(trajectory[:, 0], trajectory[:, 1], color=EVADER_COLOUR)
-    ax.plot(trajectory[:, 3], trajectory[:, 4], color=PURSUER_COLOUR, linestyle="--")
+    (evader,) = ax.plot(trajectory[:, 0], trajectory[:, 1], color=EVADER_COLOUR)
+    (pursuer,) = ax.plot(trajectory[:, 3], trajectory[:, 4], color=PURSUER_COLOUR, linestyle="--")
     ax.plot(trajectory[0, [0, 3]], trajectory[0, [1, 4]], "ko", markersize=4)
     ax.set_xlim(0, config.arena_width)
     ax.set_ylim(0, config.arena_height)
     ax.set_aspect("equal")
+    return evader, pursuer
 
 
 def game_legend(config: TrainConfig) -> tuple[list[Any], list[str]]:
@@ -207,6 +217,78 @@ def save_trajectory(
     """Write a PNG of one rollout of the preference `(theta, phi)`."""
     with open(path, "wb") as f:
         f.write(png(trajectory_figure(config, trajectory, outcome, theta, phi)))
+
+
+FRAME_PIXELS = 480  # a frame's width and height: a multiple of 16, as video encoders want
+
+
+class ArenaFrames:
+    """Pictures of a game as it is played, `PursuitEvasionEnv.render`'s: the arena of
+    `config` as the rollout figures draw it (`draw_trajectory`: the target, the obstacle,
+    the arena's edge as the axes' frame, the paths so far from the start) with a dot where
+    each player is now, titled with the time played and, once the game has ended, the
+    outcome. Each frame is an `(FRAME_PIXELS, FRAME_PIXELS, 3)` uint8 RGB array.
+
+    One figure draws every frame, on an Agg canvas of its own rather than through pyplot:
+    no backend is chosen for the process and no figure is left open. What does not move
+    (the arena, the axes, the start) is drawn once per start and kept as a picture; a frame
+    puts the paths, the dots and the title on a copy of it (blitting), a few milliseconds
+    where drawing the whole figure again takes ten times that."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        load_matplotlib()
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.config = config
+        dpi = 100
+        self.figure = Figure(figsize=(FRAME_PIXELS / dpi, FRAME_PIXELS / dpi), dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.figure)
+        self._start: np.ndarray | None = None  # the start the kept picture shows
+        self._background: Any = None
+        self._moving: list[Any] = []
+
+    def _draw_still(self, start: np.ndarray) -> None:
+        self.figure.clear()
+        ax = self.figure.add_axes((0.11, 0.09, 0.86, 0.84))
+        paths = draw_trajectory(ax, self.config, start[np.newaxis])
+        dots = [
+            ax.plot([], [], "o", color=c, markersize=7)[0] for c in (EVADER_COLOUR, PURSUER_COLOUR)
+        ]
+        title = ax.set_title("", fontsize=9)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("y (m)", fontsize=8)
+        ax.tick_params(labelsize=8)
+        self._moving = [*paths, *dots, title]
+        for artist in self._moving:
+            artist.set_animated(True)  # left out of the kept picture
+        self.canvas.draw()
+        self._background = self.canvas.copy_from_bbox(self.figure.bbox)
+        self._start = start.copy()
+
+    def frame(self, trajectory: Any, outcome: str | None = None) -> np.ndarray:
+        """The game after the `(steps + 1, 6)` game states `trajectory` (from its start),
+        `outcome` the way it ended, None while it goes on."""
+        trajectory = np.asarray(trajectory, dtype=np.float64)
+        if self._start is None or not np.array_equal(trajectory[0], self._start):
+            self._draw_still(trajectory[0])
+        evader_path, pursuer_path, evader, pursuer, title = self._moving
+        evader_path.set_data(trajectory[:, 0], trajectory[:, 1])
+        pursuer_path.set_data(trajectory[:, 3], trajectory[:, 4])
+        evader.set_data(trajectory[-1:, 0], trajectory[-1:, 1])
+        pursuer.set_data(trajectory[-1:, 3], trajectory[-1:, 4])
+        steps = len(trajectory) - 1
+        played = f"{steps} steps ({steps * self.config.dt:.1f} s)"
+        title.set_text(_ending(self.config, outcome, steps) if outcome else played)
+        self.canvas.restore_region(self._background)
+        for artist in self._moving:
+            self.figure.draw_artist(artist)
+        return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self) -> None:
+        """Let the figure go (a later frame draws it anew)."""
+        self.figure.clear()
+        self._start, self._background, self._moving = None, None, []
 
 
 def trajectories_figure(

@@ -59,14 +59,16 @@ def test_a_bad_start_state_is_refused():
 
 
 def test_discrete_steering_passes_the_gymnasium_checker():
-    env = DiscreteSteering(PursuitEvasionEnv())
+    env = DiscreteSteering(PursuitEvasionEnv(render_mode="rgb_array"))
     with warnings.catch_warnings():
-        # any other complaint of the checker fails the test; these two are by design: the
-        # reward is a vector, and the checker is handed the wrapper on purpose
+        # any other complaint of the checker fails the test; these three are by design: the
+        # reward is a vector, the checker is handed the wrapper on purpose, and so without
+        # the spec a gymnasium.make would give it (its render check is of this env's mode)
         warnings.filterwarnings("error", module="gymnasium")
         warnings.filterwarnings("ignore", message=r".*reward returned by `step\(\)` must be")
         warnings.filterwarnings("ignore", message=r".*is different from the unwrapped version")
-        check_env(env, skip_render_check=True)
+        warnings.filterwarnings("ignore", message=r".*due to the environment not having a spec")
+        check_env(env)
     assert env.action_space == gym.spaces.Discrete(7)
     assert env.reward_space is env.unwrapped.reward_space and env.reward_dim == 3
 
@@ -141,3 +143,96 @@ def test_the_env_observes_what_the_policy_observes(inputs):
             if terminated or truncated:
                 break
     assert policy.observe(info["state"]).tolist() == obs.tolist()
+
+
+def _drawn(frame, colour, alpha=1.0):
+    """The pixels of `frame` that show `colour` drawn with `alpha` over the white figure."""
+    from matplotlib.colors import to_rgb
+
+    expected = 255 - alpha * (255 - 255 * np.array(to_rgb(colour)))
+    return np.all(np.abs(frame.astype(float) - expected) <= 3, axis=-1)
+
+
+# the evader at (1, 8) heading for +x, the pursuer 7 m below it: nothing ends for seconds
+CLEAR_START = {"evader": (1.0, 8.0, 0.0), "pursuer": (1.0, 1.0)}
+
+
+def test_rgb_array_frames_draw_the_arena_and_the_players_as_they_move():
+    from mofql.plots import EVADER_COLOUR, OBSTACLE_COLOUR, PURSUER_COLOUR, TARGET_COLOUR
+
+    env = PursuitEvasionEnv(render_mode="rgb_array")
+    env.reset(options={"state": CLEAR_START})
+    first = env.render()
+    assert first.shape == (480, 480, 3) and first.dtype == np.uint8
+    # the target and the obstacle as the rollout figures draw them, and both players
+    assert _drawn(first, TARGET_COLOUR, alpha=0.35).sum() > 1000
+    assert _drawn(first, OBSTACLE_COLOUR, alpha=0.8).sum() > 1000
+    for _ in range(4):  # 2 s straight ahead
+        env.step([0.0])
+    later = env.render()
+    evader_before, evader_after = (np.nonzero(_drawn(f, EVADER_COLOUR))[1] for f in (first, later))
+    pursuer_before, pursuer_after = (
+        np.nonzero(_drawn(f, PURSUER_COLOUR))[0] for f in (first, later)
+    )
+    assert evader_before.size and pursuer_before.size
+    # the evader drove 2 m to the right (its path and dot reach further right), the pursuer
+    # towards it (up the picture); 2 m is about 80 pixels
+    assert evader_after.max() - evader_before.max() > 60
+    assert pursuer_after.min() < pursuer_before.min() - 40
+    env.close()
+
+
+def test_a_frame_after_a_new_start_shows_that_start_alone():
+    played = PursuitEvasionEnv(render_mode="rgb_array")
+    played.reset(seed=0)
+    for _ in range(3):
+        played.step([0.5])
+        played.render()
+    fresh = PursuitEvasionEnv(render_mode="rgb_array")
+    for env in (played, fresh):
+        env.reset(options={"state": CLEAR_START})
+    np.testing.assert_array_equal(played.render(), fresh.render())
+
+
+def test_a_frame_draws_every_physics_step_and_at_the_end_the_outcome():
+    from mofql.plots import ArenaFrames
+
+    # straight ahead, the pursuer 1 m behind: captured within a few decisions of 5 steps
+    start = {"evader": (5.0, 8.0, 0.0), "pursuer": (4.0, 8.0)}
+    env = PursuitEvasionEnv(render_mode="rgb_array")
+    _, info = env.reset(options={"state": start})
+    while info["outcome"] is None:
+        *_, info = env.step([0.0])
+    assert info["outcome"] == "captured"
+    # the same game a physics step at a time: the states the frame's paths go through
+    fine = PursuitEvasionEnv(TrainConfig(decision_interval=1))
+    _, info = fine.reset(options={"state": start})
+    states = [info["state"]]
+    while info["outcome"] is None:
+        *_, info = fine.step([0.0])
+        states.append(info["state"])
+    frames = ArenaFrames(TrainConfig())
+    np.testing.assert_array_equal(env.render(), frames.frame(states, "captured"))
+    # the title says captured: a frame of the same states still running differs
+    assert not np.array_equal(env.render(), frames.frame(states, None))
+
+
+def test_an_unknown_render_mode_is_refused_naming_the_one_there_is():
+    with pytest.raises(ValueError, match="must be one of rgb_array or None, got 'human'"):
+        PursuitEvasionEnv(render_mode="human")
+    with pytest.raises(ValueError, match="got 'rgb'"):
+        gym.make("mofql/PursuitEvasionDiscrete-v0", render_mode="rgb")
+
+
+def test_the_fps_is_the_decision_rate_in_game_time():
+    assert PursuitEvasionEnv().metadata["render_fps"] == 2.0  # dt 0.1 s, 5 steps a decision
+    assert PursuitEvasionEnv.metadata["render_fps"] == 2.0
+    env = gym.make("mofql/PursuitEvasionDiscrete-v0", config=paper_game())  # every step
+    assert env.metadata["render_fps"] == pytest.approx(10.0)
+
+
+def test_render_without_a_render_mode_warns_and_draws_nothing():
+    env = PursuitEvasionEnv()
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert env.render() is None
