@@ -37,11 +37,17 @@ def __getattr__(name: str) -> Any:
     return getattr(import_module(_HOMES[name]), name)
 
 
+# TrainConfig().max_decisions (max_steps 400 at decision_interval 5), written out: importing
+# the config would load the kernels; tests/test_env.py checks the two agree. gymnasium.make's
+# TimeLimit then ends an episode where the env's own timeout does (mofql.env's docstring)
+_MAX_EPISODE_STEPS = 80
+
 if "mofql/PursuitEvasion-v0" not in gymnasium.registry:
     # the reward is a vector, which Gymnasium's scalar-reward checker would flag
     gymnasium.register(
         id="mofql/PursuitEvasion-v0",
         entry_point="mofql.env:PursuitEvasionEnv",
+        max_episode_steps=_MAX_EPISODE_STEPS,
         disable_env_checker=True,
     )
 
@@ -50,5 +56,6 @@ if "mofql/PursuitEvasionDiscrete-v0" not in gymnasium.registry:
     gymnasium.register(
         id="mofql/PursuitEvasionDiscrete-v0",
         entry_point="mofql.env:discrete_pursuit_evasion",
+        max_episode_steps=_MAX_EPISODE_STEPS,
         disable_env_checker=True,
     )

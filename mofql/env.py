@@ -28,6 +28,15 @@ the rgb_array frames in a window through Gymnasium's `HumanRendering` wrapper (i
 pygame), where a matplotlib window would need an interactive backend, which `mofql.plots`
 (Agg: files only) does not choose, and would be a second way of showing the same drawing.
 
+The registrations' `max_episode_steps` is the default config's `max_decisions` (80:
+`max_steps` 400 at 5 physics steps a decision), so that `gymnasium.make`'s `TimeLimit` ends
+an episode at the very step the env's own timeout does: truncated, `info["outcome"]`
+timeout, once (an outcome at that same step is terminated, and the `TimeLimit` marks it
+truncated too, as it does any env's). A config with a longer time limit needs its own:
+`gymnasium.make(id, config=config, max_episode_steps=config.max_decisions)`; without it the
+`TimeLimit` cuts its episodes at 80 decisions, with `info["outcome"]` None. The env cannot
+tell: `gymnasium.make` wraps it after making it.
+
 `DiscreteSteering` (registered, around the same environment, as
 `mofql/PursuitEvasionDiscrete-v0`) turns the action into an index into `config.actions`: the
 form discrete-action multi-objective agents (MORL-Baselines' Envelope Q-learning, GPI-LS)

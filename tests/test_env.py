@@ -236,3 +236,43 @@ def test_render_without_a_render_mode_warns_and_draws_nothing():
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="without a render_mode"):
         assert env.render() is None
+
+
+@pytest.mark.parametrize("env_id", ["mofql/PursuitEvasion-v0", "mofql/PursuitEvasionDiscrete-v0"])
+def test_registered_with_the_envs_own_time_limit(env_id):
+    assert gym.spec(env_id).max_episode_steps == TrainConfig().max_decisions == 80
+    env = gym.make(env_id, render_mode="rgb_array")
+    assert env.spec.max_episode_steps == 80 and env.render_mode == "rgb_array"
+
+
+def _play_out(env, action):
+    """Steps to the end of the episode: (decisions, terminated, truncated, info)."""
+    decisions = 0
+    while True:
+        *_, terminated, truncated, info = env.step(action)
+        decisions += 1
+        if terminated or truncated:
+            return decisions, terminated, truncated, info
+
+
+def test_the_time_limit_and_the_envs_timeout_end_an_episode_at_the_same_step():
+    # circling at full steering, the pursuer driving off straight down: nothing but time ends it
+    start = [2.0, 8.0, 0.0, 1.0, 1.0, -math.pi / 2]
+    ends = []
+    for max_episode_steps in (None, -1):  # the registered TimeLimit, and none
+        env = gym.make(
+            "mofql/PursuitEvasion-v0", pursuer="straight", max_episode_steps=max_episode_steps
+        )
+        env.reset(options={"state": start})
+        ends.append(_play_out(env, [math.pi / 3]))
+    for decisions, terminated, truncated, info in ends:
+        assert (decisions, terminated, truncated) == (80, False, True)
+        assert info["outcome"] == "timeout" and info["steps"] == 400
+    # another time limit: the recipe of mofql.env's docstring; 32 steps are 7 decisions, the
+    # last of 2 steps
+    config = TrainConfig(max_steps=32, pursuer="straight")
+    env = gym.make("mofql/PursuitEvasion-v0", config=config, max_episode_steps=config.max_decisions)
+    assert env.spec.max_episode_steps == 7
+    env.reset(options={"state": start})
+    decisions, terminated, truncated, info = _play_out(env, [math.pi / 3])
+    assert (decisions, truncated, info["outcome"], info["physics_steps"]) == (7, True, "timeout", 2)
