@@ -276,3 +276,49 @@ def test_the_time_limit_and_the_envs_timeout_end_an_episode_at_the_same_step():
     env.reset(options={"state": start})
     decisions, terminated, truncated, info = _play_out(env, [math.pi / 3])
     assert (decisions, truncated, info["outcome"], info["physics_steps"]) == (7, True, "timeout", 2)
+
+
+def test_record_video_writes_each_step_of_an_episode(tmp_path):
+    pytest.importorskip("moviepy", reason="moviepy (the dev extra)")
+    imageio = pytest.importorskip("imageio", reason="imageio (moviepy's)")
+    env = gym.make("mofql/PursuitEvasion-v0", render_mode="rgb_array", max_episode_steps=6)
+    env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), disable_logger=True)
+    env.reset(options={"state": CLEAR_START})
+    decisions, _, truncated, _ = _play_out(env, [0.0])
+    env.close()
+    assert (decisions, truncated) == (6, True)
+    (video,) = (tmp_path / "videos").glob("*.mp4")
+    assert video.stat().st_size > 0
+    with imageio.v2.get_reader(video, "ffmpeg") as reader:
+        frames = [frame for frame in reader]
+        assert reader.get_meta_data()["fps"] == 2.0
+    assert len(frames) == 7  # the start and each of the 6 decisions
+    assert frames[0].shape == (480, 480, 3)
+
+
+def test_mo_gymnasium_makes_the_env_with_its_vector_reward():
+    mo_gymnasium = pytest.importorskip("mo_gymnasium", reason="mo-gymnasium (the dev extra)")
+    env = mo_gymnasium.make("mofql/PursuitEvasion-v0")
+    env.reset(seed=0)
+    _, reward, *_ = env.step([0.0])
+    assert reward.shape == (3,) and env.unwrapped.reward_space.contains(reward)
+    # and its wrappers take it: a linear scalarisation of that vector
+    weights = np.array([0.2, 0.5, 0.3])
+    scalar = mo_gymnasium.wrappers.LinearReward(
+        mo_gymnasium.make("mofql/PursuitEvasion-v0"), weights
+    )
+    scalar.reset(seed=0)
+    _, value, *_, info = scalar.step([0.0])
+    np.testing.assert_array_equal(info["vector_reward"], reward)
+    assert value == pytest.approx(weights @ reward)
+
+
+def test_human_mode_is_gymnasiums_window_of_the_rgb_array_frames(monkeypatch):
+    pytest.importorskip("pygame", reason="pygame-ce (mo-gymnasium's, the dev extra)")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # no display needed
+    with pytest.warns(UserWarning, match="HumanRendering wrapper is being applied"):
+        env = gym.make("mofql/PursuitEvasion-v0", render_mode="human")
+    env.reset(seed=0)
+    assert env.unwrapped.render_mode == "rgb_array"
+    assert env.window.get_size() == (480, 480)  # the window shows the frames
+    env.close()
