@@ -85,3 +85,36 @@ def backend_service(request, tmp_path) -> Iterator[Service]:
         yield running
     finally:
         running.stop()
+
+
+# The tiers of the suite (pyproject.toml registers them; README, "Tests"): every test is in
+# exactly one, by an explicit mark or else by what it starts.
+TIERS = ("unit", "slow", "service", "postgres", "ray", "browser")
+_SERVICE_FIXTURES = frozenset({"service", "backend_service", "limited", "http"})
+
+
+def _tier(item: pytest.Item) -> str:
+    marked = [mark.name for mark in item.iter_markers() if mark.name in TIERS]
+    if len(set(marked)) > 1:
+        raise pytest.UsageError(f"{item.nodeid} is marked with two tiers: {sorted(set(marked))}")
+    if marked:
+        return marked[0]
+    module = item.module.__name__ if isinstance(item, pytest.Function) else ""
+    if module.endswith("test_dashboard"):
+        return "browser"
+    if module.endswith("test_ray"):
+        return "ray"
+    params = getattr(getattr(item, "callspec", None), "params", {})
+    names = set(getattr(item, "fixturenames", ()))
+    if "postgres_url" in names or any(
+        isinstance(value, str) and value == "postgresql" for value in params.values()
+    ):
+        return "postgres"
+    if names & _SERVICE_FIXTURES or "Service" in vars(item.module):
+        return "service"
+    return "unit"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        item.add_marker(_tier(item))
