@@ -5,7 +5,6 @@ WORKDIR /app
 COPY pyproject.toml README.md alembic.ini ./
 COPY mofql ./mofql
 COPY server ./server
-COPY migrations ./migrations
 RUN pip install --no-cache-dir -e '.[server,postgres,ray]'
 ENV MOFQL_DATABASE_URL=sqlite:////data/mofql.db MOFQL_HOST=0.0.0.0
 VOLUME /data

@@ -1,7 +1,7 @@
 """The mofql training service: a FastAPI app over SQLAlchemy, with worker processes.
 
 `create_app(settings)` builds the API; `server.worker` runs training jobs; the schema is
-owned by the Alembic migrations in `migrations/`.
+owned by the Alembic migrations in `server/migrations/`.
 """
 
 from __future__ import annotations

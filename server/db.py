@@ -30,7 +30,9 @@ from sqlalchemy.pool import NullPool
 
 from server.settings import Settings
 
-MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
+# The Alembic scripts: package data of `server` (its folder migrations/), found through the
+# package, so the same from a checkout and from an installed wheel.
+MIGRATIONS = "server:migrations"
 
 # Constraint names that PostgreSQL and SQLite batch migrations can both refer to.
 NAMING_CONVENTION = {
@@ -103,7 +105,7 @@ def make_engine(settings: Settings) -> Engine:
 
 def alembic_config(database_url: str) -> AlembicConfig:
     config = AlembicConfig()
-    config.set_main_option("script_location", str(MIGRATIONS))
+    config.set_main_option("script_location", MIGRATIONS)
     config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
     return config
 

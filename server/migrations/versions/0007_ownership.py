@@ -34,7 +34,7 @@ ASIDE = "idempotency_keys_aside"
 COLUMNS = ("key", "request_hash", "status_code", "response", "created_at")
 
 
-def _keys(name: str, *extra: sa.Column) -> sa.TableClause:
+def _keys(name: str, *extra: sa.ColumnClause) -> sa.TableClause:
     return sa.table(
         name,
         *extra,
