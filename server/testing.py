@@ -44,9 +44,10 @@ class ServeProcess:
     """One `mofql serve` (API + `workers` worker processes). Its database is `database_url`
     (or the `MOFQL_DATABASE_URL` of `env`), else a SQLite file in `directory`, which also
     holds its log (`serve.log`); `serve` migrates it. `source` runs the service of another
-    source tree (a before/after comparison), `args` are more `serve` options, `env` more
-    settings (`MOFQL_...`); `open_files` sets its open-file limit (soft and hard, as
-    `ulimit -n` would)."""
+    source tree (a before/after comparison), `mofql` the `mofql` command of another
+    installation (a new virtual environment's, with none of this one's path), `args` are
+    more `serve` options, `env` more settings (`MOFQL_...`); `open_files` sets its open-file
+    limit (soft and hard, as `ulimit -n` would)."""
 
     def __init__(
         self,
@@ -55,6 +56,7 @@ class ServeProcess:
         *,
         database_url: str | None = None,
         source: Path | None = None,
+        mofql: Path | None = None,
         args: tuple[str, ...] = (),
         env: dict[str, str] | None = None,
         open_files: int | None = None,
@@ -71,6 +73,9 @@ class ServeProcess:
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {**os.environ, "MOFQL_DATABASE_URL": self.database_url, **settings}
         self.command_line = [MOFQL]
+        if mofql is not None:
+            self.env.pop("PYTHONPATH", None)
+            self.command_line = [str(mofql)]
         if source is not None:
             self.env["PYTHONPATH"] = str(source)
             self.command_line = [
