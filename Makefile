@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run train test bench protocol compare format clean
+.PHONY: run train test wheel lock bench protocol compare format clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,24 @@ test: $(STAMP)
 	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
+## wheel: dist/mofql-0.1.0-py3-none-any.whl, the package with its migrations and dashboard
+## (built afresh: a build/ left from an earlier build would put its stale files in)
+wheel: $(STAMP)
+	rm -rf build dist
+	$(BIN)/python -m pip wheel --quiet --no-deps . -w dist
+
+## lock: requirements.lock, the versions the Docker image installs: the wheel with its server,
+## postgres and ray extras installed in a new virtual environment, frozen
+lock: wheel
+	$(PYTHON) -m venv build/lock
+	build/lock/bin/python -m pip install --quiet "$$(ls dist/mofql-*.whl)[server,postgres,ray]"
+	printf '%s\n' \
+	    '# The versions the Docker image installs (pip install -c requirements.lock): the wheel' \
+	    '# with its server, postgres and ray extras installed in a new virtual environment of' \
+	    '# Python 3.11 on Linux x86_64, frozen. `make lock` makes it again.' > requirements.lock
+	build/lock/bin/python -m pip freeze --exclude mofql >> requirements.lock
+	rm -rf build/lock
+
 ## bench: the performance harness (needs moocore); writes docs/performance.md
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
@@ -50,4 +68,4 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix .
 
 clean:
-	rm -rf $(VENV) policy.npz .pytest_cache mofql.db mofql.db-wal mofql.db-shm
+	rm -rf $(VENV) build dist policy.npz .pytest_cache mofql.db mofql.db-wal mofql.db-shm
