@@ -146,6 +146,7 @@ def floors_venv(wheel, tmp_path_factory) -> Path:
     return _install(wheel, directory, directory / "floors.txt")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("install", ["locked_venv", "floors_venv"])
 def test_the_installed_wheel_migrates_serves_and_trains_a_job(install, tmp_path, request):
     venv = request.getfixturevalue(install)
@@ -185,6 +186,7 @@ def test_the_installed_wheel_migrates_serves_and_trains_a_job(install, tmp_path,
     assert math.isfinite(policy.act(policy.observe(state), theta=math.pi / 4, phi=math.pi / 4))
 
 
+@pytest.mark.slow  # a venv installed from the lock
 def test_the_lock_pins_all_that_the_installed_server_extra_needs(locked_venv):
     (site,) = (locked_venv / "lib").glob("python3.*/site-packages")
     needed = _needs(site, "mofql", frozenset({"server"}))
