@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run train test wheel lock bench protocol compare format clean
+.PHONY: run train test test-fast wheel lock bench protocol compare format clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -46,6 +46,10 @@ lock: wheel
 	    '# Python 3.11 on Linux x86_64, frozen. `make lock` makes it again.' > requirements.lock
 	build/lock/bin/python -m pip freeze --exclude mofql >> requirements.lock
 	rm -rf build/lock
+
+## test-fast: the unit tier alone (in-process tests: no service, PostgreSQL, Ray or browser)
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m unit -q
 
 ## bench: the performance harness (needs moocore); writes docs/performance.md
 bench: $(STAMP)

@@ -17,68 +17,76 @@ from mofql.starts import TrainingGames, episode_preference, training_episode
 from tests.configs import paper_game
 from tests.reference import ReferenceAgent
 
+REFERENCE_CONFIGS = [
+    paper_game(n_rays=3, alpha=0.3, seed=1),
+    paper_game(n_rays=5, alpha=0.2, tau=5.0, gamma=0.7, seed=2),
+    paper_game(n_rays=12, alpha=0.3, seed=4),  # up to 144 candidates: the sweeps
+    # a decision every 3 physics steps: summed rewards, uniforms per decision
+    paper_game(n_rays=5, alpha=0.3, seed=1, decision_interval=3),
+    # walls: this seed's first episode leaves the arena when the edge ends the game
+    paper_game(n_rays=4, alpha=0.3, seed=4, arena_edge="wall"),
+    # every preference measure, in the pruning, the fronts per ray and the targets
+    paper_game(n_rays=3, alpha=0.3, seed=1, preference_measure="linear"),
+    paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="linear"),
+    paper_game(n_rays=5, tau=5.0, gamma=0.7, seed=2, preference_measure="chebyshev"),
+    paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="chebyshev"),
+    paper_game(n_rays=3, alpha=0.3, seed=1, preference_measure="box"),
+    paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="box"),
+    # every exploration
+    paper_game(n_rays=5, alpha=0.3, seed=2, tau=5.0, exploration="minmax"),
+    paper_game(n_rays=5, alpha=0.3, seed=2, exploration="greedy"),
+    paper_game(n_rays=5, alpha=0.3, seed=3, exploration="epsilon", epsilon=0.3),
+    paper_game(n_rays=4, alpha=0.3, seed=3, exploration="epsilon", preference_measure="linear"),
+    # the bearings of the target and the pursuer in place of the heading: 5 inputs
+    paper_game(n_rays=4, alpha=0.3, seed=1, inputs="bearings"),
+    # the project's defaults: a decision every 5 physics steps, walls, the bearings, the
+    # linear measure, minmax exploration, the seven scenarios' mixture
+    TrainConfig(n_rays=3, alpha=0.3, seed=0),
+    # visit-count step sizes alone: alpha / (1 + n(l, a))^kappa; seed 0, as its first
+    # episode leaves the arena when the edge ends the game (seed 1's collides)
+    TrainConfig(n_rays=3, alpha=0.5, seed=0, alpha_decay=0.7, train_scenarios=()),
+    # a mixture of scenarios: each episode its pursuer, its speed and its starts
+    TrainConfig(
+        n_rays=3,
+        alpha=0.3,
+        seed=4,
+        train_scenarios=("straight", "slow_pursuer", "close_starts"),
+    ),
+    # the axis preferences among the training rays alone: the vertices, then the spread
+    TrainConfig(n_rays=5, alpha=0.3, seed=0, ray_layout="vertices", train_scenarios=()),
+]
+REFERENCE_IDS = [
+    "H3",
+    "H5",
+    "H12",
+    "k3",
+    "wall",
+    "linear-H3",
+    "linear-H12",
+    "chebyshev-H5",
+    "chebyshev-H12",
+    "box-H3",
+    "box-H12",
+    "minmax",
+    "greedy",
+    "epsilon",
+    "epsilon-linear",
+    "bearings",
+    "defaults",
+    "alpha-decay",
+    "scenarios",
+    "vertices",
+]
+# the cases of the unit tier (`make test-fast`); the others, from 5 s to 34 s each against
+# the plain numpy reference, are in the slow tier
+QUICK_IDS = frozenset({"H3", "k3", "linear-H3", "box-H3", "epsilon-linear"})
+
 
 @pytest.mark.parametrize(
     "config",
     [
-        paper_game(n_rays=3, alpha=0.3, seed=1),
-        paper_game(n_rays=5, alpha=0.2, tau=5.0, gamma=0.7, seed=2),
-        paper_game(n_rays=12, alpha=0.3, seed=4),  # up to 144 candidates: the sweeps
-        # a decision every 3 physics steps: summed rewards, uniforms per decision
-        paper_game(n_rays=5, alpha=0.3, seed=1, decision_interval=3),
-        # walls: this seed's first episode leaves the arena when the edge ends the game
-        paper_game(n_rays=4, alpha=0.3, seed=4, arena_edge="wall"),
-        # every preference measure, in the pruning, the fronts per ray and the targets
-        paper_game(n_rays=3, alpha=0.3, seed=1, preference_measure="linear"),
-        paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="linear"),
-        paper_game(n_rays=5, tau=5.0, gamma=0.7, seed=2, preference_measure="chebyshev"),
-        paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="chebyshev"),
-        paper_game(n_rays=3, alpha=0.3, seed=1, preference_measure="box"),
-        paper_game(n_rays=12, alpha=0.3, seed=4, preference_measure="box"),
-        # every exploration
-        paper_game(n_rays=5, alpha=0.3, seed=2, tau=5.0, exploration="minmax"),
-        paper_game(n_rays=5, alpha=0.3, seed=2, exploration="greedy"),
-        paper_game(n_rays=5, alpha=0.3, seed=3, exploration="epsilon", epsilon=0.3),
-        paper_game(n_rays=4, alpha=0.3, seed=3, exploration="epsilon", preference_measure="linear"),
-        # the bearings of the target and the pursuer in place of the heading: 5 inputs
-        paper_game(n_rays=4, alpha=0.3, seed=1, inputs="bearings"),
-        # the project's defaults: a decision every 5 physics steps, walls, the bearings, the
-        # linear measure, minmax exploration, the seven scenarios' mixture
-        TrainConfig(n_rays=3, alpha=0.3, seed=0),
-        # visit-count step sizes alone: alpha / (1 + n(l, a))^kappa; seed 0, as its first
-        # episode leaves the arena when the edge ends the game (seed 1's collides)
-        TrainConfig(n_rays=3, alpha=0.5, seed=0, alpha_decay=0.7, train_scenarios=()),
-        # a mixture of scenarios: each episode its pursuer, its speed and its starts
-        TrainConfig(
-            n_rays=3,
-            alpha=0.3,
-            seed=4,
-            train_scenarios=("straight", "slow_pursuer", "close_starts"),
-        ),
-        # the axis preferences among the training rays alone: the vertices, then the spread
-        TrainConfig(n_rays=5, alpha=0.3, seed=0, ray_layout="vertices", train_scenarios=()),
-    ],
-    ids=[
-        "H3",
-        "H5",
-        "H12",
-        "k3",
-        "wall",
-        "linear-H3",
-        "linear-H12",
-        "chebyshev-H5",
-        "chebyshev-H12",
-        "box-H3",
-        "box-H12",
-        "minmax",
-        "greedy",
-        "epsilon",
-        "epsilon-linear",
-        "bearings",
-        "defaults",
-        "alpha-decay",
-        "scenarios",
-        "vertices",
+        pytest.param(config, id=name, marks=() if name in QUICK_IDS else pytest.mark.slow)
+        for config, name in zip(REFERENCE_CONFIGS, REFERENCE_IDS, strict=True)
     ],
 )
 def test_compiled_episodes_reproduce_the_plain_numpy_reference(config):

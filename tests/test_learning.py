@@ -4,11 +4,15 @@ from held-out starts, beside the full-state go-to-target controller on the same 
 
 from __future__ import annotations
 
+import pytest
+
 from mofql.config import TrainConfig
 from mofql.controllers import CONTROLLERS
 from mofql.evaluation import AXES, DISCOUNT, held_out_starts, measurement_config, play_preferences
 from mofql.rollouts import play_batch
 from mofql.train import run
+
+pytestmark = pytest.mark.slow  # trains the default policy for real
 
 
 def test_the_default_policy_does_what_each_preference_asks():

@@ -144,6 +144,7 @@ def test_with_the_controllers_each_plan_is_at_least_every_controllers_play_and_s
     np.testing.assert_array_equal(plans.actions[kept], beam_only.actions[kept])
 
 
+@pytest.mark.slow
 def test_a_slower_pursuer_can_be_evaded_from_every_start():
     starts = held_out_starts(CONFIG, 8)
     slow = CONFIG.replace(pursuer_speed=0.9)

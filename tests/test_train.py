@@ -134,6 +134,7 @@ def test_paper_alpha_learns_more_slowly_than_the_default():
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="a machine of one core")
+@pytest.mark.slow
 def test_threads_give_exactly_the_serial_q_sets():
     # large enough that each step's updates build hundreds of candidates per rule
     config = TrainConfig(n_rays=20, alpha=0.3, episodes=4, seed=5)

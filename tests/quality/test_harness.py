@@ -20,6 +20,8 @@ from mofql.quality.harness import Settings, compare, preferences
 from mofql.quality.stored import evaluate_policy
 from mofql.train import run
 
+pytestmark = pytest.mark.slow  # trains and measures for real
+
 TINY = Settings(
     methods=("mofql", "paper", "scalarised", "scalarised-each", "controllers"),
     seeds=2,

@@ -197,6 +197,7 @@ def target_rate(policy: ScalarisedPolicy, starts) -> float:
     return reached / len(starts)
 
 
+@pytest.mark.slow
 def test_it_learns_its_own_objective():
     """Target-only weights reach the target more often than evade-only ones (3000 episodes
     per seed, greedy rollouts from 100 held-out starts, three seeds pooled)."""

@@ -29,6 +29,8 @@ from mofql.quality.yardstick import (
 )
 from mofql.scenarios import SCENARIOS, training_start
 
+pytestmark = pytest.mark.slow  # plans and measures every scenario
+
 REFERENCE = np.array([-4.5, -2.0, -3.0])
 ROOT = Path(__file__).resolve().parents[2]
 

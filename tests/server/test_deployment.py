@@ -97,6 +97,7 @@ def _run_profile(migrate: str, api: str, worker: str, changes: dict[str, str], t
         log.close()
 
 
+@pytest.mark.service
 def test_the_default_services_train_a_job_on_their_shared_database(tmp_path):
     """migrate, api (no workers of its own) and worker, as compose runs them, on the volume's
     SQLite file (here a directory of the test): the worker's processes train the API's job."""
