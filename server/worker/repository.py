@@ -58,7 +58,13 @@ def claim(session: Session, worker_id: str, lease_seconds: float) -> Job | None:
     On PostgreSQL the candidate is also selected `FOR UPDATE SKIP LOCKED`, so a job another
     worker's open claim has locked is passed over instead of waited for, and workers claiming
     at once take different jobs. On SQLite a writing transaction holds the whole file
-    (`BEGIN IMMEDIATE`), so claims run one after another anyway."""
+    (`BEGIN IMMEDIATE`), so claims run one after another anyway.
+
+    A claim's moment is never before the job's creation: the clock is read again once the
+    candidates are read (on SQLite the claim may have waited for the file meanwhile, while
+    the job was submitted), and a job created by an API whose clock runs ahead of this
+    worker's starts at its creation, so `started_at >= created_at` always (the lease keeps
+    this worker's clock, by which it is renewed)."""
     now = utcnow()
     claimable = or_(
         Job.status == JobStatus.queued.value,
@@ -70,6 +76,8 @@ def claim(session: Session, worker_id: str, lease_seconds: float) -> Job | None:
     else:
         candidates = candidates.limit(8)
     for job in session.scalars(candidates):
+        now = utcnow()
+        started = max(now, job.created_at)
         won = rows_matched(
             session,
             update(Job)
@@ -83,8 +91,8 @@ def claim(session: Session, worker_id: str, lease_seconds: float) -> Job | None:
                 lease_owner=worker_id,
                 lease_expires_at=now + timedelta(seconds=lease_seconds),
                 attempts=Job.attempts + 1,
-                started_at=func.coalesce(Job.started_at, now),
-                updated_at=now,
+                started_at=func.coalesce(Job.started_at, started),
+                updated_at=started,
             ),
         )
         if won == 1:

@@ -19,7 +19,7 @@ from sqlalchemy.exc import IntegrityError
 from server.auth import auth_required, create_token, hash_token, revoke_token
 from server.db import Base, Database, downgrade, head_revision, upgrade
 from server.jobs import repository
-from server.models import Job
+from server.models import Job, utcnow
 from server.settings import Settings
 from server.worker import repository as workers
 from tests.service import TINY, Service, submit, wait_for
@@ -92,6 +92,57 @@ def test_concurrent_claims_never_give_one_job_to_two_workers(database_url):
     db.dispose()
     assert all(len(names) == 1 for names in won.values()), won
     assert len({n for names in won.values() for n in names}) > 1  # they really raced
+
+
+def test_a_claim_that_waited_for_the_file_starts_the_job_after_it_was_created(tmp_path):
+    """On a loaded machine a worker's claim can wait for the SQLite file while the API
+    writes a new job: the job it then takes started after it was created, not at the
+    moment the claim began."""
+    url = f"sqlite:///{tmp_path / 'mofql.db'}"
+    upgrade(url)
+    api, worker = Database(Settings(database_url=url)), Database(Settings(database_url=url))
+    claimed: list[Job | None] = []
+
+    def claim() -> None:
+        claimed.append(worker.transaction(lambda s: workers.claim(s, "w1", 60)))
+
+    try:
+        with api.session() as session:
+            session.execute(text("SELECT 1"))  # the API's transaction holds the file
+            waiting = threading.Thread(target=claim)
+            waiting.start()
+            time.sleep(0.5)  # the claim has begun, and waits
+            repository.add_job(session, TINY, "submitted meanwhile")
+        waiting.join(30)
+        (job,) = claimed
+        assert job is not None and job.name == "submitted meanwhile"
+        assert job.started_at >= job.created_at
+    finally:
+        api.dispose()
+        worker.dispose()
+
+
+def test_a_job_created_by_a_clock_ahead_of_the_workers_starts_no_earlier(database_url):
+    """The API's clock 5 s ahead of the worker's (two machines): the job starts at its
+    creation, and its lease runs by the worker's clock."""
+    upgrade(database_url)
+    db = Database(Settings(database_url=database_url))
+    ahead = utcnow() + timedelta(seconds=5)
+
+    def add(session) -> int:
+        job = repository.add_job(session, TINY, None)
+        job.created_at = ahead
+        return job.pk
+
+    try:
+        pk = db.transaction(add)
+        before = utcnow()
+        job = db.transaction(lambda s: workers.claim(s, "w1", 60))
+        assert job is not None and job.pk == pk
+        assert job.started_at == job.created_at == ahead
+        assert job.lease_expires_at < before + timedelta(seconds=61)
+    finally:
+        db.dispose()
 
 
 def test_a_claim_on_postgresql_passes_over_a_job_another_claim_holds(postgres_url):
