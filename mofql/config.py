@@ -38,6 +38,7 @@ from mofql.pareto import (
     directions_of,
     layout_angles,
 )
+from mofql.preference import angle
 from mofql.presets import PAPER_PRESET, PRESETS
 from mofql.scenarios import SCENARIOS
 from mofql.selection import EXPLORATIONS
@@ -581,10 +582,7 @@ def _validate(f: dataclasses.Field, value: Any) -> Any:
         pairs = []
         for i, pair in enumerate(value):
             theta, phi = _vector(f"{name}[{i}]", pair, 2)
-            for label, angle in (("theta", theta), ("phi", phi)):
-                if not 0 <= angle <= math.pi / 2:
-                    raise ValueError(f"{name}[{i}] {label} must be in [0, pi/2], got {angle!r}")
-            pairs.append((theta, phi))
+            pairs.append((angle(theta, f"{name}[{i}] theta"), angle(phi, f"{name}[{i}] phi")))
         return tuple(pairs)
     if kind == "scenarios":
         if isinstance(value, str) or not hasattr(value, "__iter__"):

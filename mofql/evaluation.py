@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from mofql import preference
 from mofql.agent import mean_global_hypervolume
 from mofql.config import BONUS_OUTCOMES, TrainConfig
 from mofql.game import OUTCOMES
@@ -31,12 +32,8 @@ from mofql.starts import evaluation_firing, evaluation_starts
 
 UTILITY_DIVISIONS = 10
 OBJECTIVES = ("evade", "target", "obstacle")
-# the axis preferences (theta, phi): each asks for one objective alone
-AXES = {
-    "evade only": (math.pi / 2, 0.0),
-    "target only": (math.pi / 2, math.pi / 2),
-    "obstacle only": (0.0, 0.0),
-}
+# the axis preferences (theta, phi): each asks for one objective alone (`mofql.preference.AXES`)
+AXES = {f"{name} only": angles for name, angles in preference.AXES.items()}
 # the keys of a probe (`probe`): each axis's rate of each outcome, then its return hypervolume
 PROBE_KEYS = (
     *(
@@ -180,12 +177,16 @@ def _preference_evaluation(theta, phi, episodes: Episodes, p: int) -> Preference
 
 
 def evaluate(policy: Policy, preferences=None, starts=None) -> Evaluation:
-    """Evaluate `policy` for `preferences` (`(theta, phi)` pairs; default its training
-    rays) from `starts` (game states; default the config's fixed evaluation starts)."""
+    """Evaluate `policy` for `preferences` (`(theta, phi)` pairs, each angle as
+    `mofql.preference.angle` takes it; default its training rays) from `starts` (game
+    states; default the config's fixed evaluation starts)."""
     angles = policy.ray_angles if preferences is None else np.asarray(preferences, dtype=float)
     angles = angles.reshape(-1, 2)
     if angles.shape[0] == 0:
         raise ValueError("give at least one preference (theta, phi)")
+    angles = np.column_stack(
+        [preference.angles(angles[:, 0], "theta"), preference.angles(angles[:, 1], "phi")]
+    )
     starts = evaluation_starts(policy.config) if starts is None else np.asarray(starts, float)
     episodes = play_preferences(policy, angles, starts)
     per_preference = [

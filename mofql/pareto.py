@@ -24,6 +24,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from mofql.preference import AXES, angle
+
 N_OBJECTIVES = 3
 GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
 
@@ -35,8 +37,8 @@ PBI_PENALTY = 5.0  # the penalty of the distance from the direction under "box" 
 # where the training rays lie: `layout_angles`
 RAY_LAYOUTS = ("spread", "vertices")
 # the three axis preferences, the simplex's vertices, as (theta, phi): evade only, target
-# only, obstacle only
-AXIS_ANGLES = ((math.pi / 2, 0.0), (math.pi / 2, math.pi / 2), (0.0, 0.0))
+# only, obstacle only (`mofql.preference.AXES`)
+AXIS_ANGLES = tuple(AXES.values())
 # how a served preference reads the tables: `served_directions`
 SERVING_RULES = ("preference", "nearest_ray")
 
@@ -776,13 +778,6 @@ def _as_vector(vector, name: str) -> np.ndarray:
     return array
 
 
-def _check_angle(value: float, name: str) -> float:
-    value = float(value)
-    if not math.isfinite(value) or not 0.0 <= value <= math.pi / 2:
-        raise ValueError(f"{name} must be an angle in [0, pi/2], got {value!r}")
-    return value
-
-
 def non_dominated(points) -> np.ndarray:
     """The rows of `points` (an `(n, 3)` array) that no other row dominates, maximising
     every objective, in their input order; exact duplicates appear once."""
@@ -799,10 +794,11 @@ def hypervolume(points, reference) -> float:
 
 def ray_direction(theta: float, phi: float) -> np.ndarray:
     """Unit direction `(sin t cos p, sin t sin p, cos t)` of the ray with spherical angles
-    `theta`, `phi` in [0, pi/2]: `theta = pi/2, phi = 0` is objective 1 alone,
-    `theta = pi/2, phi = pi/2` objective 2 alone, `theta = 0` objective 3 alone."""
-    theta = _check_angle(theta, "theta")
-    phi = _check_angle(phi, "phi")
+    `theta`, `phi` in [0, pi/2] (`mofql.preference.angle`: within its tolerance of a bound
+    is the bound): `theta = pi/2, phi = 0` is objective 1 alone, `theta = pi/2, phi = pi/2`
+    objective 2 alone, `theta = 0` objective 3 alone."""
+    theta = angle(theta, "theta")
+    phi = angle(phi, "phi")
     return np.array(
         [math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)]
     )

@@ -49,6 +49,7 @@ from mofql.game import OUTCOMES, observe
 from mofql.game import game_state as game_state  # its home is mofql.game; README imports it here
 from mofql.npz import npz_bytes
 from mofql.pareto import ray_direction, served_directions
+from mofql.preference import angles
 from mofql.rollouts import RULE_TABLE, play_greedy
 from mofql.starts import evaluation_starts
 
@@ -158,9 +159,9 @@ def state_dict(state) -> dict:
 
 
 def _directions(thetas: np.ndarray, phis: np.ndarray) -> np.ndarray:
-    """`ray_direction` of each `(theta, phi)`, as rows."""
-    for name, angles in (("theta", thetas), ("phi", phis)):
-        _first_bad((angles >= 0) & (angles <= np.pi / 2), name, "not an angle in [0, pi/2]")
+    """`ray_direction` of each `(theta, phi)`, as rows (each angle checked as
+    `ray_direction` checks it)."""
+    thetas, phis = angles(thetas, "theta"), angles(phis, "phi")
     return np.column_stack(
         [np.sin(thetas) * np.cos(phis), np.sin(thetas) * np.sin(phis), np.cos(thetas)]
     )
@@ -259,7 +260,7 @@ class Policy:
     def act(self, observation, theta: float, phi: float) -> float:
         """The steering angle for `observation` (one value per input of `input_names`, by
         default `[d_ET, d_EP, d_EO, b_E]`) and the preference `(theta, phi)`, both angles in
-        [0, pi/2]."""
+        [0, pi/2] (`mofql.preference.angle`; `mofql.preference.AXES` names the axes)."""
         return self.explain(observation, theta, phi).steering
 
     def observe_batch(self, states) -> np.ndarray:

@@ -117,7 +117,7 @@ def test_every_setting_is_documented():
         ({"tau": float("nan")}, "tau must be finite"),
         ({"tau": "hot"}, "tau must be a number"),
         ({"n_rays": 3, "rays": [[0.1, 0.1]]}, "n_rays \\(3\\) must equal"),
-        ({"n_rays": 1, "rays": [[2.0, 0.1]]}, "theta must be in"),
+        ({"n_rays": 1, "rays": [[2.0, 0.1]]}, "theta must be an angle in"),
         ({"n_rays": 1, "rays": [[0.1]]}, "rays\\[0\\] must be a list of 2"),
         ({"pursuer": "smart"}, "pursuer must be one of"),
         ({"decision_interval": 0}, "decision_interval must be at least 1"),

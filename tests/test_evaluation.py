@@ -28,6 +28,17 @@ def test_evaluate_reports_the_rollouts_of_each_preference(small_result):
         )
 
 
+def test_a_preference_rounded_past_pi_over_2_is_evaluated_as_pi_over_2(small_result):
+    policy = small_result.policy
+    starts = held_out_starts(policy.config, 4)
+    rounded = evaluate(policy, [(0.785, 1.571)], starts)  # the README's command
+    exact = evaluate(policy, [(0.785, math.pi / 2)], starts)
+    assert rounded.preferences == exact.preferences
+    assert rounded.preferences[0].phi == math.pi / 2
+    with pytest.raises(ValueError, match="must be an angle in"):
+        evaluate(policy, [(0.785, 1.58)], starts)
+
+
 def test_held_out_starts_are_none_of_the_training_or_metric_starts(small_config):
     held_out = held_out_starts(small_config, 50)
     assert held_out.shape == (50, 6)

@@ -23,6 +23,34 @@ def test_act_for_any_preference_is_a_steering_angle_in_range(small_result):
             assert abs(steering) <= policy.config.max_steering + 1e-12
 
 
+# pi/2 and 0 as a user types them: rounded to 3 or 4 decimals, a rounding error below zero
+ROUNDED = [(1.571, math.pi / 2), (1.5708, math.pi / 2), (1.5707, 1.5707), (-1e-4, 0.0)]
+
+
+@pytest.mark.parametrize("typed, meant", ROUNDED)
+def test_an_angle_rounded_past_a_bound_is_served_as_the_bound(small_result, typed, meant):
+    policy = small_result.policy
+    x = policy.observe(game_state((1.0, 5.0, 0.0), (3.0, 1.0)))
+    for theta, phi in ((typed, 0.3), (0.3, typed), (typed, typed)):
+        exact = (meant if theta == typed else theta, meant if phi == typed else phi)
+        assert policy.act(x, theta, phi) == policy.act(x, *exact)
+        chosen = policy.explain(x, theta, phi).actions
+        assert np.array_equal(chosen, policy.explain(x, *exact).actions)
+        assert policy.act_batch([x], [theta], [phi]).tolist() == [policy.act(x, *exact)]
+        assert np.array_equal(policy.rule_actions(theta, phi), policy.rule_actions(*exact))
+
+
+@pytest.mark.parametrize("far", [1.5718, 1.6, -0.0011, 3.0])
+def test_an_angle_beyond_the_tolerance_is_refused_saying_what_is_taken(small_result, far):
+    policy = small_result.policy
+    x = policy.observe(game_state((1.0, 5.0, 0.0), (3.0, 1.0)))
+    said = r"phi must be an angle in \[0, pi/2\] .*up to 0.001 rad outside it is taken as"
+    with pytest.raises(ValueError, match=said):
+        policy.act(x, 0.3, far)
+    with pytest.raises(ValueError, match="phi 0 must be an angle in"):
+        policy.act_batch([x], [0.3], [far])
+
+
 def test_explanation_adds_up_to_the_steering(small_paper_result):
     e = small_paper_result.policy.explain([6.0, 4.0, 3.0, 0.1], 0.6, 0.9)
     assert e.strengths.sum() == pytest.approx(1.0)
@@ -276,5 +304,5 @@ def test_batches_refuse_what_is_wrong_naming_the_row(small_result):
         policy.act_batch(x[:, :4], 0.0, 0.0)
     with pytest.raises(ValueError, match="one preference for all 3 observations or one each"):
         policy.act_batch(x, [0.1, 0.2], [0.1, 0.2])
-    with pytest.raises(ValueError, match="theta 1 is not an angle"):
+    with pytest.raises(ValueError, match="theta 1 must be an angle"):
         policy.act_batch(x, [0.1, 2.0, 0.1], [0.1, 0.2, 0.3])

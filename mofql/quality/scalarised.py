@@ -166,17 +166,8 @@ NO_PREFERENCE = np.ones(3) / np.sqrt(3)  # the learner explores toward none
 def preference_weights(theta: float, phi: float) -> np.ndarray:
     """The weight vector of the preference `(theta, phi)`: its ray direction normalised to
     sum 1 (a point of the simplex; `theta = phi = pi/2` is the target alone)."""
-    direction = ray_direction(_angle(theta, "theta"), _angle(phi, "phi"))
+    direction = ray_direction(theta, phi)  # which checks the angles
     return direction / direction.sum()
-
-
-def _angle(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be an angle in [0, pi/2], got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and 0.0 <= value <= math.pi / 2):
-        raise ValueError(f"{name} must be an angle in [0, pi/2], got {value!r}")
-    return value
 
 
 def _greedy_rows(q_rows: np.ndarray, order: np.ndarray) -> np.ndarray:

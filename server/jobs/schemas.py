@@ -8,7 +8,6 @@ is checked field by field (every bad field named) before the core checks it agai
 from __future__ import annotations
 
 import dataclasses
-import math
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
@@ -19,9 +18,11 @@ from pydantic import (
     Field,
     StrictFloat,
     StrictInt,
+    ValidationInfo,
     create_model,
 )
 
+from mofql import preference
 from mofql.config import PRESETS, TrainConfig
 from mofql.evaluation import QUALITY_REFERENCE
 from mofql.scenarios import SCENARIOS
@@ -29,7 +30,24 @@ from mofql.scenarios import SCENARIOS
 _REFERENCE = f"({', '.join(f'{v:g}' for v in QUALITY_REFERENCE)})"
 
 FiniteFloat = Annotated[StrictFloat, Field(allow_inf_nan=False)]
-Angle = Annotated[StrictFloat, Field(ge=0.0, le=math.pi / 2, allow_inf_nan=False)]
+
+
+ANGLE_NAMES = ("theta", "phi")
+
+
+def preference_angle(value: float, info: ValidationInfo) -> float:
+    """A preference angle as the core takes it (`mofql.preference.angle`: in [0, pi/2], one
+    within its tolerance outside snapped to the bound), the message naming theta or phi."""
+    return preference.angle(value, info.field_name if info.field_name in ANGLE_NAMES else "it")
+
+
+# the schema's bounds are what is accepted: the range widened by the tolerance
+ANGLE_BOUNDS = {"minimum": preference.LOWEST, "maximum": preference.HIGHEST}
+Angle = Annotated[
+    StrictFloat,
+    Field(allow_inf_nan=False, json_schema_extra=ANGLE_BOUNDS),
+    AfterValidator(preference_angle),
+]
 
 
 def _bounds(meta: dict[str, Any]) -> dict[str, Any]:

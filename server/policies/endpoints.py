@@ -8,9 +8,12 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
+from pydantic import AfterValidator
 
+from mofql.preference import ANGLE_RULE
 from server.deps import DatabaseDep, JobID, PolicyDep, SettingsDep, TokenDep
 from server.figures import PNG, render
+from server.jobs.schemas import ANGLE_BOUNDS, preference_angle
 from server.policies import service
 from server.policies.schemas import (
     ActBatchRequest,
@@ -125,7 +128,9 @@ async def trajectories_png(
 
 
 PreferenceAngle = Annotated[
-    float, Query(ge=0.0, le=math.pi / 2, allow_inf_nan=False, description="in [0, pi/2]")
+    float,
+    Query(allow_inf_nan=False, description=ANGLE_RULE, json_schema_extra=ANGLE_BOUNDS),
+    AfterValidator(preference_angle),
 ]
 
 

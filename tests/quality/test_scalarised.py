@@ -256,7 +256,7 @@ def test_steering_blends_the_greedy_actions_by_firing_strength():
     "arguments",
     [
         {"theta": -0.1},
-        {"theta": math.pi / 2 + 1e-9},
+        {"theta": math.pi / 2 + 2e-3},  # beyond the tolerance of a bound
         {"phi": 2.0},
         {"phi": float("nan")},
         {"theta": True},

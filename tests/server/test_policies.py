@@ -233,7 +233,7 @@ def test_act_batch_answers_what_act_answers_for_each_state(client, finished_job,
         (
             {"states": [[1, 5, 0, 3, 1]], "preferences": [[0, 2]]},
             "preferences.0.1",
-            "less than or equal",
+            "must be an angle in [0, pi/2]",
         ),
         ({"observations": [[1, 2, 3]], "theta": 0, "phi": 0}, "observations", "rows of 5 values"),
         (
