@@ -41,6 +41,7 @@ from client._exceptions import (
 from client._models import (
     Action,
     Attempt,
+    AxisName,
     CheckpointPolicy,
     Curve,
     EpisodeMetric,
@@ -73,6 +74,7 @@ __all__ = [
     "AsyncPolicies",
     "AsyncSweeps",
     "Attempt",
+    "AxisName",
     "BadRequest",
     "CheckpointPolicy",
     "Client",

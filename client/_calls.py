@@ -20,8 +20,17 @@ def _config(config: Any) -> dict[str, Any]:
     raise ValueError(f"a config is a mapping of TrainConfig fields, got {type(config).__name__}")
 
 
-def _preference(theta: float, phi: float) -> dict[str, float]:
-    return {"theta": float(theta), "phi": float(phi)}
+def _preference(
+    theta: float | None, phi: float | None, preference: m.AxisName | None
+) -> dict[str, Any]:
+    """The preference of a body: `theta` and `phi`, or an axis by name (`preference`)."""
+    if preference is None:
+        if theta is None or phi is None:
+            raise ValueError("give theta and phi, or preference")
+        return {"theta": float(theta), "phi": float(phi)}
+    if theta is not None or phi is not None:
+        raise ValueError("give theta and phi, or preference, not both")
+    return {"preference": preference}
 
 
 # --- jobs ---
@@ -103,11 +112,18 @@ def evaluation(job_id: str) -> Call[m.Evaluation]:
 
 # --- policies ---
 def act(
-    job_id: str, state: Any, theta: float, phi: float, observation: Any = None
+    job_id: str,
+    state: Any,
+    theta: float | None,
+    phi: float | None,
+    observation: Any = None,
+    preference: m.AxisName | None = None,
 ) -> Call[m.Action]:
     if (state is None) == (observation is None):
         raise ValueError("give exactly one of state and observation")
-    body: dict[str, Any] = _preference(theta, phi)
+    if preference is None:  # an angle not given is 0
+        theta, phi = 0.0 if theta is None else theta, 0.0 if phi is None else phi
+    body: dict[str, Any] = _preference(theta, phi, preference)
     if state is not None:
         body["state"] = game_state(state)
     else:
@@ -122,17 +138,18 @@ def act_batch(
     theta: float | None,
     phi: float | None,
     preferences: Any,
+    preference: m.AxisName | None = None,
 ) -> Call[list[float]]:
     if (states is None) == (observations is None):
         raise ValueError("give exactly one of states and observations")
-    if (theta is None or phi is None) == (preferences is None):
-        raise ValueError("give theta and phi (one preference for all) or preferences")
+    if preferences is not None and (theta, phi, preference) != (None, None, None):
+        raise ValueError("give theta and phi or preference (one for all), or preferences")
+    one = {} if preferences is not None else _preference(theta, phi, preference)
     body = m.ActBatchRequest(
         states=None if states is None else _rows(states),
         observations=None if observations is None else _rows(observations),
-        theta=None if theta is None else float(theta),
-        phi=None if phi is None else float(phi),
         preferences=None if preferences is None else _rows(preferences),
+        **one,
     )
     payload = body.model_dump(exclude_none=True)
     return Call("POST", f"/v1/policies/{job_id}/act-batch", _steering, json=payload)
@@ -149,9 +166,14 @@ def _steering(response: httpx.Response) -> list[float]:
 
 
 def rollout(
-    job_id: str, state: Any, theta: float, phi: float, max_steps: int | None
+    job_id: str,
+    state: Any,
+    theta: float | None,
+    phi: float | None,
+    max_steps: int | None,
+    preference: m.AxisName | None = None,
 ) -> Call[m.Rollout]:
-    body: dict[str, Any] = {"state": game_state(state), **_preference(theta, phi)}
+    body: dict[str, Any] = {"state": game_state(state), **_preference(theta, phi, preference)}
     if max_steps is not None:
         body["max_steps"] = max_steps
     return Call("POST", f"/v1/policies/{job_id}/rollout", model(m.Rollout), json=body)

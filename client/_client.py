@@ -56,7 +56,8 @@ async def _send_async(
 class Client(ClientBase):
     """A synchronous client of the mofql service.
 
-    `base_url` and `token` default to `MOFQL_URL` (else http://127.0.0.1:8000) and
+    `base_url` and `token` default to `MOFQL_URL` (else http://MOFQL_HOST:MOFQL_PORT, where
+    `mofql serve` listens by the same variables: http://127.0.0.1:8000 without them) and
     `MOFQL_TOKEN`. Reads, policy queries and job submissions (each with its own
     idempotency key, reused across retries) are retried `max_retries` times with
     exponential backoff and jitter on connection errors, 429 and 5xx."""
@@ -218,15 +219,18 @@ class Policies:
         self,
         job_id: str,
         state: Any = None,
-        theta: float = 0.0,
-        phi: float = 0.0,
+        theta: float | None = None,
+        phi: float | None = None,
         *,
         observation: Any = None,
+        preference: m.AxisName | None = None,
     ) -> m.Action:
         """The steering angle of the policy of job `job_id` for a game state (or the
         fuzzy inputs `observation`, as many values as the policy's inputs) and the
-        preference `(theta, phi)`."""
-        return self._client._call(calls.act(job_id, state, theta, phi, observation))
+        preference `(theta, phi)` (an angle not given is 0), or the axis preference named
+        `preference` (evade, target or obstacle) instead."""
+        call = calls.act(job_id, state, theta, phi, observation, preference)
+        return self._client._call(call)
 
     def act_batch(
         self,
@@ -237,19 +241,30 @@ class Policies:
         *,
         observations: Any = None,
         preferences: Any = None,
+        preference: m.AxisName | None = None,
     ) -> list[float]:
         """The steering angles for many game states (rows `[ex, ey, eh, px, py]` or with
         the pursuer's heading as a 6th value) or fuzzy inputs `observations`, at one
-        preference `(theta, phi)` or one `[theta, phi]` row each (`preferences`); each as
-        `act` answers it, in one request (at most the server's MOFQL_MAX_BATCH_STATES)."""
-        call = calls.act_batch(job_id, states, observations, theta, phi, preferences)
+        preference `(theta, phi)` or named axis (`preference`), or one `[theta, phi]` row
+        each (`preferences`); each as `act` answers it, in one request (at most the
+        server's MOFQL_MAX_BATCH_STATES)."""
+        call = calls.act_batch(job_id, states, observations, theta, phi, preferences, preference)
         return self._client._call(call)
 
     def rollout(
-        self, job_id: str, state: Any, theta: float, phi: float, max_steps: int | None = None
+        self,
+        job_id: str,
+        state: Any,
+        theta: float | None = None,
+        phi: float | None = None,
+        max_steps: int | None = None,
+        *,
+        preference: m.AxisName | None = None,
     ) -> m.Rollout:
-        """A greedy episode of the preference from `state`."""
-        return self._client._call(calls.rollout(job_id, state, theta, phi, max_steps))
+        """A greedy episode from `state` of the preference `(theta, phi)`, or of the axis
+        preference named `preference` (evade, target or obstacle) instead."""
+        call = calls.rollout(job_id, state, theta, phi, max_steps, preference)
+        return self._client._call(call)
 
     def front(self, job_id: str, state: Any = None) -> m.Front:
         """Global Q per ray at `state`, or at the policy's default start state."""
@@ -450,12 +465,14 @@ class AsyncPolicies:
         self,
         job_id: str,
         state: Any = None,
-        theta: float = 0.0,
-        phi: float = 0.0,
+        theta: float | None = None,
+        phi: float | None = None,
         *,
         observation: Any = None,
+        preference: m.AxisName | None = None,
     ) -> m.Action:
-        return await self._client._call(calls.act(job_id, state, theta, phi, observation))
+        call = calls.act(job_id, state, theta, phi, observation, preference)
+        return await self._client._call(call)
 
     async def act_batch(
         self,
@@ -466,14 +483,23 @@ class AsyncPolicies:
         *,
         observations: Any = None,
         preferences: Any = None,
+        preference: m.AxisName | None = None,
     ) -> list[float]:
-        call = calls.act_batch(job_id, states, observations, theta, phi, preferences)
+        call = calls.act_batch(job_id, states, observations, theta, phi, preferences, preference)
         return await self._client._call(call)
 
     async def rollout(
-        self, job_id: str, state: Any, theta: float, phi: float, max_steps: int | None = None
+        self,
+        job_id: str,
+        state: Any,
+        theta: float | None = None,
+        phi: float | None = None,
+        max_steps: int | None = None,
+        *,
+        preference: m.AxisName | None = None,
     ) -> m.Rollout:
-        return await self._client._call(calls.rollout(job_id, state, theta, phi, max_steps))
+        call = calls.rollout(job_id, state, theta, phi, max_steps, preference)
+        return await self._client._call(call)
 
     async def front(self, job_id: str, state: Any = None) -> m.Front:
         return await self._client._call(calls.front(job_id, state))

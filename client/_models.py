@@ -13,6 +13,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+# an axis preference by name: evade (theta pi/2, phi 0), target (pi/2, pi/2), obstacle (0, 0)
+AxisName = Literal["evade", "target", "obstacle"]
 TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 
 
@@ -61,15 +63,19 @@ class JobCreate(_Model):
 class ActRequest(_Model):
     state: GameState | None = None
     observation: list[float] | None = None  # as many values as the policy's inputs
-    theta: float
-    phi: float
+    # the preference: theta and phi, or an axis by name
+    theta: float | None = None
+    phi: float | None = None
+    preference: AxisName | None = None
 
 
 class ActBatchRequest(_Model):
     states: list[list[float]] | None = None  # [ex, ey, eh, px, py] or with ph
     observations: list[list[float]] | None = None
+    # one preference for all (theta and phi, or an axis by name), or one each
     theta: float | None = None
     phi: float | None = None
+    preference: AxisName | None = None
     preferences: list[list[float]] | None = None  # [theta, phi] per state
 
 
@@ -81,8 +87,9 @@ class ActBatch(_Model):
 
 class RolloutRequest(_Model):
     state: GameState
-    theta: float
-    phi: float
+    theta: float | None = None  # with phi, or an axis by name: preference
+    phi: float | None = None
+    preference: AxisName | None = None
     max_steps: int | None = None
 
 

@@ -25,6 +25,7 @@ from mofql.cli import (
     add_config_arguments,
     config_values,
     parse_state,
+    preference_of,
     print_action,
     print_rollout,
     resolve_policy,
@@ -325,13 +326,12 @@ def _figure(args: argparse.Namespace) -> int:
 
 
 def _remote_act(args: argparse.Namespace) -> int:
+    theta, phi = preference_of(args)
     state = _state_arg(args.state)
     if (state is None) == (args.observation is None):
         raise UsageError("give either --state or --observation")
     with _client(args) as client:
-        action = client.policies.act(
-            args.job, state, args.theta, args.phi, observation=args.observation
-        )
+        action = client.policies.act(args.job, state, theta, phi, observation=args.observation)
     if args.json:
         _print_json(action)
         return 0
@@ -342,8 +342,9 @@ def _remote_act(args: argparse.Namespace) -> int:
 
 
 def _remote_rollout(args: argparse.Namespace) -> int:
+    theta, phi = preference_of(args)
     with _client(args) as client:
-        rollout = client.policies.rollout(args.job, _state_arg(args.state), args.theta, args.phi)
+        rollout = client.policies.rollout(args.job, _state_arg(args.state), theta, phi)
         config = client.jobs.get(args.job).config if args.plot else None
     if args.plot:
         import numpy as np
@@ -365,7 +366,7 @@ def _remote_rollout(args: argparse.Namespace) -> int:
             ]
         )
         settings = TrainConfig.from_dict(config or {})
-        save_trajectory(args.plot, settings, trajectory, rollout.outcome, args.theta, args.phi)
+        save_trajectory(args.plot, settings, trajectory, rollout.outcome, theta, phi)
     if args.json:
         _print_json(rollout)
         return 0

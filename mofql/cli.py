@@ -24,6 +24,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
+from mofql.preference import ANGLE_TOLERANCE, AXES, angle
 from mofql.presets import PRESETS
 
 if TYPE_CHECKING:
@@ -182,10 +183,41 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _preference(args: argparse.Namespace) -> list[tuple[float, float]] | None:
-    if (args.theta is None) != (args.phi is None):
-        raise UsageError("give both --theta and --phi, or neither")
-    return None if args.theta is None else [(args.theta, args.phi)]
+def given_preference(args: argparse.Namespace) -> tuple[float, float] | None:
+    """The preference of the flags `add_preference_arguments` adds: `--preference NAME` (an
+    axis, `mofql.preference.AXES`) or `--theta` and `--phi` (each as `mofql.preference.angle`
+    takes it); None when none of them is given."""
+    given = (args.theta is not None, args.phi is not None)
+    if args.preference is not None:
+        if any(given):
+            raise UsageError("give --preference or --theta and --phi, not both")
+        return AXES[args.preference]
+    if not any(given):
+        return None
+    if not all(given):
+        raise UsageError("give both --theta and --phi (or --preference NAME instead)")
+    return angle(args.theta, "--theta"), angle(args.phi, "--phi")
+
+
+def preference_of(args: argparse.Namespace) -> tuple[float, float]:
+    """`given_preference`, which must be given."""
+    chosen = given_preference(args)
+    if chosen is None:
+        raise UsageError(f"give --theta and --phi, or --preference ({', '.join(AXES)})")
+    return chosen
+
+
+def add_preference_arguments(parser: argparse.ArgumentParser) -> None:
+    """`--theta`, `--phi` and `--preference` (`given_preference` reads them)."""
+    angle_help = f"an angle in [0, pi/2] (rad; up to {ANGLE_TOLERANCE:g} outside is the bound)"
+    parser.add_argument("--theta", type=float, help=angle_help)
+    parser.add_argument("--phi", type=float, help=angle_help)
+    parser.add_argument(
+        "--preference",
+        choices=tuple(AXES),
+        help="an axis preference instead of --theta and --phi: evade (theta pi/2, phi 0), "
+        "target (pi/2, pi/2) or obstacle (0, 0)",
+    )
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -197,7 +229,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     starts = None
     if args.starts is not None:
         starts = evaluation_starts(policy.config.replace(eval_starts=args.starts))
-    result = evaluate(policy, _preference(args), starts)
+    chosen = given_preference(args)  # none: every training ray
+    result = evaluate(policy, None if chosen is None else [chosen], starts)
     if args.json:
         print(json.dumps(result.to_dict()))
         return 0
@@ -267,9 +300,10 @@ def _act(args: argparse.Namespace) -> int:
     from mofql.policy import Policy
 
     resolve_policy(args)
+    theta, phi = preference_of(args)
     policy = Policy.load(args.policy)
     _, observation = _state_or_observation(args, policy)
-    explanation = policy.explain(observation, args.theta, args.phi)
+    explanation = policy.explain(observation, theta, phi)
     fired = [
         (int(r), float(s), int(a), float(v))
         for r, s, a, v in zip(
@@ -307,14 +341,13 @@ def _rollout(args: argparse.Namespace) -> int:
     from mofql.policy import Policy
 
     resolve_policy(args)
+    theta, phi = preference_of(args)
     policy = Policy.load(args.policy)
-    rollout = policy.rollout(parse_state(args.state), args.theta, args.phi)
+    rollout = policy.rollout(parse_state(args.state), theta, phi)
     if args.plot:
         from mofql.plots import save_trajectory
 
-        save_trajectory(
-            args.plot, policy.config, rollout.trajectory, rollout.outcome, args.theta, args.phi
-        )
+        save_trajectory(args.plot, policy.config, rollout.trajectory, rollout.outcome, theta, phi)
     if args.json:  # the service's answer, `mofql rollout --job` prints the same
         print(json.dumps(rollout.to_dict()))
         return 0
@@ -436,11 +469,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--json", action="store_true", help="print the summary as JSON")
     train.set_defaults(handler=_train)
 
-    angle = "an angle in [0, pi/2] (rad)"
     evaluate = sub.add_parser("evaluate", help="evaluate a policy on the fixed starts")
     evaluate.add_argument("policy")
-    evaluate.add_argument("--theta", type=float, help=angle)
-    evaluate.add_argument("--phi", type=float, help=angle)
+    add_preference_arguments(evaluate)
     evaluate.add_argument("--starts", type=int, help="number of evaluation starts")
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(handler=_evaluate)
@@ -456,8 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the fuzzy inputs instead of a state, as many as the policy's inputs: "
         "D_ET D_EP D_EO B_E (inputs paper), D_ET D_EP D_EO BETA_T BETA_P (bearings), ...",
     )
-    act.add_argument("--theta", type=float, required=True, help=angle)
-    act.add_argument("--phi", type=float, required=True, help=angle)
+    add_preference_arguments(act)
     act.add_argument("--json", action="store_true")
     act.set_defaults(handler=_act)
 
@@ -466,8 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
     rollout.add_argument(
         "--state", type=float, nargs="+", metavar="V", required=True, help="EX EY EH PX PY [PH]"
     )
-    rollout.add_argument("--theta", type=float, required=True, help=angle)
-    rollout.add_argument("--phi", type=float, required=True, help=angle)
+    add_preference_arguments(rollout)
     rollout.add_argument("--plot", metavar="PNG", help="draw the trajectory into this file")
     rollout.add_argument("--json", action="store_true")
     rollout.set_defaults(handler=_rollout)

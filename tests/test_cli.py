@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +10,7 @@ import pytest
 
 from mofql.cli import main
 from mofql.policy import Policy
+from mofql.preference import AXES
 
 
 @pytest.fixture(scope="module")
@@ -120,6 +122,28 @@ def test_act_from_a_state_and_from_an_observation(policy_file, capsys):
     assert capsys.readouterr().out.startswith("steering ")
 
 
+def test_the_readmes_evaluate_commands_run_pi_over_2_rounded_as_pi_over_2(policy_file, capsys):
+    evaluate = ["evaluate", str(policy_file), "--starts", "2", "--json"]
+    assert main([*evaluate, "--theta", "0.785", "--phi", "1.571"]) == 0
+    (rounded,) = json.loads(capsys.readouterr().out)["preferences"]
+    assert rounded["phi"] == math.pi / 2
+    assert main([*evaluate, "--preference", "target"]) == 0
+    (target,) = json.loads(capsys.readouterr().out)["preferences"]
+    assert (target["theta"], target["phi"]) == (math.pi / 2, math.pi / 2)
+    assert main([*evaluate, "--theta", str(math.pi / 2), "--phi", str(math.pi / 2)]) == 0
+    assert json.loads(capsys.readouterr().out)["preferences"] == [target]
+
+
+@pytest.mark.parametrize("verb", ["act", "rollout"])
+def test_a_named_preference_steers_as_its_axis_angles(policy_file, capsys, verb):
+    command = [verb, str(policy_file), "--state", "1", "5", "0", "3", "1", "--json"]
+    for name, (theta, phi) in AXES.items():
+        assert main([*command, "--preference", name]) == 0
+        named = json.loads(capsys.readouterr().out)
+        assert main([*command, "--theta", repr(theta), "--phi", repr(phi)]) == 0
+        assert json.loads(capsys.readouterr().out) == named, name
+
+
 def test_act_takes_as_many_observation_values_as_the_policys_inputs(tmp_path, capsys):
     # the inputs other than the default's (bearings, 5 values): the paper's 4, with the heading
     path = tmp_path / "paper.npz"
@@ -169,6 +193,14 @@ def test_rollout_prints_the_outcome(policy_file, capsys):
         (["train", "--config", "/no/such.json"], "cannot read config file"),
         (["evaluate", "/no/such.npz"], "cannot read policy file"),
         (["evaluate", "POLICY", "--theta", "0.3"], "both --theta and --phi"),
+        (
+            ["evaluate", "POLICY", "--theta", "0.3", "--phi", "1.58"],
+            "--phi must be an angle in [0, pi/2] (pi/2 = 1.5707963; up to 0.001 rad outside it",
+        ),
+        (["evaluate", "POLICY", "--preference", "target", "--phi", "0"], "not both"),
+        (["act", "POLICY", "--observation", "1", "2", "3", "0", "0"], "or --preference (evade"),
+        (["rollout", "POLICY", "--state", "1", "5", "0", "3", "1"], "--theta and --phi, or"),
+        (["act", "POLICY", "--preference", "north"], "invalid choice: 'north'"),
         (
             [
                 *("act", "POLICY", "--theta", "3", "--phi", "0"),

@@ -11,7 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from mofql import preference
 from mofql.config import TrainConfig
+from mofql.evaluation import OBJECTIVES
 from mofql.fuzzy import fire
 from mofql.pareto import (
     PREFERENCE_MEASURES,
@@ -258,3 +260,11 @@ def test_a_policy_file_keeps_its_measure(trained, tmp_path):
     assert loaded.config.preference_measure == trained.config.preference_measure
     x = [5.0, 4.0, 2.0, -0.3]
     assert loaded.act(x, 0.0, 0.0) == trained.act(x, 0.0, 0.0)
+
+
+def test_each_named_preference_is_its_objective_alone():
+    """`mofql.preference.AXES`, the names of the command line and the API: evade, target
+    and obstacle are the directions of objectives 1, 2 and 3 (r_EP, r_ET, r_EO)."""
+    for k, name in enumerate(OBJECTIVES):
+        direction = ray_direction(*preference.AXES[name])
+        assert direction[k] == 1.0 and np.abs(np.delete(direction, k)).max() < 1e-16, name

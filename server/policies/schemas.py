@@ -2,15 +2,74 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Self
+from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
+from mofql.preference import ANGLE_RULE, AXES
 from server.jobs.schemas import Angle, FiniteFloat
+
+_NAMED = (
+    "an axis preference by name instead of theta and phi: evade (theta pi/2, phi 0), target "
+    "(pi/2, pi/2) or obstacle (0, 0)"
+)
 
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+def _field_error(model: str, field: str, message: str, value: Any) -> ValidationError:
+    """A 422 of `field` (the error of a model validator is otherwise the whole body's)."""
+    detail = InitErrorDetails(
+        type=PydanticCustomError("preference", message), loc=(field,), input=value
+    )
+    return ValidationError.from_exception_data(model, [detail])
+
+
+class _OnePreference(_Strict):
+    """One preference: `theta` and `phi`, or an axis by name (`preference`); in a model of
+    many states with a `preferences` field, one per state instead. Exactly one of them, or
+    a 422 on the field that is one too many, or missing."""
+
+    theta: Angle | None = Field(None, description=f"with phi: {ANGLE_RULE} (theta = 0: obstacle)")
+    phi: Angle | None = Field(None, description=f"with theta: {ANGLE_RULE} (phi = pi/2: target)")
+    # an axis by name (`mofql.preference.AXES`): a Literal built at run time
+    preference: Literal[tuple(AXES)] | None = Field(None, description=_NAMED)  # type: ignore[valid-type]
+
+    @model_validator(mode="after")
+    def _one_preference(self) -> Self:
+        each = "preferences" in type(self).model_fields
+        ways = (
+            "theta and phi, preference, or preferences" if each else "theta and phi, or preference"
+        )
+        given = {
+            "theta": self.theta is not None or self.phi is not None,
+            "preference": self.preference is not None,
+            "preferences": getattr(self, "preferences", None) is not None,
+        }
+        name = type(self).__name__
+        if sum(given.values()) > 1:
+            extra = [field for field, on in given.items() if on][1]
+            message = f"give {ways}, not more than one of them"
+            raise _field_error(name, extra, message, getattr(self, extra))
+        if not any(given.values()):
+            message = f"give {ways} (preference: {', '.join(AXES)})"
+            raise _field_error(name, "preference", message, None)
+        for field, other in (("theta", "phi"), ("phi", "theta")):
+            if given["theta"] and getattr(self, field) is None:
+                raise _field_error(name, field, f"give {field} with {other}", None)
+        return self
+
+    @property
+    def angles(self) -> tuple[float, float] | None:
+        """The `(theta, phi)` of the preference given (None: one per state)."""
+        if self.preference is not None:
+            return AXES[self.preference]
+        if self.theta is not None and self.phi is not None:
+            return self.theta, self.phi
+        return None
 
 
 class EvaderState(_Strict):
@@ -44,7 +103,7 @@ class GameStateRead(BaseModel):
 MAX_INPUTS = 16  # more values than any input set has
 
 
-class ActRequest(_Strict):
+class ActRequest(_OnePreference):
     state: GameState | None = Field(None, description="a game state, or give `observation`")
     observation: Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX_INPUTS)] | None = (
         Field(
@@ -55,8 +114,6 @@ class ActRequest(_Strict):
             "beta_O]; the distances (d_*) at least 0",
         )
     )
-    theta: Angle = Field(description="preference angle in [0, pi/2] (theta = 0: obstacle)")
-    phi: Angle = Field(description="preference angle in [0, pi/2] (phi = pi/2: target)")
 
     @model_validator(mode="after")
     def _one_input(self) -> Self:
@@ -78,27 +135,22 @@ ObservationRow = Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX
 PreferenceRow = Annotated[list[Angle], Field(min_length=2, max_length=2)]
 
 
-class ActBatchRequest(_Strict):
+class ActBatchRequest(_OnePreference):
     """Many states (or fuzzy inputs) at once, for controllers: one preference for all
-    (`theta`, `phi`) or one each (`preferences`)."""
+    (`theta` and `phi`, or `preference`) or one each (`preferences`)."""
 
     states: list[StateRow] | None = Field(None, description="game states, or give observations")
     observations: list[ObservationRow] | None = Field(
         None, description="fuzzy inputs instead of states, each as `act`'s `observation`"
     )
-    theta: Angle | None = Field(None, description="the preference of every state, with phi")
-    phi: Angle | None = None
     preferences: list[PreferenceRow] | None = Field(
-        None, description="one [theta, phi] per state, instead of theta and phi"
+        None, description="one [theta, phi] per state, instead of theta and phi or preference"
     )
 
     @model_validator(mode="after")
-    def _inputs_and_preferences(self) -> Self:
+    def _one_input(self) -> Self:
         if (self.states is None) == (self.observations is None):
             raise ValueError("give exactly one of states and observations")
-        one = self.theta is not None and self.phi is not None
-        if one == (self.preferences is not None) or (self.theta is None) != (self.phi is None):
-            raise ValueError("give theta and phi (one preference for all) or preferences")
         return self
 
 
@@ -119,10 +171,8 @@ class ActResponse(BaseModel):
     rules: list[FiredRule]
 
 
-class RolloutRequest(_Strict):
+class RolloutRequest(_OnePreference):
     state: GameState
-    theta: Angle
-    phi: Angle
     max_steps: Annotated[StrictInt, Field(ge=1)] | None = Field(
         None, description="default: the config's max_steps"
     )

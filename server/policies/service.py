@@ -113,7 +113,9 @@ def act(policy: Policy, body: ActRequest) -> bytes:
         assert body.observation is not None  # the request model checks one is given
         observation = _observation(policy, body.observation)
     # `Explanation.to_dict` is the answer's shape, which `mofql act --policy` prints too
-    return to_json(policy.explain(observation, body.theta, body.phi).to_dict())
+    angles = body.angles
+    assert angles is not None  # the request model checks one preference is given
+    return to_json(policy.explain(observation, *angles).to_dict())
 
 
 def act_batch(policy: Policy, body: ActBatchRequest, max_states: int) -> bytes:
@@ -143,11 +145,11 @@ def act_batch(policy: Policy, body: ActBatchRequest, max_states: int) -> bytes:
             if array.shape[1] == len(names) and (array[:, distances] < 0).any():
                 row = int(np.argmax((array[:, distances] < 0).any(axis=1)))
                 raise ValueError(f"observation {row} has a distance below 0 ({', '.join(names)})")
-        if body.preferences is not None:
+        if body.angles is not None:
+            steering = policy.act_batch(observations, *body.angles)
+        else:  # one each (the request model checks one way is given)
             angles = np.asarray(body.preferences, dtype=np.float64)
             steering = policy.act_batch(observations, angles[:, 0], angles[:, 1])
-        else:
-            steering = policy.act_batch(observations, body.theta, body.phi)
     except ValueError as error:
         raise invalid([field_error([field], str(error), "value_error")]) from None
     return to_json({"steering": steering.tolist()})
@@ -163,7 +165,9 @@ def rollout(policy: Policy, body: RolloutRequest, max_rollout_steps: int) -> Rol
         steps = max_rollout_steps
     start = _state(body.state)
     _observe(policy, start)
-    result = policy.rollout(start, body.theta, body.phi, max_steps=steps)
+    angles = body.angles
+    assert angles is not None  # the request model checks one preference is given
+    result = policy.rollout(start, *angles, max_steps=steps)
     # `Rollout.to_dict` is the answer's shape, which `mofql rollout --policy` prints too
     return RolloutResponse.model_validate(result.to_dict())
 

@@ -25,6 +25,7 @@ from client import (
     WaitTimedOut,
 )
 from mofql.policy import Policy, game_state
+from mofql.preference import AXES
 from tests.service import MOFQL, TINY
 
 STATE = ((1.0, 5.0, 0.0), (3.0, 1.0))
@@ -127,6 +128,20 @@ def test_policy_queries_match_the_downloaded_policy(mofql, trained, tmp_path):
     assert each == [policy.act(x, t, p) for x, (t, p) in zip(local_x, preferences, strict=True)]
     with pytest.raises(ValueError, match="give theta and phi"):
         mofql.policies.act_batch(trained.id, states)
+
+
+def test_an_axis_preference_by_name_is_served_as_its_angles(mofql, trained):
+    for name, (theta, phi) in AXES.items():
+        named = mofql.policies.act(trained.id, STATE, preference=name)
+        assert named == mofql.policies.act(trained.id, STATE, theta, phi)
+        batch = mofql.policies.act_batch(trained.id, [[1.0, 5.0, 0.0, 3.0, 1.0]], preference=name)
+        assert batch == [named.steering]
+        rollout = mofql.policies.rollout(trained.id, STATE, preference=name)
+        assert rollout == mofql.policies.rollout(trained.id, STATE, theta, phi)
+    with pytest.raises(ValueError, match="not both"):
+        mofql.policies.act(trained.id, STATE, 0.1, 0.2, preference="target")
+    with pytest.raises(ValueError, match="give theta and phi, or preference"):
+        mofql.policies.rollout(trained.id, STATE, theta=0.1)
 
 
 def test_act_sends_an_observation_of_any_length(mofql, tmp_path):

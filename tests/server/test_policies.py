@@ -9,6 +9,7 @@ import pytest
 
 from mofql.agent import stored_tables
 from mofql.policy import Policy, game_state
+from mofql.preference import AXES
 from tests.service import TINY, submit
 
 STATE = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 3.0, "y": 1.0}}
@@ -47,6 +48,64 @@ def test_act_on_a_state_answers_the_policys_steering_and_rules(
     assert [r["rule"] for r in body["rules"]] == expected.rules.tolist()
     assert [r["action"] for r in body["rules"]] == expected.actions.tolist()
     assert sum(r["strength"] for r in body["rules"]) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("name", list(AXES))
+def test_a_named_preference_steers_exactly_as_its_axis_angles(client, finished_job, name):
+    url = f"/v1/policies/{finished_job['id']}"
+    theta, phi = AXES[name]
+    angles, named = {"theta": theta, "phi": phi}, {"preference": name}
+    act = [client.post(f"{url}/act", json={"state": STATE, **p}) for p in (angles, named)]
+    assert act[0].status_code == act[1].status_code == 200, act[1].text
+    assert act[1].json() == act[0].json()
+    states = {"states": [[1.0, 5.0, 0.0, 3.0, 1.0], [4.0, 2.0, 1.0, 8.0, 8.0]]}
+    batch = [client.post(f"{url}/act-batch", json={**states, **p}).json() for p in (angles, named)]
+    assert batch[1] == batch[0]
+    assert batch[0]["steering"][0] == act[0].json()["steering"]
+    rollout = [client.post(f"{url}/rollout", json={"state": STATE, **p}) for p in (angles, named)]
+    assert rollout[1].status_code == 200, rollout[1].text
+    assert rollout[1].json() == rollout[0].json()
+
+
+@pytest.mark.parametrize("route", ["act", "rollout", "act-batch"])
+def test_pi_over_2_rounded_is_served_as_pi_over_2_and_beyond_the_tolerance_refused(
+    client, finished_job, route
+):
+    url = f"/v1/policies/{finished_job['id']}/{route}"
+    where = {"states": [[1.0, 5.0, 0.0, 3.0, 1.0]]} if route == "act-batch" else {"state": STATE}
+    exact = client.post(url, json={**where, "theta": 0.3, "phi": math.pi / 2}).json()
+    for typed in (1.571, 1.5708):
+        rounded = client.post(url, json={**where, "theta": 0.3, "phi": typed})
+        assert rounded.status_code == 200, rounded.text
+        assert rounded.json() == exact
+    far = client.post(url, json={**where, "theta": 0.3, "phi": 1.58})
+    assert far.status_code == 422
+    (error,) = far.json()["errors"]
+    assert error["field"] == "phi"
+    assert "phi must be an angle in [0, pi/2]" in error["message"]
+    assert "up to 0.001 rad outside it is taken as the bound" in error["message"]
+    assert error["message"].endswith("got 1.58")
+
+
+@pytest.mark.parametrize(
+    "preference, field, says",
+    [
+        ({"theta": 0.3, "phi": 0.2, "preference": "target"}, "preference", "not more than one"),
+        ({"phi": 0.2, "preference": "evade"}, "preference", "not more than one"),
+        ({}, "preference", "give theta and phi, or preference (preference: evade, target, "),
+        ({"phi": 0.2}, "theta", "give theta with phi"),
+        ({"preference": "north"}, "preference", "'evade', 'target' or 'obstacle'"),
+    ],
+)
+@pytest.mark.parametrize("route", ["act", "rollout"])
+def test_a_preference_is_theta_and_phi_or_a_name_not_both_nor_neither(
+    client, finished_job, route, preference, field, says
+):
+    url = f"/v1/policies/{finished_job['id']}/{route}"
+    answer = client.post(url, json={"state": STATE, **preference})
+    assert answer.status_code == 422, answer.text
+    (error,) = answer.json()["errors"]
+    assert error["field"] == field and says in error["message"], error
 
 
 def test_act_on_an_observation(client, finished_job, policy):
@@ -213,7 +272,12 @@ def test_act_batch_answers_what_act_answers_for_each_state(client, finished_job,
 @pytest.mark.parametrize(
     "body, field, says",
     [
-        ({"states": [[1, 5, 0, 3, 1]]}, "body", "give theta and phi"),
+        ({"states": [[1, 5, 0, 3, 1]]}, "preference", "give theta and phi, preference, or"),
+        (
+            {"states": [[1, 5, 0, 3, 1]], "preference": "target", "preferences": [[0, 0]]},
+            "preferences",
+            "not more than one of them",
+        ),
         (
             {"states": [[1, 5, 0, 3, 1]], "observations": [[1, 1]], "theta": 0, "phi": 0},
             "body",
