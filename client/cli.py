@@ -81,11 +81,12 @@ def _job_line(job: m.Job) -> list[Any]:
         job.status,
         f"{job.progress.episode}/{job.progress.total}",
         _hv(job.progress.global_hypervolume),
+        f"{job.wall_time:.1f}",
         f"{job.created_at:%Y-%m-%d %H:%M:%S}",
     ]
 
 
-JOB_HEADER = ["id", "name", "status", "episodes", "hypervolume", "created (UTC)"]
+JOB_HEADER = ["id", "name", "status", "episodes", "hypervolume", "wall (s)", "created (UTC)"]
 
 
 def _show_job(job: m.Job, as_json: bool) -> None:
@@ -104,7 +105,8 @@ def _show_job(job: m.Job, as_json: bool) -> None:
         print(
             f"target-only target rate {q.target_only_target_rate:.3f}, "
             f"obstacle-only collision rate {q.obstacle_only_collision_rate:.3f}, "
-            f"return hypervolume {q.return_hypervolume:.3f}{neu}"
+            f"evade-only capture rate {q.evade_only_capture_rate:.3f}, "
+            f"held-out return hypervolume {q.return_hypervolume:.3f} m^3{neu}"
         )
     if job.error:
         print(f"error: {printable(job.error)}")

@@ -248,10 +248,16 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"{rates['captured']:5.2f} {rates['collision']:5.2f} {rates['out_of_bounds']:5.2f} "
             f"{rates['timeout']:5.2f}  {p.mean_min_obstacle_distance:8.2f}"
         )
+    # the return front of these preferences in the policy's own game, undiscounted, from a
+    # reference of that game: not the service's held-out return hypervolume (`compare`)
     print(
-        f"return front: {result.cardinality} points, hypervolume {result.front_hypervolume:.2f} "
-        f"(reference {result.front_reference[0]:.2f} per objective), "
-        f"expected utility {result.expected_utility:.3f}"
+        f"return front (undiscounted): {result.cardinality} points, undiscounted return "
+        f"hypervolume {result.front_hypervolume:.2f} from {result.front_reference[0]:.2f} per "
+        f"objective, expected utility {result.expected_utility:.3f}"
+    )
+    print(
+        "(the service's held-out return hypervolume is another measure, discounted, from "
+        "200 held-out starts: mofql compare --policy FILE)"
     )
     return 0
 
@@ -438,8 +444,9 @@ def _compare_policy(args: argparse.Namespace) -> int:
         )
     front = evaluation["front"]
     print(
-        f"return front: {front['cardinality']} points, hypervolume {front['hypervolume']:.3f} "
-        f"from {tuple(front['reference'])}, expected utility {front['expected_utility']:.3f}"
+        f"held-out return front: {front['cardinality']} points, held-out return hypervolume "
+        f"{front['hypervolume']:.3f} m^3 from {tuple(front['reference'])} (discounted; a job's "
+        f"quality), expected utility {front['expected_utility']:.3f}"
     )
     return 0
 

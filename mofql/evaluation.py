@@ -8,7 +8,9 @@ eq. 18).
   obstacle distance.
 - Return front: the non-dominated mean returns, their hypervolume w.r.t. the return
   reference (every return dominates it: a return is a change of distance, so at least
-  minus the arena diagonal, less the worst terminal bonus), cardinality, and the expected
+  minus the arena diagonal, less the worst terminal bonus), the "undiscounted return
+  hypervolume" (not the service's "held-out return hypervolume", of discounted returns
+  from `QUALITY_REFERENCE`: `mofql.quality.stored`), cardinality, and the expected
   utility: the mean, over evenly spread weight vectors (the simplex lattice with
   `UTILITY_DIVISIONS` steps, 66 weights), of the best weighted mean return.
 """
@@ -141,7 +143,7 @@ class Evaluation:
     global_hypervolume: float
     preferences: list[PreferenceEvaluation]
     front: list[tuple[float, ...]]
-    front_hypervolume: float
+    front_hypervolume: float  # the undiscounted return hypervolume, from front_reference
     front_reference: tuple[float, ...]
     cardinality: int
     expected_utility: float

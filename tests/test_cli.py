@@ -75,6 +75,12 @@ def test_evaluate_json_and_table(policy_file, capsys):
     assert main(["evaluate", str(policy_file), "--theta", "0.5", "--phi", "0.5"]) == 0
     table = capsys.readouterr().out
     assert "global hypervolume" in table and "0.500  0.500" in table
+    # the return hypervolume here is not the one of a job's quality, and says so
+    assert main(["evaluate", str(policy_file), "--starts", "3"]) == 0
+    table = capsys.readouterr().out
+    hypervolume = result["front_hypervolume"]
+    assert f"undiscounted return hypervolume {hypervolume:.2f} from -14.14 per objective" in table
+    assert "the service's held-out return hypervolume is another measure" in table
 
 
 def test_act_from_a_state_and_from_an_observation(policy_file, capsys):

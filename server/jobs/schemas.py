@@ -138,8 +138,10 @@ class Quality(BaseModel):
         description="share of the episodes of the evade-only preference caught by the pursuer"
     )
     return_hypervolume: float = Field(
-        description="hypervolume (m^3) of the front of mean discounted returns over the 28 "
-        f"preferences, from the fixed reference point {_REFERENCE}"
+        description="the held-out return hypervolume: hypervolume (m^3) of the front of mean "
+        "discounted returns of the 28 preferences on the 200 held-out starts, from the fixed "
+        f"reference point {_REFERENCE}, so that jobs compare (`mofql evaluate`'s undiscounted "
+        "return hypervolume is another measure, from a reference of the policy's own game)"
     )
     normalised_expected_utility: float | None = Field(
         None,
@@ -267,7 +269,9 @@ class ReturnFront(BaseModel):
 
     points: list[tuple[float, float, float]]
     reference: tuple[float, float, float] = Field(description="the fixed reference point")
-    hypervolume: float = Field(description="of the points from the reference (m^3)")
+    hypervolume: float = Field(
+        description="of the points from the reference (m^3): the held-out return hypervolume"
+    )
     expected_utility: float = Field(
         description="mean over 66 evenly spread weight vectors of the best weighted return"
     )

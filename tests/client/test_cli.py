@@ -42,7 +42,7 @@ def test_status_shows_the_neu_only_when_the_evaluation_has_it(trained, capsys):
     older = trained.quality.model_copy(update={"normalised_expected_utility": None})
     _show_job(trained.model_copy(update={"quality": older}), as_json=False)
     shown = capsys.readouterr().out
-    assert "return hypervolume" in shown and "NEU" not in shown
+    assert "held-out return hypervolume" in shown and "NEU" not in shown
 
 
 def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
@@ -59,14 +59,18 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
         "succeeded" in waited.stdout and f"{TINY['episodes']}/{TINY['episodes']}" in waited.stdout
     )
     status = cli("status", job).stdout
-    quality = json.loads(cli("status", job, "--json").stdout)["quality"]
+    read = json.loads(cli("status", job, "--json").stdout)
+    quality = read["quality"]
     assert job in status
     for label, key in (
         ("target-only target rate", "target_only_target_rate"),
         ("obstacle-only collision rate", "obstacle_only_collision_rate"),
-        ("return hypervolume", "return_hypervolume"),
+        ("evade-only capture rate", "evade_only_capture_rate"),
+        ("held-out return hypervolume", "return_hypervolume"),
     ):
         assert f"{label} {quality[key]:.3f}" in status
+    header, row = status.splitlines()[:2]
+    assert "wall (s)" in header and f"  {read['wall_time']:.1f}  " in row
     # the NEU against the planner (TINY's game is planned: not null)
     assert f"NEU {quality['normalised_expected_utility']:.2f} of the planner" in status
     listed = cli("list", "--status", "succeeded", "--limit", "200").stdout

@@ -55,7 +55,7 @@ function quality(job, evaluation) {
     figure("target only: reached the target", rate(q.target_only_target_rate), "higher is better"),
     figure("obstacle only: hit the obstacle", rate(q.obstacle_only_collision_rate), "lower is better"),
     figure("evade only: captured", rate(q.evade_only_capture_rate), "lower is better"),
-    figure("return hypervolume", `${number(q.return_hypervolume, 4)} m³`, "higher is better"),
+    figure("held-out return hypervolume", `${number(q.return_hypervolume, 4)} m³`, "higher is better"),
     // against the planner that knows the model (the evaluation's yardstick); null when the
     // game's planning costs too much, or the job was evaluated before the service measured it
     figure("normalised expected utility", fixed(q.normalised_expected_utility, 3), "of the planner's; higher is better"),

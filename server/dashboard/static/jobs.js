@@ -8,7 +8,10 @@ import { badge, h, notice, number, progressBar, rate, when } from "./util.js";
 const STATUSES = ["queued", "running", "succeeded", "failed", "cancelled"];
 const FINISHED = new Set(["succeeded", "failed", "cancelled"]);
 // what a terse column header stands for (its tooltip)
-const HEADER_TITLES = { NEU: "normalised expected utility: of the planner's; higher is better" };
+const HEADER_TITLES = {
+  NEU: "normalised expected utility: of the planner's; higher is better",
+  "held-out return HV": "hypervolume (m³) of the mean discounted returns of the 28 preferences on 200 held-out starts, from (-4.5, -2, -3); higher is better",
+};
 // shown first in the form; every other setting is under "All settings"
 const COMMON = ["episodes", "n_rays", "seed", "tau", "gamma", "alpha", "exploration", "preference_measure", "inputs", "probe_every"];
 
@@ -210,7 +213,7 @@ export function jobsPage(main, { query }) {
     h("div", { class: "toolbar" }, h("h1", {}, "Jobs"), statusSelect, nameInput, compare),
     details,
     h("table", { class: "jobs", id: "jobs" },
-      h("thead", {}, h("tr", {}, ["", "job", "status", "progress", "global HV", "target only: target", "obstacle only: collision", "evade only: captured", "return HV", "NEU", "created", ""].map((t) => h("th", { title: HEADER_TITLES[t] }, t)))),
+      h("thead", {}, h("tr", {}, ["", "job", "status", "progress", "global HV", "target only: target", "obstacle only: collision", "evade only: captured", "held-out return HV", "NEU", "created", ""].map((t) => h("th", { title: HEADER_TITLES[t] }, t)))),
       body),
     more,
   );
