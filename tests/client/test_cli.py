@@ -58,6 +58,10 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
     assert (
         "succeeded" in waited.stdout and f"{TINY['episodes']}/{TINY['episodes']}" in waited.stdout
     )
+    # not a terminal: the progress is lines on stderr, the last at the end
+    episodes = f"{TINY['episodes']}/{TINY['episodes']}"
+    last = waited.stderr.splitlines()[-1]
+    assert last.startswith(f"cli-job: {episodes} ep [") and "\r" not in waited.stderr
     status = cli("status", job).stdout
     read = json.loads(cli("status", job, "--json").stdout)
     quality = read["quality"]

@@ -197,14 +197,16 @@ class _Terminal(io.StringIO):
         return True
 
 
-def test_the_progress_bar_shows_on_a_terminal_only(mofql):
+def test_a_wait_shows_a_bar_on_a_terminal_and_lines_elsewhere(mofql):
     job = mofql.jobs.submit({**TINY, "episodes": 8}, name="bar")
     terminal, pipe = _Terminal(), io.StringIO()
     mofql.jobs.wait(job.id, timeout=60, file=terminal, poll=0.05)
     mofql.jobs.wait(job.id, timeout=60, file=pipe, poll=0.05)
     shown = terminal.getvalue()
     assert "8/8" in shown and "HV" in shown and "bar" in shown
-    assert pipe.getvalue() == ""
+    # off a terminal (`client._progress`): lines, here one, the job having finished
+    (line,) = pipe.getvalue().splitlines()
+    assert line.startswith("bar: 8/8 ep [") and "succeeded HV" in line
 
 
 def test_sweeps_create_wait_and_tabulate(mofql):
