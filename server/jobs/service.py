@@ -23,6 +23,7 @@ from server.auth import TokenIdentity
 from server.auth.repository import owned
 from server.db import Database
 from server.jobs import repository
+from server.jobs.journal import job_event
 from server.jobs.schemas import (
     AttemptList,
     AttemptRead,
@@ -223,13 +224,16 @@ def submit(
         return Submitted(201, answer, replayed=False)
 
     try:
-        return db.transaction(create)
+        submitted = db.transaction(create)
     except IntegrityError:  # the same key, submitted at the same moment by another request
         with db.read() as session:
             earlier = replay(session)
         if earlier is None:
             raise
         return earlier
+    if not submitted.replayed:
+        job_event(submitted.job["id"], "submitted", submitted.job["name"])
+    return submitted
 
 
 def get(db: Database, job_id: str, token: TokenIdentity) -> JobRead:
@@ -286,7 +290,10 @@ def cancel(db: Database, job_id: str, token: TokenIdentity) -> JobRead:
         session.refresh(job)
         return _read(session, job)
 
-    return db.transaction(work)
+    job = db.transaction(work)
+    # a running job's worker says when it has stopped
+    job_event(job.id, "cancelled" if job.status == "cancelled" else "cancel requested", job.name)
+    return job
 
 
 def delete(db: Database, job_id: str, token: TokenIdentity) -> None:
@@ -322,7 +329,9 @@ def resume(db: Database, settings: Settings, job_id: str, token: TokenIdentity) 
         session.refresh(job)
         return _read(session, job)
 
-    return db.transaction(work)
+    job = db.transaction(work)
+    job_event(job.id, "resumed", job.name)
+    return job
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from server.auth import TokenIdentity
 from server.auth.repository import owned
 from server.db import Database
 from server.jobs import repository as jobs
+from server.jobs.journal import sweep_event
 from server.jobs.schemas import TrainConfigBody
 from server.jobs.service import (
     cancel_unfinished,
@@ -100,7 +101,9 @@ def create(
             jobs.add_job(session, config, body.name, sweep.pk, values, token_pk)
         return _read(session, sweep)
 
-    return db.transaction(work)
+    sweep = db.transaction(work)
+    sweep_event(sweep.id, "submitted", sweep.name, len(sweep.cells))
+    return sweep
 
 
 def _read(session: Session, sweep: Sweep) -> SweepRead:
@@ -152,7 +155,7 @@ def cancel(db: Database, sweep_id: str, token: TokenIdentity) -> SweepRead:
     cancels one (queued: at once; running: after its current episode); 409 when every
     cell has finished."""
 
-    def work(session: Session) -> SweepRead:
+    def work(session: Session) -> tuple[SweepRead, int]:
         sweep = _sweep_or_404(session, sweep_id, token)
         unfinished = _unfinished(session, sweep)
         if not unfinished:
@@ -160,9 +163,12 @@ def cancel(db: Database, sweep_id: str, token: TokenIdentity) -> SweepRead:
         for job in unfinished:
             cancel_unfinished(session, job)
         session.expire_all()  # read the cells as the updates left them
-        return _read(session, sweep)
+        return _read(session, sweep), len(unfinished)
 
-    return db.transaction(work)
+    sweep, cancelled = db.transaction(work)
+    # its queued jobs are cancelled at once; each running one's worker says when it stopped
+    sweep_event(sweep.id, "cancelled (its unfinished jobs)", sweep.name, cancelled)
+    return sweep
 
 
 def delete(

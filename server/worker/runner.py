@@ -28,6 +28,7 @@ from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
 from server import storage
 from server.db import Database
 from server.jobs import repository as jobs
+from server.jobs.journal import job_event
 from server.models import Job
 from server.policies import repository as policies
 from server.settings import Settings
@@ -270,13 +271,17 @@ class JobRunner:
         return True
 
     def _run_held(self, job: Job) -> None:
+        job_event(job.id, f"claimed by worker {self.worker_id} (attempt {job.attempts})", job.name)
         try:
             self._run(job)
         except workers.LeaseLost:
             log.warning("worker %s lost the lease of job %s", self.worker_id, job.id)
 
     def _finish(self, job: Job, target: JobStatus, error: str | None = None) -> None:
+        """End the job in `target`: cancelled, failed, or queued again after a failed try."""
         self.db.transaction(lambda s: workers.finish(s, job.pk, self.worker_id, target, error))
+        event = "failed this attempt, queued again" if target == JobStatus.queued else target
+        job_event(job.id, event, job.name, error)
 
     def _run(self, job: Job) -> None:
         if job.cancel_requested:  # cancelled while its last worker was dead
@@ -354,6 +359,8 @@ class JobRunner:
                 workers.finish(session, job.pk, self.worker_id, target)
 
             reporter.commit(stop)
+            event = "cancelled" if reporter.cancel else "stopped with its worker, queued again"
+            job_event(job.id, event, job.name)
         else:
             policy = result.policy
             data = policy.to_bytes()
@@ -376,3 +383,4 @@ class JobRunner:
                 workers.finish(session, job.pk, self.worker_id, JobStatus.succeeded)
 
             reporter.commit(succeed)
+            job_event(job.id, "succeeded", job.name)

@@ -19,7 +19,15 @@ import mofql
 from client import _models as client_models
 from mofql.agent import stored_tables
 from mofql.policy import Policy
-from tests.service import TINY, Service, kill_worker_of, submit, wait_episode, wait_for
+from tests.service import (
+    TINY,
+    Service,
+    kill_worker_of,
+    submit,
+    until,
+    wait_episode,
+    wait_for,
+)
 
 PROBE_KEYS = {
     f"{axis}.{outcome}"
@@ -58,6 +66,39 @@ def test_a_submitted_job_runs_to_success_with_every_episode_recorded(client):
         "out_of_bounds",
         "timeout",
     }
+
+
+def test_the_service_log_has_a_line_for_each_event_of_a_job(service, client):
+    name = "logged \x1b[31mred\nwith a second line"  # a user's name, escaped in the log
+    finished = submit(client, name=name)["id"]
+    assert wait_for(client, finished)["status"] == "succeeded"
+    cancelled = submit(client, {**TINY, "episodes": 100_000}, name="long")["id"]
+    wait_episode(client, cancelled, 1)
+    client.post(f"/v1/jobs/{cancelled}/cancel")
+    assert wait_for(client, cancelled)["status"] == "cancelled"
+
+    def events(job_id: str, count: int) -> list[str]:
+        """The job's lines of the log (the API's and the workers'), once there are `count`."""
+        mark = f" server.jobs job {job_id} "
+        lines = service.log.read_text().splitlines()
+        said = [f"job {job_id} " + line.split(mark, 1)[1] for line in lines if mark in line]
+        return said if len(said) >= count else []
+
+    said = until(lambda: events(finished, 3), 30, "the job's events in the log")
+    (claimed,) = [line for line in said if line.startswith(f"job {finished} claimed by worker ")]
+    assert claimed.endswith(f" (attempt 1), name {name!r}")
+    assert set(said) == {
+        f"job {finished} submitted, name {name!r}",
+        claimed,
+        f"job {finished} succeeded, name {name!r}",
+    }
+    said = until(lambda: events(cancelled, 4), 30, "the cancelled job's events")
+    assert {
+        f"job {cancelled} submitted, name 'long'",
+        f"job {cancelled} cancel requested, name 'long'",
+        f"job {cancelled} cancelled, name 'long'",
+    } < set(said)
+    assert name not in service.log.read_text()  # the raw escape sequence and line break
 
 
 def test_probes_come_every_probe_every_episodes_as_in_a_local_run(client):
