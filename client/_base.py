@@ -18,7 +18,10 @@ from client._models import GameState, Problem
 
 T = TypeVar("T")
 VERSION = "0.1.0"  # the client's (`client.__version__`), sent as its User-Agent
-DEFAULT_URL = "http://127.0.0.1:8000"
+# where `mofql serve` listens by default (its MOFQL_HOST, MOFQL_PORT)
+DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", "8000"
+# a service listening on every address is reached at this machine's own
+ANY_ADDRESS = {"0.0.0.0": "127.0.0.1", "::": "::1", "": "127.0.0.1"}
 RETRY_STATUSES = frozenset({429, 500, 502, 503, 504})
 
 
@@ -47,9 +50,23 @@ def model(cls: type[BaseModel]) -> Callable[[httpx.Response], Any]:
     return lambda response: cls.model_validate(response.json())
 
 
+def default_url() -> str:
+    """`MOFQL_URL`, else where `mofql serve` listens as the same environment configures it:
+    `http://MOFQL_HOST:MOFQL_PORT` (127.0.0.1 and 8000 by default; a service on every
+    address, 0.0.0.0 or ::, reached on this machine)."""
+    url = os.environ.get("MOFQL_URL")
+    if url:
+        return url
+    host = os.environ.get("MOFQL_HOST", DEFAULT_HOST).strip()
+    host = ANY_ADDRESS.get(host, host)
+    if ":" in host and not host.startswith("["):  # an IPv6 address, bracketed in a URL
+        host = f"[{host}]"
+    return f"http://{host}:{os.environ.get('MOFQL_PORT', DEFAULT_PORT).strip()}"
+
+
 def settings(base_url: str | None, token: str | None) -> tuple[str, str | None]:
-    """The service's URL and token: given, else `MOFQL_URL` / `MOFQL_TOKEN`."""
-    url = base_url or os.environ.get("MOFQL_URL") or DEFAULT_URL
+    """The service's URL and token: given, else `default_url()` / `MOFQL_TOKEN`."""
+    url = base_url or default_url()
     return url.rstrip("/"), token if token is not None else os.environ.get("MOFQL_TOKEN")
 
 
@@ -107,7 +124,7 @@ class Retries:
 
 class ClientBase:
     """What `Client` and `AsyncClient` set up alike: the URL and token (given, else
-    `MOFQL_URL`, `MOFQL_TOKEN`), the retry policy, the httpx client of their kind
+    `default_url()`, `MOFQL_TOKEN`), the retry policy, the httpx client of their kind
     (`_http_class`) and their resources (`_resources`: jobs, policies, sweeps)."""
 
     _http_class: type[httpx.Client] | type[httpx.AsyncClient]

@@ -499,7 +499,11 @@ def _job_or_policy(remote: Handler, local: Handler) -> Handler:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the remote verbs to the `mofql` command line."""
     remote = argparse.ArgumentParser(add_help=False)
-    remote.add_argument("--url", help="the service (default: MOFQL_URL or http://127.0.0.1:8000)")
+    remote.add_argument(
+        "--url",
+        help="the service (default: MOFQL_URL, else http://MOFQL_HOST:MOFQL_PORT as mofql serve "
+        "reads them, http://127.0.0.1:8000 without them)",
+    )
     remote.add_argument("--token", help="bearer token (default: MOFQL_TOKEN)")
     remote.add_argument("--json", action="store_true", help="print JSON, for scripts")
 
@@ -605,6 +609,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     for name, handler in (("act", _remote_act), ("rollout", _remote_rollout)):
         parser = sub.choices[name]
         parser.add_argument("--job", metavar="ID", help="the policy of this job on the service")
-        parser.add_argument("--url", help="with --job: the service (default: MOFQL_URL)")
+        parser.add_argument(
+            "--url", help="with --job: the service (default: MOFQL_URL, else MOFQL_HOST:MOFQL_PORT)"
+        )
         parser.add_argument("--token", help="with --job: bearer token (default: MOFQL_TOKEN)")
         parser.set_defaults(handler=_job_or_policy(handler, parser.get_default("handler")))

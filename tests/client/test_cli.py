@@ -237,6 +237,16 @@ def test_errors_are_one_readable_line(cli, args, expected):
     assert len(done.stderr.strip().splitlines()) == 1
 
 
+def test_the_remote_verbs_find_the_service_by_mofql_host_and_port(service, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "MOFQL_URL"}
+    env |= {"MOFQL_HOST": "127.0.0.1", "MOFQL_PORT": str(service.port)}
+    listed = subprocess.run(
+        [MOFQL, "list", "--json"], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60
+    )
+    assert listed.returncode == 0, listed.stderr
+    assert isinstance(json.loads(listed.stdout), list)
+
+
 def test_an_unreachable_service_is_one_line(cli, tmp_path):
     done = subprocess.run(
         [MOFQL, "list", "--url", "http://127.0.0.1:9"], capture_output=True, text=True, timeout=60

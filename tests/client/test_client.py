@@ -287,6 +287,18 @@ def test_url_and_token_come_from_the_environment(monkeypatch, service):
         assert mofql.version().api == "v1"  # no token exists on the service: not needed
 
 
+def test_without_a_url_the_client_finds_the_service_where_mofql_port_puts_it(monkeypatch, service):
+    monkeypatch.delenv("MOFQL_URL", raising=False)
+    monkeypatch.setenv("MOFQL_PORT", str(service.port))
+    monkeypatch.setenv("MOFQL_HOST", "0.0.0.0")  # `mofql serve` on every address
+    with Client() as mofql:
+        assert mofql.base_url == f"http://127.0.0.1:{service.port}"
+        assert mofql.version().api == "v1"
+    monkeypatch.setenv("MOFQL_HOST", "::1")
+    with Client() as mofql:
+        assert mofql.base_url == f"http://[::1]:{service.port}"
+
+
 def test_wait_raises_job_failed_with_the_jobs_error(mofql, service):
     import os
     import signal
