@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from client import Client, MofqlError
+from client import Client, Conflict, MofqlError
 from client import _models as m
 from mofql.cli import (
     UsageError,
@@ -278,7 +278,11 @@ def _download(args: argparse.Namespace) -> int:
                 f"episodes written to {written.path}"
             )
             return 0
-        path = client.policies.download(args.job, args.out)
+        try:
+            path = client.policies.download(args.job, args.out)
+        except Conflict as error:  # not succeeded (yet)
+            hint = f"mofql download {args.job} --checkpoint writes the policy of its checkpoint"
+            raise UsageError(printable(f"{error.message()} ({hint})")) from None
     print(f"policy of {args.job} written to {path}")
     return 0
 

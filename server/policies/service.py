@@ -32,7 +32,15 @@ from server.states import JobStatus
 
 
 def _no_policy(job_id: str, status: str) -> Problem:
-    return conflict(f"job {job_id} is {status}: only a succeeded job has a policy")
+    """The 409 of a job without a policy, saying where the policy of its last checkpoint
+    is (a running, cancelled or failed job's; a queued one has one if it was resumed)."""
+    detail = f"job {job_id} is {status}: only a succeeded job has a policy"
+    if status != JobStatus.succeeded:
+        detail += (
+            f"; the policy of its last checkpoint, once it has one: GET "
+            f"/v1/jobs/{job_id}/checkpoint/policy"
+        )
+    return conflict(detail)
 
 
 def policy_file(db: Database, job_id: str, token: TokenIdentity) -> PolicyFile:

@@ -338,6 +338,10 @@ def test_the_verbs_that_manage_jobs(cli, mofql, tmp_path):
     while mofql.jobs.get(job).progress.episode < 12:
         time.sleep(0.05)
     _one_line_error(cli("delete", job, ok=False), "is running: only a finished job can be deleted")
+    _one_line_error(
+        cli("download", job, "--out", "policy.npz", ok=False),
+        f"(mofql download {job} --checkpoint writes the policy of its checkpoint)",
+    )
     written = cli("download", job, "--checkpoint", "--out", "checkpoint.npz").stdout
     assert f"policy of {job} at its checkpoint after " in written
     assert written.strip().endswith("episodes written to checkpoint.npz")

@@ -10,7 +10,7 @@ import pytest
 from mofql.agent import stored_tables
 from mofql.policy import Policy, game_state
 from mofql.preference import AXES
-from tests.service import TINY, submit
+from tests.service import TINY, submit, wait_episode
 
 STATE = {"evader": {"x": 1.0, "y": 5.0, "heading": 0.0}, "pursuer": {"x": 3.0, "y": 1.0}}
 
@@ -223,6 +223,13 @@ def test_a_job_without_a_policy_yet_is_a_conflict(client):
         )
         assert answer.status_code == 409
         assert "only a succeeded job has a policy" in answer.json()["detail"]
+        wait_episode(client, job["id"], 1)
+        download = client.get(f"/v1/policies/{job['id']}/download")
+        assert download.status_code == 409
+        assert download.json()["detail"] == (
+            f"job {job['id']} is running: only a succeeded job has a policy; the policy of its "
+            f"last checkpoint, once it has one: GET /v1/jobs/{job['id']}/checkpoint/policy"
+        )
     finally:
         client.post(f"/v1/jobs/{job['id']}/cancel")
 
