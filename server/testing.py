@@ -82,9 +82,10 @@ class ServeProcess:
         self.process: subprocess.Popen | None = None
         self._log_file: IO[bytes] | None = None
 
-    def start(self, timeout: float = 180.0, wait: bool = True) -> None:
-        """Start it; with `wait`, until /readyz answers 200 (a worker has warmed up: about a
-        minute on a fresh install, whose kernels are compiled first)."""
+    def start(self, timeout: float = 300.0, wait: bool = True) -> None:
+        """Start it; with `wait`, until /readyz answers 200 (a worker has warmed up: one to
+        four minutes on a fresh install, whose kernels are compiled first, depending on the
+        machine and its load)."""
         self._log_file = self.log.open("ab")
         self.process = subprocess.Popen(
             [

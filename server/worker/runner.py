@@ -66,7 +66,8 @@ def warm_up(threads: int = 1) -> None:
     """Run every compiled kernel a job runs once, on a tiny job, so that a worker's first job
     does not wait for them: a few episodes of the defaults with probes and evaluation starts,
     the policy saved, its front and its harness evaluation (as `JobRunner._train` does).
-    About a second with numba's on-disk cache, about a minute after an install."""
+    About a second with numba's on-disk cache, one to four minutes after an install
+    (depending on the machine and its load)."""
     config = TrainConfig(episodes=2, max_steps=5, probe_every=1, probe_starts=1, eval_starts=1)
     policy = run(config, threads=threads).policy
     policy.to_bytes()
@@ -242,7 +243,7 @@ class JobRunner:
 
     @contextlib.contextmanager
     def _beating(self) -> Iterator[None]:
-        """Heartbeats from a thread meanwhile (a cold compilation takes about a minute)."""
+        """Heartbeats from a thread meanwhile (a cold compilation takes minutes)."""
         done = threading.Event()
 
         def beat() -> None:
