@@ -18,13 +18,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from client import Client, MofqlError
+from client import Client, Conflict, MofqlError
 from client import _models as m
 from mofql.cli import (
     UsageError,
     add_config_arguments,
     config_values,
     parse_state,
+    preference_of,
     print_action,
     print_rollout,
     resolve_policy,
@@ -80,11 +81,12 @@ def _job_line(job: m.Job) -> list[Any]:
         job.status,
         f"{job.progress.episode}/{job.progress.total}",
         _hv(job.progress.global_hypervolume),
+        f"{job.wall_time:.1f}",
         f"{job.created_at:%Y-%m-%d %H:%M:%S}",
     ]
 
 
-JOB_HEADER = ["id", "name", "status", "episodes", "hypervolume", "created (UTC)"]
+JOB_HEADER = ["id", "name", "status", "episodes", "hypervolume", "wall (s)", "created (UTC)"]
 
 
 def _show_job(job: m.Job, as_json: bool) -> None:
@@ -103,7 +105,8 @@ def _show_job(job: m.Job, as_json: bool) -> None:
         print(
             f"target-only target rate {q.target_only_target_rate:.3f}, "
             f"obstacle-only collision rate {q.obstacle_only_collision_rate:.3f}, "
-            f"return hypervolume {q.return_hypervolume:.3f}{neu}"
+            f"evade-only capture rate {q.evade_only_capture_rate:.3f}, "
+            f"held-out return hypervolume {q.return_hypervolume:.3f} m^3{neu}"
         )
     if job.error:
         print(f"error: {printable(job.error)}")
@@ -275,7 +278,11 @@ def _download(args: argparse.Namespace) -> int:
                 f"episodes written to {written.path}"
             )
             return 0
-        path = client.policies.download(args.job, args.out)
+        try:
+            path = client.policies.download(args.job, args.out)
+        except Conflict as error:  # not succeeded (yet)
+            hint = f"mofql download {args.job} --checkpoint writes the policy of its checkpoint"
+            raise UsageError(printable(f"{error.message()} ({hint})")) from None
     print(f"policy of {args.job} written to {path}")
     return 0
 
@@ -325,13 +332,12 @@ def _figure(args: argparse.Namespace) -> int:
 
 
 def _remote_act(args: argparse.Namespace) -> int:
+    theta, phi = preference_of(args)
     state = _state_arg(args.state)
     if (state is None) == (args.observation is None):
         raise UsageError("give either --state or --observation")
     with _client(args) as client:
-        action = client.policies.act(
-            args.job, state, args.theta, args.phi, observation=args.observation
-        )
+        action = client.policies.act(args.job, state, theta, phi, observation=args.observation)
     if args.json:
         _print_json(action)
         return 0
@@ -342,8 +348,9 @@ def _remote_act(args: argparse.Namespace) -> int:
 
 
 def _remote_rollout(args: argparse.Namespace) -> int:
+    theta, phi = preference_of(args)
     with _client(args) as client:
-        rollout = client.policies.rollout(args.job, _state_arg(args.state), args.theta, args.phi)
+        rollout = client.policies.rollout(args.job, _state_arg(args.state), theta, phi)
         config = client.jobs.get(args.job).config if args.plot else None
     if args.plot:
         import numpy as np
@@ -365,7 +372,7 @@ def _remote_rollout(args: argparse.Namespace) -> int:
             ]
         )
         settings = TrainConfig.from_dict(config or {})
-        save_trajectory(args.plot, settings, trajectory, rollout.outcome, args.theta, args.phi)
+        save_trajectory(args.plot, settings, trajectory, rollout.outcome, theta, phi)
     if args.json:
         _print_json(rollout)
         return 0
@@ -496,7 +503,11 @@ def _job_or_policy(remote: Handler, local: Handler) -> Handler:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the remote verbs to the `mofql` command line."""
     remote = argparse.ArgumentParser(add_help=False)
-    remote.add_argument("--url", help="the service (default: MOFQL_URL or http://127.0.0.1:8000)")
+    remote.add_argument(
+        "--url",
+        help="the service (default: MOFQL_URL, else http://MOFQL_HOST:MOFQL_PORT as mofql serve "
+        "reads them, http://127.0.0.1:8000 without them)",
+    )
     remote.add_argument("--token", help="bearer token (default: MOFQL_TOKEN)")
     remote.add_argument("--json", action="store_true", help="print JSON, for scripts")
 
@@ -602,6 +613,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     for name, handler in (("act", _remote_act), ("rollout", _remote_rollout)):
         parser = sub.choices[name]
         parser.add_argument("--job", metavar="ID", help="the policy of this job on the service")
-        parser.add_argument("--url", help="with --job: the service (default: MOFQL_URL)")
+        parser.add_argument(
+            "--url", help="with --job: the service (default: MOFQL_URL, else MOFQL_HOST:MOFQL_PORT)"
+        )
         parser.add_argument("--token", help="with --job: bearer token (default: MOFQL_TOKEN)")
         parser.set_defaults(handler=_job_or_policy(handler, parser.get_default("handler")))

@@ -8,7 +8,6 @@ is checked field by field (every bad field named) before the core checks it agai
 from __future__ import annotations
 
 import dataclasses
-import math
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
@@ -19,9 +18,11 @@ from pydantic import (
     Field,
     StrictFloat,
     StrictInt,
+    ValidationInfo,
     create_model,
 )
 
+from mofql import preference
 from mofql.config import PRESETS, TrainConfig
 from mofql.evaluation import QUALITY_REFERENCE
 from mofql.scenarios import SCENARIOS
@@ -29,7 +30,24 @@ from mofql.scenarios import SCENARIOS
 _REFERENCE = f"({', '.join(f'{v:g}' for v in QUALITY_REFERENCE)})"
 
 FiniteFloat = Annotated[StrictFloat, Field(allow_inf_nan=False)]
-Angle = Annotated[StrictFloat, Field(ge=0.0, le=math.pi / 2, allow_inf_nan=False)]
+
+
+ANGLE_NAMES = ("theta", "phi")
+
+
+def preference_angle(value: float, info: ValidationInfo) -> float:
+    """A preference angle as the core takes it (`mofql.preference.angle`: in [0, pi/2], one
+    within its tolerance outside snapped to the bound), the message naming theta or phi."""
+    return preference.angle(value, info.field_name if info.field_name in ANGLE_NAMES else "it")
+
+
+# the schema's bounds are what is accepted: the range widened by the tolerance
+ANGLE_BOUNDS = {"minimum": preference.LOWEST, "maximum": preference.HIGHEST}
+Angle = Annotated[
+    StrictFloat,
+    Field(allow_inf_nan=False, json_schema_extra=ANGLE_BOUNDS),
+    AfterValidator(preference_angle),
+]
 
 
 def _bounds(meta: dict[str, Any]) -> dict[str, Any]:
@@ -120,8 +138,10 @@ class Quality(BaseModel):
         description="share of the episodes of the evade-only preference caught by the pursuer"
     )
     return_hypervolume: float = Field(
-        description="hypervolume (m^3) of the front of mean discounted returns over the 28 "
-        f"preferences, from the fixed reference point {_REFERENCE}"
+        description="the held-out return hypervolume: hypervolume (m^3) of the front of mean "
+        "discounted returns of the 28 preferences on the 200 held-out starts, from the fixed "
+        f"reference point {_REFERENCE}, so that jobs compare (`mofql evaluate`'s undiscounted "
+        "return hypervolume is another measure, from a reference of the policy's own game)"
     )
     normalised_expected_utility: float | None = Field(
         None,
@@ -249,7 +269,9 @@ class ReturnFront(BaseModel):
 
     points: list[tuple[float, float, float]]
     reference: tuple[float, float, float] = Field(description="the fixed reference point")
-    hypervolume: float = Field(description="of the points from the reference (m^3)")
+    hypervolume: float = Field(
+        description="of the points from the reference (m^3): the held-out return hypervolume"
+    )
     expected_utility: float = Field(
         description="mean over 66 evenly spread weight vectors of the best weighted return"
     )

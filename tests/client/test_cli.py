@@ -42,7 +42,7 @@ def test_status_shows_the_neu_only_when_the_evaluation_has_it(trained, capsys):
     older = trained.quality.model_copy(update={"normalised_expected_utility": None})
     _show_job(trained.model_copy(update={"quality": older}), as_json=False)
     shown = capsys.readouterr().out
-    assert "return hypervolume" in shown and "NEU" not in shown
+    assert "held-out return hypervolume" in shown and "NEU" not in shown
 
 
 def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
@@ -58,15 +58,23 @@ def test_submit_wait_status_list_and_the_policy_verbs(cli, tmp_path):
     assert (
         "succeeded" in waited.stdout and f"{TINY['episodes']}/{TINY['episodes']}" in waited.stdout
     )
+    # not a terminal: the progress is lines on stderr, the last at the end
+    episodes = f"{TINY['episodes']}/{TINY['episodes']}"
+    last = waited.stderr.splitlines()[-1]
+    assert last.startswith(f"cli-job: {episodes} ep [") and "\r" not in waited.stderr
     status = cli("status", job).stdout
-    quality = json.loads(cli("status", job, "--json").stdout)["quality"]
+    read = json.loads(cli("status", job, "--json").stdout)
+    quality = read["quality"]
     assert job in status
     for label, key in (
         ("target-only target rate", "target_only_target_rate"),
         ("obstacle-only collision rate", "obstacle_only_collision_rate"),
-        ("return hypervolume", "return_hypervolume"),
+        ("evade-only capture rate", "evade_only_capture_rate"),
+        ("held-out return hypervolume", "return_hypervolume"),
     ):
         assert f"{label} {quality[key]:.3f}" in status
+    header, row = status.splitlines()[:2]
+    assert "wall (s)" in header and f"  {read['wall_time']:.1f}  " in row
     # the NEU against the planner (TINY's game is planned: not null)
     assert f"NEU {quality['normalised_expected_utility']:.2f} of the planner" in status
     listed = cli("list", "--status", "succeeded", "--limit", "200").stdout
@@ -229,6 +237,16 @@ def test_errors_are_one_readable_line(cli, args, expected):
     assert len(done.stderr.strip().splitlines()) == 1
 
 
+def test_the_remote_verbs_find_the_service_by_mofql_host_and_port(service, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "MOFQL_URL"}
+    env |= {"MOFQL_HOST": "127.0.0.1", "MOFQL_PORT": str(service.port)}
+    listed = subprocess.run(
+        [MOFQL, "list", "--json"], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60
+    )
+    assert listed.returncode == 0, listed.stderr
+    assert isinstance(json.loads(listed.stdout), list)
+
+
 def test_an_unreachable_service_is_one_line(cli, tmp_path):
     done = subprocess.run(
         [MOFQL, "list", "--url", "http://127.0.0.1:9"], capture_output=True, text=True, timeout=60
@@ -320,6 +338,10 @@ def test_the_verbs_that_manage_jobs(cli, mofql, tmp_path):
     while mofql.jobs.get(job).progress.episode < 12:
         time.sleep(0.05)
     _one_line_error(cli("delete", job, ok=False), "is running: only a finished job can be deleted")
+    _one_line_error(
+        cli("download", job, "--out", "policy.npz", ok=False),
+        f"(mofql download {job} --checkpoint writes the policy of its checkpoint)",
+    )
     written = cli("download", job, "--checkpoint", "--out", "checkpoint.npz").stdout
     assert f"policy of {job} at its checkpoint after " in written
     assert written.strip().endswith("episodes written to checkpoint.npz")

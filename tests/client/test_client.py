@@ -25,6 +25,7 @@ from client import (
     WaitTimedOut,
 )
 from mofql.policy import Policy, game_state
+from mofql.preference import AXES
 from tests.service import MOFQL, TINY
 
 STATE = ((1.0, 5.0, 0.0), (3.0, 1.0))
@@ -129,6 +130,20 @@ def test_policy_queries_match_the_downloaded_policy(mofql, trained, tmp_path):
         mofql.policies.act_batch(trained.id, states)
 
 
+def test_an_axis_preference_by_name_is_served_as_its_angles(mofql, trained):
+    for name, (theta, phi) in AXES.items():
+        named = mofql.policies.act(trained.id, STATE, preference=name)
+        assert named == mofql.policies.act(trained.id, STATE, theta, phi)
+        batch = mofql.policies.act_batch(trained.id, [[1.0, 5.0, 0.0, 3.0, 1.0]], preference=name)
+        assert batch == [named.steering]
+        rollout = mofql.policies.rollout(trained.id, STATE, preference=name)
+        assert rollout == mofql.policies.rollout(trained.id, STATE, theta, phi)
+    with pytest.raises(ValueError, match="not both"):
+        mofql.policies.act(trained.id, STATE, 0.1, 0.2, preference="target")
+    with pytest.raises(ValueError, match="give theta and phi, or preference"):
+        mofql.policies.rollout(trained.id, STATE, theta=0.1)
+
+
 def test_act_sends_an_observation_of_any_length(mofql, tmp_path):
     # the inputs other than the default's (the bearings, 5 values): the paper's 4
     job = mofql.jobs.submit({**TINY, "inputs": "paper"})
@@ -182,14 +197,16 @@ class _Terminal(io.StringIO):
         return True
 
 
-def test_the_progress_bar_shows_on_a_terminal_only(mofql):
+def test_a_wait_shows_a_bar_on_a_terminal_and_lines_elsewhere(mofql):
     job = mofql.jobs.submit({**TINY, "episodes": 8}, name="bar")
     terminal, pipe = _Terminal(), io.StringIO()
     mofql.jobs.wait(job.id, timeout=60, file=terminal, poll=0.05)
     mofql.jobs.wait(job.id, timeout=60, file=pipe, poll=0.05)
     shown = terminal.getvalue()
     assert "8/8" in shown and "HV" in shown and "bar" in shown
-    assert pipe.getvalue() == ""
+    # off a terminal (`client._progress`): lines, here one, the job having finished
+    (line,) = pipe.getvalue().splitlines()
+    assert line.startswith("bar: 8/8 ep [") and "succeeded HV" in line
 
 
 def test_sweeps_create_wait_and_tabulate(mofql):
@@ -268,6 +285,18 @@ def test_url_and_token_come_from_the_environment(monkeypatch, service):
         assert mofql.base_url == service.url
         assert mofql._http.headers["authorization"] == "Bearer mofql_abc"
         assert mofql.version().api == "v1"  # no token exists on the service: not needed
+
+
+def test_without_a_url_the_client_finds_the_service_where_mofql_port_puts_it(monkeypatch, service):
+    monkeypatch.delenv("MOFQL_URL", raising=False)
+    monkeypatch.setenv("MOFQL_PORT", str(service.port))
+    monkeypatch.setenv("MOFQL_HOST", "0.0.0.0")  # `mofql serve` on every address
+    with Client() as mofql:
+        assert mofql.base_url == f"http://127.0.0.1:{service.port}"
+        assert mofql.version().api == "v1"
+    monkeypatch.setenv("MOFQL_HOST", "::1")
+    with Client() as mofql:
+        assert mofql.base_url == f"http://[::1]:{service.port}"
 
 
 def test_wait_raises_job_failed_with_the_jobs_error(mofql, service):
