@@ -12,6 +12,7 @@ from server.auth import TokenIdentity, current_token
 from server.db import Database
 from server.policies.service import load_cold, owned_policy
 from server.policy_cache import PolicyCache
+from server.scheduling import aside
 from server.settings import Settings
 
 
@@ -46,7 +47,8 @@ async def get_policy(job_id: JobID, request: Request) -> Policy:
     held = policies.warm(job_id)
     if held is None:
         db = request.app.state.db
-        held = await run_in_threadpool(load_cold, db, policies, job_id, token)
+        async with aside(request.scope):  # a query's place is not held while it waits
+            held = await run_in_threadpool(load_cold, db, policies, job_id, token)
     return owned_policy(held, job_id, token)
 
 

@@ -15,14 +15,19 @@ most `patience` seconds: a stream of other requests (or a long one, such as a fi
 in the figure process) delays queries by that much, never stops them. An other request
 counts from its start to the start of its answer, less the time it waits for its client's
 body (a slow upload holds nothing back); an event stream counts until its headers go out.
-A query that waits costs nothing: its body is not read until it is admitted.
+A query that waits costs nothing: its body is not read until it is admitted. A query
+whose policy is read from the database gives its place back while it waits for that
+(`aside`): a first query on a large policy holds no query on a policy in memory back.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
 from collections import deque
+from collections.abc import AsyncIterator
+from contextlib import AbstractAsyncContextManager
 from dataclasses import dataclass, field
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -38,6 +43,42 @@ def is_query(scope: Scope) -> bool:
     return (
         scope["method"] == "POST" and path.startswith(QUERY_PREFIX) and path.endswith(QUERY_ROUTES)
     )
+
+
+_PLACE = "mofql.query_place"  # the scope's key of a query's `_Place`
+
+
+def aside(scope: Scope) -> AbstractAsyncContextManager[None]:
+    """A context in which the request's query gives its place back: for what it only waits
+    on (its policy read from the database, seconds for a large one), so that queries on
+    policies in memory are not held behind it. Any other request: nothing happens."""
+    place = scope.get(_PLACE)
+    return place.aside() if place is not None else contextlib.nullcontext()
+
+
+class _Place:
+    """A query's place among the `concurrency` answered at once."""
+
+    def __init__(self, gate: QueryGate) -> None:
+        self.gate, self.held = gate, False
+
+    async def take(self) -> None:
+        await self.gate._admit()
+        self.held = True
+
+    def give_back(self) -> None:
+        if self.held:
+            self.held = False
+            self.gate.running -= 1
+            self.gate._wake()
+
+    @contextlib.asynccontextmanager
+    async def aside(self) -> AsyncIterator[None]:
+        self.give_back()
+        try:
+            yield
+        finally:
+            await self.take()
 
 
 @dataclass
@@ -70,12 +111,13 @@ class QueryGate:
             await self._other(scope, receive, send)
 
     async def _query(self, scope: Scope, receive: Receive, send: Send) -> None:
-        await self._admit()
+        place = _Place(self)
+        await place.take()
+        scope[_PLACE] = place
         try:
             await self.app(scope, receive, send)
         finally:
-            self.running -= 1
-            self._wake()
+            place.give_back()
 
     async def _admit(self) -> None:
         if self.running < self.concurrency and self.others == 0 and not self._waiting:

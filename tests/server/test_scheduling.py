@@ -8,7 +8,7 @@ import asyncio
 
 import pytest
 
-from server.scheduling import QueryGate, is_query
+from server.scheduling import QueryGate, aside, is_query
 
 
 class Held:
@@ -199,6 +199,33 @@ def test_a_query_whose_client_left_gives_its_place_back(admitted: bool):
         assert app.handling == ["/v1/policies/c/act"]  # the place is free
         app.answer("/v1/policies/c/act")
         await asyncio.wait_for(third, 5)
+        assert (gate.others, gate.running) == (0, 0)
+
+    asyncio.run(run())
+
+
+def test_a_query_waiting_for_its_policy_to_be_read_holds_no_query_back():
+    async def run() -> None:
+        loaded = asyncio.Event()
+        answered: list[str] = []
+
+        async def app(scope, receive, send) -> None:
+            if scope["path"] == "/v1/policies/cold/act":
+                async with aside(scope):  # as the policy dependency reads a cold policy
+                    await loaded.wait()
+            answered.append(scope["path"])
+            await send({"type": "http.response.start", "status": 200, "headers": []})
+            await send({"type": "http.response.body", "body": b""})
+
+        gate = QueryGate(app, concurrency=1, patience=60)
+        cold = asyncio.create_task(_request(gate, _scope("POST", "/v1/policies/cold/act")))
+        await _settle()
+        warm = _request(gate, _scope("POST", "/v1/policies/warm/act"))
+        await asyncio.wait_for(warm, 5)  # answered while the other's policy is read
+        assert answered == ["/v1/policies/warm/act"]
+        loaded.set()
+        await asyncio.wait_for(cold, 5)
+        assert answered == ["/v1/policies/warm/act", "/v1/policies/cold/act"]
         assert (gate.others, gate.running) == (0, 0)
 
     asyncio.run(run())
