@@ -10,6 +10,7 @@ import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
+import anyio
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -30,6 +31,8 @@ from server.policy_cache import PolicyCache
 from server.scheduling import QueryGate
 from server.settings import Settings
 from server.sweeps.endpoints import router as sweeps_router
+
+COLD_LOAD_THREADS = 4
 
 
 class BodyLimit:
@@ -175,6 +178,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             functools.partial(policy_file, db, token=ANONYMOUS),
             settings.policy_cache_bytes,
         )
+        # threads for the first queries of policies not in memory (server.deps.get_policy)
+        app.state.cold_loads = anyio.CapacityLimiter(COLD_LOAD_THREADS)
         app.state.tokens = TokenCache(db, settings.token_cache_seconds, settings.token_required)
         retention = Retention(db, settings, app.state.policies.forget)
         retention.start()

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Annotated
 
+import anyio
 from fastapi import Depends, Path, Request
-from fastapi.concurrency import run_in_threadpool
 
 from mofql.policy import Policy
 from server.auth import TokenIdentity, current_token
@@ -47,8 +47,12 @@ async def get_policy(job_id: JobID, request: Request) -> Policy:
     held = policies.warm(job_id)
     if held is None:
         db = request.app.state.db
-        async with aside(request.scope):  # a query's place is not held while it waits
-            held = await run_in_threadpool(load_cold, db, policies, job_id, token)
+        # a query's place is not held while it waits, nor more than a few threads by first
+        # queries (each waits in one for the policy's single read): the other routes' are left
+        async with aside(request.scope):
+            held = await anyio.to_thread.run_sync(
+                load_cold, db, policies, job_id, token, limiter=request.app.state.cold_loads
+            )
     return owned_policy(held, job_id, token)
 
 
