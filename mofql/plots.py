@@ -453,6 +453,16 @@ def front_figure(
     return figure
 
 
+def moving_mean(values: Any, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mean of each `window` consecutive `values` and the index of the last value of
+    each; the values themselves (and their indices) when `window` is 1 or more than them."""
+    series = np.asarray(values, dtype=np.float64)
+    if window <= 1 or len(series) < window:
+        return np.arange(len(series)), series
+    smooth = np.convolve(series, np.ones(window) / window, mode="valid")
+    return np.arange(window - 1, len(series)), smooth
+
+
 def curve_figure(
     hypervolumes: Sequence[float],
     title: str = "",
@@ -473,14 +483,9 @@ def curve_figure(
     raw = "per episode" if stride == 1 else f"mean of each {stride} episodes"
     ax.plot(episodes, values, color="tab:blue", alpha=0.4, linewidth=0.8, label=raw)
     window = max(1, len(values) // 20)
-    if len(values) >= window > 1:
-        smooth = np.convolve(values, np.ones(window) / window, mode="valid")
-        ax.plot(
-            episodes[window - 1 :],
-            smooth,
-            color="tab:blue",
-            label=f"mean of {window * stride}",
-        )
+    at, smooth = moving_mean(values, window)
+    if window > 1:
+        ax.plot(episodes[at], smooth, color="tab:blue", label=f"mean of {window * stride}")
     ax.set_xlabel("episode")
     ax.set_ylabel("global hypervolume (m³)")
     ax.set_title(
@@ -573,22 +578,21 @@ COMPARED = (
 
 def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
     """Learning curves of several jobs overlaid, a colour each: the global hypervolume
-    (a moving mean of 1/20 of the episodes) and, from the probes (`(episode, probe)`
-    pairs), the target-only target rate, the obstacle-only collision rate and the return
-    hypervolume. Each run: `{"label", "hypervolumes", "probes"}`."""
+    (a moving mean over one window for every job, a twentieth of the shortest job's
+    episodes, so that equal values draw equal curves) and, from the probes (`(episode,
+    probe)` pairs), the target-only target rate, the obstacle-only collision rate and the
+    return hypervolume. Each run: `{"label", "hypervolumes", "probes"}`, a value an
+    episode."""
     plt = load_pyplot()
     figure, axes = plt.subplots(2, 2, figsize=(12.5, 8.0))
     hv_ax, *probe_axes = axes.ravel()
     colours = plt.get_cmap("tab10")
+    window = max(
+        1, min((len(r["hypervolumes"]) for r in runs if r["hypervolumes"]), default=0) // 20
+    )
     for i, run in enumerate(runs):
         colour = colours(i % 10)
-        values = np.asarray(run["hypervolumes"], dtype=np.float64)
-        window = max(1, len(values) // 20)
-        if len(values) >= window > 1:
-            smooth = np.convolve(values, np.ones(window) / window, mode="valid")
-            hv_ax.plot(np.arange(window - 1, len(values)), smooth, color=colour, label=run["label"])
-        else:
-            hv_ax.plot(values, color=colour, label=run["label"])
+        hv_ax.plot(*moving_mean(run["hypervolumes"], window), color=colour, label=run["label"])
         probes = run["probes"]
         for ax, (key, _) in zip(probe_axes, COMPARED, strict=True):
             ax.plot(
@@ -599,7 +603,8 @@ def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
                 markersize=3,
                 label=run["label"],
             )
-    hv_ax.set_title("Global hypervolume of the learned Q-sets (moving mean)", fontsize=9)
+    smoothing = f"moving mean of {window} episodes, every job's" if window > 1 else "per episode"
+    hv_ax.set_title(f"Global hypervolume of the learned Q-sets ({smoothing})", fontsize=9)
     hv_ax.set_ylabel("global hypervolume (m³)")
     for ax, (key, label) in zip(probe_axes, COMPARED, strict=True):
         ax.set_title(f"Probe: {label}", fontsize=9)

@@ -444,6 +444,33 @@ def test_compare_shows_the_differing_fields_and_the_curves_overlaid(tab, client,
     tab.check()
 
 
+def test_compare_smooths_every_job_over_one_window(tab, client, shots):
+    """Two runs of one config, 40 and 100 episodes: the same values for their first 40
+    episodes, and so the same moving mean over them (a twentieth of 40: 2 episodes)."""
+    short, long = (
+        wait_for(client, submit(client, {**TINY, "episodes": n}, name=f"{n} episodes")["id"])
+        for n in (40, 100)
+    )
+    values = [
+        client.get(f"/v1/jobs/{job['id']}/curve").json()["global_hypervolume"]
+        for job in (short, long)
+    ]
+    assert values[1][:40] == values[0]
+    tab.open(f"#/compare?jobs={short['id']},{long['id']}")
+    tab.page.wait_for_selector("#compare-curves[data-runs='2'] .main-svg")
+    drawn = tab.page.evaluate(
+        """() => document.getElementById('compare-curves').data
+             .filter((t) => t.xaxis === 'x').map((t) => [t.x, t.y])"""
+    )
+    (short_x, short_y), (long_x, long_y) = drawn
+    assert short_x[0] == 1 and long_x[: len(short_x)] == short_x
+    assert long_y[: len(short_y)] == short_y
+    title = tab.page.locator("#compare-curves .annotation-text").first.text_content()
+    assert "moving mean of 2 episodes, every job's" in title
+    tab.shot(shots, "compare-window")
+    tab.check()
+
+
 @pytest.mark.parametrize(
     ("page", "drawn"), [("docs", "#swagger-ui .opblock-summary"), ("redoc", "redoc .menu-content")]
 )

@@ -340,6 +340,22 @@ def test_the_comparison_overlays_each_job_in_every_panel():
     assert [t.get_text() for t in legend.get_texts()] == ["job_a (tau 1)", "job_b (tau 5)"]
 
 
+def test_jobs_compared_are_smoothed_over_one_window_so_equal_values_draw_equal_curves():
+    """A job of 100 episodes and one of 300 that has the same values for its first 100
+    draw the same moving mean over those episodes: one window for both, a twentieth of the
+    shorter job's episodes, and the panel says how long it is."""
+    values = [math.sin(e / 7) + e / 50 for e in range(300)]
+    runs = [
+        {"label": "short", "hypervolumes": values[:100], "probes": []},
+        {"label": "long", "hypervolumes": values, "probes": []},
+    ]
+    hv_ax = plots.compare_figure(runs).axes[0]
+    short, long = (line.get_xydata() for line in hv_ax.get_lines())
+    assert short[0, 0] == long[0, 0] == 4  # the mean of 5 episodes, drawn at its last
+    np.testing.assert_array_equal(long[: len(short)], short)
+    assert "moving mean of 5 episodes, every job's" in hv_ax.get_title()
+
+
 @pytest.mark.parametrize(
     "name", ["$\\foo$", "$" + "x^{" * 45 + "x" + "}" * 45 + "$", "50$ and 60$"]
 )

@@ -6,9 +6,9 @@ import { ApiError, get } from "./api.js";
 const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
 export const colour = (i) => COLOURS[i % COLOURS.length];
 
-// The moving mean of 1/20 of the values, as mofql.plots draws it: [x, y].
-export function movingMean(values) {
-  const window = Math.max(1, Math.floor(values.length / 20));
+// The mean of each `window` consecutive values and the index of the last value of each, as
+// mofql.plots.moving_mean: [x, y].
+export function movingMean(values, window) {
   if (window <= 1 || values.length < window) return [values.map((_, i) => i), values];
   const xs = [];
   const ys = [];
@@ -55,7 +55,7 @@ export async function run(job) {
 }
 
 const PANELS = [
-  ["global_hypervolume", "Global hypervolume of the learned Q-sets (moving mean), m³"],
+  ["global_hypervolume", "Global hypervolume of the learned Q-sets"],
   ["target_only.target", "Probe: target only, reached the target (rate)"],
   ["obstacle_only.collision", "Probe: obstacle only, hit the obstacle (rate)"],
   ["return_hypervolume", "Probe: return hypervolume of the probes (m³)"],
@@ -63,9 +63,14 @@ const PANELS = [
 
 // Four panels: the global hypervolume's moving mean (with the raw values when one run is
 // drawn), the target-only target rate, the obstacle-only collision rate and the return
-// hypervolume of the probes; a colour a run.
+// hypervolume of the probes; a colour a run. The moving mean is over one window of
+// episodes for every run, a twentieth of the shortest run's, as mofql.plots.compare_figure:
+// runs with the same values draw the same curve.
 export function curves(element, runs) {
   const traces = [];
+  const lengths = runs.filter((r) => r.episodes).map((r) => r.episodes);
+  const window = Math.max(1, Math.floor((lengths.length ? Math.min(...lengths) : 0) / 20));
+  const smoothing = window > 1 ? `moving mean of ${window} episodes${runs.length > 1 ? ", every job's" : ""}` : "per episode";
   runs.forEach((r, i) => {
     const c = colour(i);
     const group = `run${i}`;
@@ -77,7 +82,8 @@ export function curves(element, runs) {
         line: { color: c, width: 1 }, opacity: 0.35, xaxis: "x", yaxis: "y", legendgroup: "raw", hoverinfo: "x+y",
       });
     }
-    const [mx, my] = movingMean(r.hypervolumes);
+    // a value averages `stride` episodes: the window in values
+    const [mx, my] = movingMean(r.hypervolumes, Math.max(1, Math.round(window / r.stride)));
     traces.push({ x: mx.map(episode), y: my, name: r.label, type: "scatter", mode: "lines", line: { color: c }, xaxis: "x", yaxis: "y", legendgroup: group });
     PANELS.slice(1).forEach(([key], p) => {
       traces.push({
@@ -97,7 +103,7 @@ export function curves(element, runs) {
     xaxis3: axis("episode", { matches: "x" }), yaxis3: axis("rate", { range: [-0.03, 1.03] }),
     xaxis4: axis("episode", { matches: "x" }), yaxis4: axis("m³"),
     annotations: PANELS.map(([, title], p) => ({
-      text: title, showarrow: false, font: { size: 12 }, xref: `x${p ? p + 1 : ""} domain`, yref: `y${p ? p + 1 : ""} domain`,
+      text: p ? title : `${title} (${smoothing}), m³`, showarrow: false, font: { size: 12 }, xref: `x${p ? p + 1 : ""} domain`, yref: `y${p ? p + 1 : ""} domain`,
       x: 0.5, y: 1.13, xanchor: "center",
     })),
   };
