@@ -470,29 +470,30 @@ def curve_figure(
     probe_every: int = 0,
     probe_starts: int = 0,
     stride: int = 1,
+    episodes: int | None = None,
 ) -> Any:
     """Global hypervolume per episode, with a moving average; beside it the probes of the
     policy during training (`(episode, probe)` pairs, `mofql.evaluation.probe`): the rate
     of the wanted outcome at each axis preference, and the return hypervolume on an axis of
     its own. Without probes the second panel says why there are none. With `stride` > 1
-    each value is the mean of `stride` consecutive episodes (a long job's curve)."""
+    each value is the mean of `stride` consecutive episodes (a long job's curve), and
+    `episodes` the episodes they are of (by default `stride` a value)."""
     plt = load_pyplot()
     values = np.asarray(hypervolumes, dtype=np.float64)
-    episodes = np.arange(len(values)) * stride
+    first = np.arange(len(values)) * stride  # the first episode of each value
+    episodes = len(values) * stride if episodes is None else episodes
     figure, (ax, probe_ax) = plt.subplots(1, 2, figsize=(12.5, 4.4))
     raw = "per episode" if stride == 1 else f"mean of each {stride} episodes"
-    ax.plot(episodes, values, color="tab:blue", alpha=0.4, linewidth=0.8, label=raw)
+    ax.plot(first, values, color="tab:blue", alpha=0.4, linewidth=0.8, label=raw)
     window = max(1, len(values) // 20)
     at, smooth = moving_mean(values, window)
     if window > 1:
-        ax.plot(episodes[at], smooth, color="tab:blue", label=f"mean of {window * stride}")
+        ax.plot(first[at], smooth, color="tab:blue", label=f"mean of {window * stride}")
     ax.set_xlabel("episode")
     ax.set_ylabel("global hypervolume (m³)")
-    ax.set_title(
-        "Global hypervolume of the learned Q-sets\n"
-        + _range_text(float(values.min()), float(values.max()), "m³", "episode"),
-        fontsize=9,
-    )
+    over = "episode 0" if episodes == 1 else f"episodes 0 to {episodes - 1:,}"
+    spread = _range_text(float(values.min()), float(values.max()), "m³")
+    ax.set_title(f"Global hypervolume of the learned Q-sets\nover {over}: {spread}", fontsize=9)
     _plain(ax)
     # below the axes, as the probes' legend: the curve may run through any corner
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
@@ -638,20 +639,23 @@ def _key(value: Any) -> Any:
     return tuple(_key(v) for v in value) if isinstance(value, list | tuple) else value
 
 
-def _range_text(low: float, high: float, unit: str, of: str = "cell") -> str:
-    """The values of every `of` from `low` to `high`, with as many decimals as it takes to
-    tell them apart, and, when they are within 5% of each other, how far apart they are."""
-    if low == high:
-        return f"every {of} {low:.4g} {unit}"
+def _range_text(low: float, high: float, unit: str) -> str:
+    """From `low` to `high` in `unit`, with as many decimals as it takes to tell them apart
+    (significant digits when they are decades apart), and, when they are within 5% of each
+    other, how far apart they are: "from 9,723 to 9,814 m³, 0.93% apart"; "4.20 m³" when
+    they are equal."""
+    unit = f" {unit}" if unit else ""
     if low > 0 and high >= 10**LOG_DECADES * low:  # decades apart: significant digits
-        return f"{of}s from {low:.3g} to {high:.3g} {unit}"
+        return f"from {low:.3g} to {high:.3g}{unit}"
     magnitude = max(abs(low), abs(high))
-    decimals = max(0, 2 - math.floor(math.log10(magnitude)))
+    decimals = max(0, 2 - math.floor(math.log10(magnitude))) if magnitude > 0 else 0
+    if low == high:
+        return f"{low:,.{decimals}f}{unit}"
     while f"{low:.{decimals}f}" == f"{high:.{decimals}f}" and decimals < 12:
         decimals += 1
     close = high - low < 0.05 * abs(high)
     apart = f", {100 * (high - low) / abs(high):.2g}% apart" if close else ""
-    return f"{of}s from {low:.{decimals}f} to {high:.{decimals}f} {unit}{apart}"
+    return f"from {low:,.{decimals}f} to {high:,.{decimals}f}{unit}{apart}"
 
 
 def _time_unit(seconds: float) -> tuple[str, float]:
@@ -794,7 +798,8 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
             lines = [f"{heading} against {field}"]
             if over:
                 lines.append(f"each point the mean over {', '.join(over)}")
-            lines.append(_range_text(min(drawn), max(drawn), unit))
+            spread = _range_text(low, high, unit)
+            lines.append(f"every cell {spread}" if low == high else f"cells {spread}")
             ax.set_title("\n".join(lines), fontsize=9)
             if log:
                 ax.set_xscale("log")

@@ -161,7 +161,10 @@ def test_the_learning_curve_is_labelled_plainly_and_its_legends_cover_nothing():
     figure = plots.curve_figure(values, "Learning curve of x", probes, 10, 20)
     ax, probe_ax, hv_ax = figure.axes
     assert ax.get_ylabel() == "global hypervolume (m³)" and ax.get_xlabel() == "episode"
-    assert "episodes from 1.9180 to 1.9181 m³, 0.0052% apart" in ax.get_title()
+    assert ax.get_title().split("\n") == [
+        "Global hypervolume of the learned Q-sets",
+        "over episodes 0 to 99: from 1.9180 to 1.9181 m³, 0.0052% apart",
+    ]
     assert probe_ax.get_ylabel() == "rate over 20 held-out starts"
     assert hv_ax.get_ylabel() == "return hypervolume (m³)"
     assert _no_offset(figure)

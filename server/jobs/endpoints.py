@@ -201,4 +201,4 @@ async def job_curve(job_id: JobID, db: DatabaseDep, token: TokenDep, request: Re
     curve = await run_in_threadpool(service.curve, db, job_id, token, points)
     title = f"Learning curve of {curve.name}"
     args = (curve.hypervolumes, title, curve.probes, curve.probe_every, curve.probe_starts)
-    return await render(request, "curve_figure", *args, curve.stride)
+    return await render(request, "curve_figure", *args, curve.stride, curve.episodes)
