@@ -625,12 +625,12 @@ def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
     return figure
 
 
-def _value_label(value: Any) -> str:
+def value_label(value: Any) -> str:
     """A swept field's value as a label: numbers in their shortest form."""
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, list | tuple):
-        return "(" + ", ".join(_value_label(v) for v in value) + ")"
+        return "(" + ", ".join(value_label(v) for v in value) + ")"
     return str(value)
 
 
@@ -746,7 +746,7 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
             for cell in done:
                 key = tuple(_key(cell["values"][o]) for o in by)
                 series.setdefault(key, defaultdict(list))[_key(cell["values"][field])].append(cell)
-                names[key] = ", ".join(f"{o} = {_value_label(cell['values'][o])}" for o in by)
+                names[key] = ", ".join(f"{o} = {value_label(cell['values'][o])}" for o in by)
             colours = (
                 plt.get_cmap("tab10") if len(series) <= 10 else plt.get_cmap("viridis", len(series))
             )
@@ -804,7 +804,7 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
             if log:
                 ax.set_xscale("log")
             ax.set_xticks([position[x] for x in order])
-            ax.set_xticklabels([_value_label(xs[x]) for x in order])
+            ax.set_xticklabels([value_label(xs[x]) for x in order])
             ax.minorticks_off()
             if not numeric:
                 ax.set_xlim(-0.6, len(order) - 0.4)
@@ -815,7 +815,7 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
                 # below the panel: the series run across it, a legend inside covers one
                 ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3)
     if pooled:
-        of = f" (seeds {', '.join(_value_label(s) for s in seeds)})" if seeds else ""
+        of = f" (seeds {', '.join(value_label(s) for s in seeds)})" if seeds else ""
         how = f"point: the mean of its cells{of}; bar: min to max; dot: one cell"
     else:
         how = "one cell per point"

@@ -12,6 +12,7 @@ from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig, closest_field
+from mofql.plots import value_label
 from server.auth import TokenIdentity
 from server.auth.repository import owned
 from server.db import Database
@@ -31,6 +32,7 @@ from server.sweeps import repository
 from server.sweeps.schemas import SweepCell, SweepCreate, SweepList, SweepRead
 
 FIELDS = {f.name for f in dataclasses.fields(TrainConfig)}
+NAME_LENGTH = 200  # the longest name of a job (`JobCreate.name`, the jobs table's column)
 
 
 def _not_a_field(name: str) -> str:
@@ -86,6 +88,14 @@ def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
     return cells
 
 
+def cell_name(sweep_name: str | None, values: dict[str, Any]) -> str:
+    """The name of a cell's job: the sweep's and the cell's values, "study · n_rays=5,
+    tau=1" (the values alone for a sweep without a name), cut to `NAME_LENGTH`."""
+    swept = ", ".join(f"{field}={value_label(value)}" for field, value in values.items())
+    name = f"{sweep_name} · {swept}" if sweep_name else swept
+    return name if len(name) <= NAME_LENGTH else name[: NAME_LENGTH - 1] + "…"
+
+
 def create(
     db: Database, settings: Settings, body: SweepCreate, token_pk: int | None = None
 ) -> SweepRead:
@@ -97,7 +107,7 @@ def create(
             session, body.name, body.base.model_dump(exclude_unset=True), body.grid, token_pk
         )
         for values, config in cells:
-            jobs.add_job(session, config, body.name, sweep.pk, values, token_pk)
+            jobs.add_job(session, config, cell_name(body.name, values), sweep.pk, values, token_pk)
         return _read(session, sweep)
 
     return db.transaction(work)

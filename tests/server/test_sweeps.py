@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+from server.sweeps.service import NAME_LENGTH, cell_name
 from tests.service import TINY, until
 
 
@@ -35,8 +36,19 @@ def test_a_sweep_runs_one_job_per_cell_and_tabulates_them(client):
         assert job["config"]["episodes"] == 5
         assert cell["final_global_hypervolume"] == job["progress"]["global_hypervolume"]
         assert cell["wall_time"] > 0
+        # each cell's job named by the sweep and its values, told apart in a list of jobs
+        values = cell["values"]
+        assert job["name"] == f"grid · n_rays={values['n_rays']}, tau={values['tau']:g}"
     listed = client.get("/v1/sweeps").json()["items"]
     assert sweep["id"] in [s["id"] for s in listed]
+
+
+def test_a_cells_name_is_the_sweeps_and_its_values_as_long_as_a_name_may_be():
+    values = {"exploration": "minmax", "rays": [[0.1, 0.2]], "gamma": 0.9}
+    assert cell_name(None, values) == "exploration=minmax, rays=((0.1, 0.2)), gamma=0.9"
+    assert cell_name("study", {"seed": 3}) == "study · seed=3"
+    long = cell_name("s" * NAME_LENGTH, {"seed": 3})
+    assert len(long) == NAME_LENGTH and long.endswith("s…")
 
 
 def test_a_bad_cell_is_refused_naming_the_cell_and_creates_nothing(client):
