@@ -324,8 +324,9 @@ class SweepCell(_Model):
     job_id: str
     status: JobStatus
     episodes_done: int
-    final_global_hypervolume: float | None
+    final_global_hypervolume: float | None  # of the learned Q-sets: not how the policy plays
     wall_time: float
+    quality: Quality | None  # the headline of the cell's evaluation, once it has succeeded
 
 
 class Sweep(_Model):

@@ -16,8 +16,9 @@ covers nothing.
 - `curve_figure`: global hypervolume per episode (a learning curve), and beside it the
   training-time probes of the policy (outcome rates at the axis preferences, return
   hypervolume);
-- `sweep_figure`: the final global hypervolume and the wall time against each field a
-  sweep varied (the other varied fields as series, the seeds as spread);
+- `sweep_figure`: the normalised expected utility of each cell's policy, the final global
+  hypervolume of its Q-sets and the wall time against each field a sweep varied (the other
+  varied fields as series, the seeds as spread);
 - `synthetic_figure`: the convex / plane / concave fronts with their hypervolumes.
 
 Each `*_figure` returns a matplotlib Figure; `png(figure)` renders it."""
@@ -692,18 +693,21 @@ def _effect(cells: Sequence[Mapping[str, Any]], field: str, metrics: Sequence[st
 def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], title: str = "") -> Any:
     """The sweep over `fields` (its grid's, in order) from its `cells`: each `values` (the
     cell's value of every field), `hv` (its final global hypervolume, None unless it
-    succeeded) and `wall` (seconds of training).
+    succeeded), `wall` (seconds of training) and `neu` (the normalised expected utility of
+    its evaluation, against the planner; None or absent when it has none).
 
-    A column per swept field other than `seed`, its values on the x axis; above, the final
-    global hypervolume, below, the wall time of a job. In a column each combination of the
+    A column per swept field other than `seed`, its values on the x axis; in rows, the
+    normalised expected utility (how the policy plays; when a cell has one), the final
+    global hypervolume (what training measures of its Q-values, not how the policy plays)
+    and the wall time of a job. In a column each combination of the
     other swept fields is a series (past `MAX_SERIES` of them, each value of the other field
     that moves the panel's metric most, and its title names the fields a point is over),
     named in a legend below the panel. A point
     is the mean of its cells: over the seeds, when `seed` was swept; its bar the min to max,
     its dots the cells. A field the sweep did not vary is not drawn: every cell has the
-    same. Each y axis starts at 0, so that small differences look small (unless the values
-    span more than `LOG_DECADES` decades: then a log axis, named), and its panel states the
-    range of the values."""
+    same. Each y axis fits its values (a log axis, named, when they span more than
+    `LOG_DECADES` decades), and its panel states their range and, when they are close, how
+    far apart they are."""
     plt = load_pyplot()
     done = [c for c in cells if c.get("hv") is not None]
     if not done:
@@ -712,13 +716,36 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
     # the seeds a point is the mean over (when seed alone was swept it is the x axis)
     seeds = sorted({_key(c["values"]["seed"]) for c in done}) if columns != list(fields) else []
     wall_unit, wall_seconds = _time_unit(max(float(c["wall"]) for c in done))
-    metrics = (
-        ("hv", 1.0, "final global hypervolume (m³)", "Final global hypervolume", "m³"),
-        ("wall", wall_seconds, f"wall time per job ({wall_unit})", "Wall time", wall_unit),
-    )
+    # (key, scale, y label, heading, what it measures, unit)
+    metrics = [
+        (
+            "hv",
+            1.0,
+            "final global hypervolume (m³)",
+            "Final global hypervolume of the learned Q-sets",
+            "what training measures of the Q-values, not how the policy plays",
+            "m³",
+        ),
+        ("wall", wall_seconds, f"wall time per job ({wall_unit})", "Wall time", "", wall_unit),
+    ]
+    if any(c.get("neu") is not None for c in done):
+        metrics.insert(
+            0,
+            (
+                "neu",
+                1.0,
+                "normalised expected utility (1: the planner's)",
+                "Normalised expected utility of the policy",
+                "its evaluation against the planner: higher is better",
+                "",
+            ),
+        )
 
     figure, axes = plt.subplots(
-        2, len(columns), figsize=(max(7.0, 5.6 * len(columns)), 10.5), squeeze=False
+        len(metrics),
+        len(columns),
+        figsize=(max(7.0, 5.6 * len(columns)), 0.6 + 4.5 * len(metrics)),
+        squeeze=False,
     )
     pooled = False  # a point of some column is the mean of several cells
     for c, field in enumerate(columns):
@@ -732,18 +759,19 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
         log = numeric and min(order) > 0 and max(order) >= 20 * min(order)
         joined = numeric and field != "seed"  # a line from seed to seed would be no trend
         position = {x: float(x) if numeric else float(i) for i, x in enumerate(order)}
-        for r, (metric, scale, ylabel, heading, unit) in enumerate(metrics):
+        for r, (metric, scale, ylabel, heading, measures, unit) in enumerate(metrics):
             ax = axes[r][c]
+            have = [cell for cell in done if cell.get(metric) is not None]
             if len(combinations) <= MAX_SERIES:
                 by = others
             else:  # each panel its own: the field that moves its metric most
-                effects = {o: _effect(done, o, (metric,)) for o in others}
+                effects = {o: _effect(have, o, (metric,)) for o in others}
                 by = [max(others, key=effects.__getitem__)]
             over = [f for f in others if f not in by] + (["seeds"] if seeds else [])
             pooled = pooled or bool(over)
             series: dict[tuple, dict[Any, list[Mapping[str, Any]]]] = {}
             names: dict[tuple, str] = {}
-            for cell in done:
+            for cell in have:
                 key = tuple(_key(cell["values"][o]) for o in by)
                 series.setdefault(key, defaultdict(list))[_key(cell["values"][field])].append(cell)
                 names[key] = ", ".join(f"{o} = {value_label(cell['values'][o])}" for o in by)
@@ -787,15 +815,15 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
                 ax.legend(fontsize=8, loc="best")
             low, high = min(drawn), max(drawn)
             log_y = low > 0 and high >= 10**LOG_DECADES * low
-            if log_y:  # from 0 the smaller values would all lie on the axis
+            if log_y:  # on a linear axis the smaller values would all lie at its foot
                 ax.set_yscale("log")
                 ax.set_ylim(low / 1.5, high * 1.5)
-            else:
-                floor, ceiling = min(low, 0.0), max(high, 0.0)
-                span = ceiling - floor or 1.0
-                ax.set_ylim(floor - (0.04 * span if floor < 0 else 0.0), ceiling + 0.1 * span)
+            else:  # fitted to the values: the title says how far apart they are
+                ax.margins(y=0.1)
             ax.set_ylabel(ylabel + (" (log scale)" if log_y else ""))
             lines = [f"{heading} against {field}"]
+            if measures:
+                lines.append(f"({measures})")
             if over:
                 lines.append(f"each point the mean over {', '.join(over)}")
             spread = _range_text(low, high, unit)
@@ -820,7 +848,8 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
     else:
         how = "one cell per point"
     counted = f"{len(done)} of {len(cells)} cells succeeded"
-    figure.suptitle(f"{title or 'Sweep'} over {' x '.join(fields)}: {counted}\n{how}", fontsize=10)
+    # the title on a line of its own: with a sweep's id it is as wide as one column
+    figure.suptitle(f"{title or 'Sweep'}\nover {' x '.join(fields)}: {counted}\n{how}", fontsize=10)
     figure.tight_layout()
     return figure
 

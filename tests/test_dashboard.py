@@ -444,6 +444,44 @@ def test_compare_shows_the_differing_fields_and_the_curves_overlaid(tab, client,
     tab.check()
 
 
+def test_a_sweeps_cells_show_their_quality_and_their_values_in_the_jobs_list(tab, client, shots):
+    name = "<b>tau</b>"
+    sweep = client.post(
+        "/v1/sweeps", json={"base": TINY, "grid": {"tau": [1.0, 5.0]}, "name": name}
+    ).json()
+    tab.open(f"#/sweeps/{sweep['id']}")
+    tab.live()
+    tab.page.wait_for_selector("#cells tbody tr[data-status]")
+    tab.page.wait_for_function(ALL_CELLS, arg="succeeded")
+    sweep = client.get(f"/v1/sweeps/{sweep['id']}").json()
+    for cell in sweep["cells"]:
+        row = tab.page.locator(f"#cells tr[data-job-id='{cell['job_id']}']")
+        quality = cell["quality"]
+        neu = row.locator("td[data-column='NEU']").inner_text()
+        assert neu == f"{quality['normalised_expected_utility']:.3f}"
+        target = row.locator("td[data-column='target only: target']").inner_text()
+        assert target == f"{100 * quality['target_only_target_rate']:.1f}%"
+    header = tab.page.locator("#cells th", has_text="final global HV")
+    assert "not how the policy plays" in header.get_attribute("title")
+    tab.page.wait_for_function("() => document.getElementById('sweep-figure')?.naturalWidth > 0")
+    tab.shot(shots, "sweep-quality")
+
+    # the list: the name above the id, as text
+    tab.open("#/sweeps")
+    cell = tab.page.locator(f"#sweeps tr[data-sweep-id='{sweep['id']}'] td").first
+    cell.wait_for()
+    assert cell.inner_text() == f"{name}\n{sweep['id']}"
+    # the jobs list: each cell's job named by its values, the sweep's name as text
+    tab.open()
+    tab.live()
+    for value, cell in zip(("1", "5"), sweep["cells"], strict=True):
+        link = _row(tab, cell["job_id"]).locator("td.name a").first
+        link.wait_for()
+        assert link.inner_text() == f"{name} · tau={value}"
+    assert tab.page.locator("#jobs b").count() == 0
+    tab.check()
+
+
 def test_compare_smooths_every_job_over_one_window(tab, client, shots):
     """Two runs of one config, 40 and 100 episodes: the same values for their first 40
     episodes, and so the same moving mean over them (a twentieth of 40: 2 episodes)."""

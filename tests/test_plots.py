@@ -213,16 +213,20 @@ def test_a_sweep_over_alpha_and_seed_draws_alpha_with_the_seeds_as_spread():
     np.testing.assert_allclose(mean, [1.918 + 1e-4 * a + 2e-5 for a in (0.01, 0.1, 0.2)])
     np.testing.assert_allclose(bars[:, 0], [1.918 + 1e-4 * a for a in (0.01, 0.1, 0.2)])
     np.testing.assert_allclose(bars[:, 1], [1.918 + 1e-4 * a + 4e-5 for a in (0.01, 0.1, 0.2)])
-    # plain: from 0, no offset; the title gives the range the axis does not blow up
-    assert hv_ax.get_ylim()[0] == 0 and _no_offset(figure)
-    assert "cells from 1.9180 to 1.9181 m³" in hv_ax.get_title()
+    # fitted to the values, no offset; the title gives the range and how close it is
+    low, high = hv_ax.get_ylim()
+    assert 1.9179 < low < 1.918 and 1.91805 < high < 1.9182 and _no_offset(figure)
+    assert "cells from 1.9180 to 1.9181 m³, 0.0031% apart" in hv_ax.get_title()
+    assert "Final global hypervolume of the learned Q-sets against alpha" in hv_ax.get_title()
+    assert "not how the policy plays" in hv_ax.get_title()
     assert "each point the mean over seeds" in hv_ax.get_title()
     # wall times of under a second keep their decimals
     assert wall_ax.get_ylabel() == "wall time per job (s)"
     assert "cells from 0.410 to 0.510 s" in wall_ax.get_title()
-    assert "0.1" in [t.get_text() for t in wall_ax.get_yticklabels()]
+    ticks = [t.get_text() for t in wall_ax.get_yticklabels()]
+    assert "0.50" in ticks and all("." in t for t in ticks), ticks
     title = figure._suptitle.get_text()
-    assert title.startswith("Sweep a (sweep_1) over alpha x seed: 9 of 9 cells succeeded")
+    assert title.startswith("Sweep a (sweep_1)\nover alpha x seed: 9 of 9 cells succeeded")
     assert "mean of its cells (seeds 0, 1, 2); bar: min to max" in title
 
 
@@ -287,7 +291,7 @@ def test_past_max_series_each_panel_draws_the_field_that_moves_it_and_decades_ge
     # five decades: a log axis, named, and the range in significant digits
     assert h_hv.get_yscale() == "log" and h_hv.get_ylabel().endswith("(log scale)")
     assert "cells from 0.00316 to 31.6 m³" in h_hv.get_title()
-    assert h_wall.get_yscale() == "linear" and h_wall.get_ylim()[0] == 0
+    assert h_wall.get_yscale() == "linear" and h_wall.get_ylim()[0] > 0  # 31 s to 125 s
     for ax in (h_hv, h_wall):  # each panel its own legend
         assert ax.get_legend() is not None
 
@@ -357,6 +361,24 @@ def test_jobs_compared_are_smoothed_over_one_window_so_equal_values_draw_equal_c
     assert short[0, 0] == long[0, 0] == 4  # the mean of 5 episodes, drawn at its last
     np.testing.assert_array_equal(long[: len(short)], short)
     assert "moving mean of 5 episodes, every job's" in hv_ax.get_title()
+
+
+def test_a_sweep_with_evaluated_cells_draws_their_normalised_expected_utility_first():
+    fields, cells = _sweep({"tau": [1.0, 5.0], "seed": [0, 1]}, hv=lambda v: 30.0 + v["tau"])
+    for cell in cells:
+        cell["neu"] = 0.8 + 0.02 * cell["values"]["tau"] + 0.01 * cell["values"]["seed"]
+    cells[-1]["neu"] = None  # evaluated before the service measured it
+    neu_ax, hv_ax, wall_ax = plots.sweep_figure(fields, cells).axes
+    assert neu_ax.get_ylabel() == "normalised expected utility (1: the planner's)"
+    assert neu_ax.get_title().startswith("Normalised expected utility of the policy against tau")
+    assert "higher is better" in neu_ax.get_title()
+    ((_, mean, _),) = _series(neu_ax).values()
+    np.testing.assert_allclose(mean, [0.825, 0.9])  # tau = 5: its one cell with a NEU
+    assert "cells from 0.820 to 0.900" in neu_ax.get_title()
+    low, high = neu_ax.get_ylim()
+    assert 0.81 < low < 0.82 and 0.9 < high < 0.91  # fitted: not from 0
+    assert hv_ax.get_ylabel() == "final global hypervolume (m³)"
+    assert wall_ax.get_ylabel() == "wall time per job (s)"
 
 
 @pytest.mark.parametrize(

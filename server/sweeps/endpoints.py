@@ -58,8 +58,9 @@ def delete_sweep(sweep_id: SweepID, db: DatabaseDep, token: TokenDep, request: R
 async def sweep_figure(
     sweep_id: SweepID, db: DatabaseDep, token: TokenDep, request: Request
 ) -> Response:
-    """The final global hypervolume and the wall time against each swept field: the other
-    swept fields as series, over the seeds the mean with min to max (`mofql.plots`)."""
+    """The normalised expected utility of the cells' policies, their final global
+    hypervolume and wall time against each swept field: the other swept fields as series,
+    over the seeds the mean with min to max (`mofql.plots.sweep_figure`)."""
     request.app.state.figures.check_room()  # a full queue is a 503 before anything is read
     args = await run_in_threadpool(service.figure_cells, db, sweep_id, token)
     return await render(request, "sweep_figure", *args)

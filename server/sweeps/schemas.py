@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from mofql.config import PRESETS
-from server.jobs.schemas import TrainConfigBody
+from server.jobs.schemas import Quality, TrainConfigBody
 
 
 class SweepCreate(BaseModel):
@@ -29,8 +29,16 @@ class SweepCell(BaseModel):
     job_id: str
     status: str
     episodes_done: int
-    final_global_hypervolume: float | None = Field(description="after the last episode")
+    final_global_hypervolume: float | None = Field(
+        description="of the learned Q-sets after the last episode (m^3): what training "
+        "measures of the Q-values, not how the policy plays (that is `quality`); null unless "
+        "the cell succeeded"
+    )
     wall_time: float = Field(description="seconds of training")
+    quality: Quality | None = Field(
+        description="the headline of the cell's evaluation, as its job's; null until it has "
+        "succeeded"
+    )
 
 
 class SweepRead(BaseModel):

@@ -17,7 +17,7 @@ from server.auth import TokenIdentity
 from server.auth.repository import owned
 from server.db import Database
 from server.jobs import repository as jobs
-from server.jobs.schemas import TrainConfigBody
+from server.jobs.schemas import Quality, TrainConfigBody
 from server.jobs.service import (
     cancel_unfinished,
     check_quota,
@@ -133,6 +133,7 @@ def _read(session: Session, sweep: Sweep) -> SweepRead:
                     job.latest_global_hypervolume if job.status == JobStatus.succeeded else None
                 ),
                 wall_time=job.wall_time,
+                quality=None if job.quality is None else Quality.model_validate(job.quality),
             )
             for job in rows
         ],
@@ -227,8 +228,9 @@ def figure_cells(
     db: Database, sweep_id: str, token: TokenIdentity
 ) -> tuple[list[str], list[dict[str, Any]], str]:
     """The arguments of `mofql.plots.sweep_figure`: the swept fields, each cell's values of
-    them, final global hypervolume (None unless it succeeded) and wall time, and a title
-    naming the sweep; 409 before a cell has succeeded."""
+    them, final global hypervolume (None unless it succeeded), wall time and normalised
+    expected utility (None unless its evaluation has one), and a title naming the sweep;
+    409 before a cell has succeeded."""
     with db.read() as session:
         sweep = _sweep_or_404(session, sweep_id, token)
         cells = [
@@ -236,6 +238,7 @@ def figure_cells(
                 "values": job.sweep_cell or {},
                 "hv": job.latest_global_hypervolume if job.status == JobStatus.succeeded else None,
                 "wall": job.wall_time,
+                "neu": (job.quality or {}).get("normalised_expected_utility"),
             }
             for job in repository.cells(session, sweep.pk)
         ]

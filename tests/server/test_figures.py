@@ -113,13 +113,20 @@ def test_a_sweep_over_alpha_and_seed_draws_alpha_on_an_axis(client):
     served = _png(client.get(f"/v1/sweeps/{sweep['id']}/figure.png"))
     # the figure of what GET /v1/sweeps/{id} says, drawn here: the same PNG
     cells = [
-        {"values": c["values"], "hv": c["final_global_hypervolume"], "wall": c["wall_time"]}
+        {
+            "values": c["values"],
+            "hv": c["final_global_hypervolume"],
+            "wall": c["wall_time"],
+            "neu": c["quality"]["normalised_expected_utility"],
+        }
         for c in sweep["cells"]
     ]
     title = f"Sweep alpha-study ({sweep['id']})"
     figure = plots.sweep_figure(sweep["fields"], cells, title)
-    hv_ax, wall_ax = figure.axes  # one column: alpha; the seeds are its spread
-    assert hv_ax.get_xlabel() == wall_ax.get_xlabel() == "alpha"
+    # one column: alpha, the seeds its spread; the cells' quality first
+    neu_ax, hv_ax, wall_ax = figure.axes
+    assert neu_ax.get_xlabel() == hv_ax.get_xlabel() == wall_ax.get_xlabel() == "alpha"
+    assert neu_ax.get_ylabel().startswith("normalised expected utility")
     assert [t.get_text() for t in hv_ax.get_xticklabels()] == ["0.1", "0.5"]
     assert "seeds 0, 1" in figure._suptitle.get_text()
     assert served == plots.png(figure)

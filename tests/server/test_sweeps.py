@@ -36,6 +36,7 @@ def test_a_sweep_runs_one_job_per_cell_and_tabulates_them(client):
         assert job["config"]["episodes"] == 5
         assert cell["final_global_hypervolume"] == job["progress"]["global_hypervolume"]
         assert cell["wall_time"] > 0
+        assert cell["quality"] == job["quality"] and cell["quality"] is not None
         # each cell's job named by the sweep and its values, told apart in a list of jobs
         values = cell["values"]
         assert job["name"] == f"grid · n_rays={values['n_rays']}, tau={values['tau']:g}"

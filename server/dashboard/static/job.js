@@ -5,7 +5,7 @@ import { ApiError, get } from "./api.js";
 import { bus } from "./bus.js";
 import { curves, run } from "./charts.js";
 import { actions, configSchema } from "./jobs.js";
-import { badge, h, notice, number, progressBar, rate, seconds, when } from "./util.js";
+import { badge, fixed, h, notice, number, progressBar, rate, seconds, when } from "./util.js";
 
 const OUTCOMES = ["target", "captured", "collision", "out_of_bounds", "timeout"];
 
@@ -42,8 +42,6 @@ function attemptsTable(attempts) {
         h("td", {}, a.error ? h("pre", { class: "error" }, a.error) : "")))),
   );
 }
-
-const fixed = (value, digits) => (value === null || value === undefined ? "–" : Number(value).toFixed(digits));
 
 function quality(job, evaluation) {
   const q = job.quality;

@@ -3,7 +3,7 @@
 
 import { ApiError, del, download, get, post } from "./api.js";
 import { bus } from "./bus.js";
-import { badge, h, notice, number, progressBar, rate, when } from "./util.js";
+import { badge, fixed, h, notice, number, progressBar, rate, when } from "./util.js";
 
 const STATUSES = ["queued", "running", "succeeded", "failed", "cancelled"];
 const FINISHED = new Set(["succeeded", "failed", "cancelled"]);
@@ -74,7 +74,7 @@ function row(job, selected, changed) {
     h("td", { class: "num" }, q ? rate(q.obstacle_only_collision_rate) : "–"),
     h("td", { class: "num" }, q ? rate(q.evade_only_capture_rate) : "–"),
     h("td", { class: "num" }, q ? number(q.return_hypervolume, 4) : "–"),
-    h("td", { class: "num", dataset: { quality: "neu" } }, q?.normalised_expected_utility == null ? "–" : q.normalised_expected_utility.toFixed(3)),
+    h("td", { class: "num", dataset: { quality: "neu" } }, fixed(q?.normalised_expected_utility, 3)),
     h("td", {}, when(job.created_at)),
     h("td", {}, actions(job, changed)),
   );

@@ -3,9 +3,20 @@
 
 import { ApiError, blob, del, get, post } from "./api.js";
 import { bus } from "./bus.js";
-import { badge, h, notice, number, seconds, throttle, when } from "./util.js";
+import { badge, fixed, h, notice, number, rate, seconds, throttle, when } from "./util.js";
 
 const value = (v) => (typeof v === "number" ? String(v) : JSON.stringify(v));
+// a cell's columns after its swept values: the header, its tooltip, the cell's value, and
+// whether it is a number (aligned right)
+const COLUMNS = [
+  { name: "job", shown: (cell) => h("a", { href: `#/jobs/${cell.job_id}` }, cell.job_id) },
+  { name: "status", shown: (cell) => badge(cell.status) },
+  { name: "episodes", num: true, shown: (cell) => number(cell.episodes_done) },
+  { name: "NEU", num: true, title: "normalised expected utility of the cell's policy (its evaluation): of the planner's, higher is better", shown: (cell) => fixed(cell.quality?.normalised_expected_utility, 3) },
+  { name: "target only: target", num: true, title: "share of the held-out starts on which the target-only preference reaches the target (its evaluation)", shown: (cell) => (cell.quality ? rate(cell.quality.target_only_target_rate) : "–") },
+  { name: "final global HV (m³)", num: true, title: "global hypervolume of the learned Q-sets after the last episode: what training measures of the Q-values, not how the policy plays", shown: (cell) => number(cell.final_global_hypervolume, 5) },
+  { name: "wall time", num: true, title: "time spent training", shown: (cell) => seconds(cell.wall_time) },
+];
 
 export function sweepsPage(main) {
   const body = h("tbody");
@@ -19,7 +30,7 @@ export function sweepsPage(main) {
       const page = await get("sweeps?limit=100");
       body.replaceChildren(...page.items.map((sweep) =>
         h("tr", { dataset: { sweepId: sweep.id } },
-          h("td", {}, h("a", { href: `#/sweeps/${sweep.id}` }, sweep.name || sweep.id), sweep.name ? h("small", {}, sweep.id) : null),
+          h("td", { class: "name" }, h("a", { href: `#/sweeps/${sweep.id}` }, sweep.name || sweep.id), sweep.name ? h("small", {}, sweep.id) : null),
           h("td", {}, when(sweep.created_at)), h("td", {}, sweep.fields.join(", ")), h("td", { class: "num" }, sweep.cells.length),
           h("td", {}, Object.entries(sweep.counts).map(([status, n]) => [badge(status), ` ${n} `])), h("td", {}, sweep.done ? "yes" : "no"))));
       if (!page.items.length) body.append(h("tr", {}, h("td", { colspan: 6, class: "empty" }, "No sweep yet.")));
@@ -82,13 +93,11 @@ export function sweepPage(main, { id }) {
         h("a", { class: "button", href: `#/compare?jobs=${sweep.cells.map((c) => c.job_id).join(",")}` }, "compare its jobs")),
     );
     table.replaceChildren(
-      h("thead", {}, h("tr", {}, sweep.fields.map((f) => h("th", {}, f)), ["job", "status", "episodes", "final global HV", "wall time"].map((t) => h("th", {}, t)))),
+      h("thead", {}, h("tr", {}, sweep.fields.map((f) => h("th", {}, f)), COLUMNS.map((c) => h("th", { title: c.title }, c.name)))),
       h("tbody", {}, sweep.cells.map((cell) =>
         h("tr", { dataset: { jobId: cell.job_id, status: cell.status } },
           sweep.fields.map((f) => h("td", { class: "num" }, value(cell.values[f]))),
-          h("td", {}, h("a", { href: `#/jobs/${cell.job_id}` }, cell.job_id)), h("td", {}, badge(cell.status)),
-          h("td", { class: "num" }, cell.episodes_done), h("td", { class: "num" }, number(cell.final_global_hypervolume, 5)),
-          h("td", { class: "num" }, seconds(cell.wall_time))))),
+          COLUMNS.map((c) => h("td", { class: c.num ? "num" : null, dataset: { column: c.name } }, c.shown(cell)))))),
     );
     const done = sweep.counts.succeeded || 0;
     if (done !== succeeded) {

@@ -25,6 +25,8 @@ export function number(value, digits = 3) {
   return Number(value).toPrecision(digits);
 }
 
+export const fixed = (value, digits) => (value === null || value === undefined ? "–" : Number(value).toFixed(digits));
+
 export const rate = (value) => (value === null || value === undefined ? "–" : `${(100 * value).toFixed(1)}%`);
 
 export function when(iso) {
