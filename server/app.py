@@ -9,6 +9,7 @@ import hashlib
 import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
@@ -24,6 +25,7 @@ from server.jobs.endpoints import router as jobs_router
 from server.jobs.events import JobEvents
 from server.jobs.events import router as events_router
 from server.jobs.retention import Retention
+from server.jobs.schemas import TrainConfigBody
 from server.policies.endpoints import router as policies_router
 from server.policies.service import policy_file
 from server.policy_cache import PolicyCache
@@ -162,6 +164,29 @@ class DocsPolicy:
         ).encode()
 
 
+def with_server_limits(app: FastAPI, settings: Settings) -> None:
+    """The OpenAPI document of `app` with `TrainConfig`'s bounds as the service takes them:
+    this server's where its limits are tighter than the core's (`MOFQL_MAX_EPISODES`,
+    `MOFQL_MAX_RAYS`), and an integer's as the integer it is (FastAPI's model of the
+    document holds a bound as a float: a seed's, 2^63 - 1, would read 9.223372036854776e+18).
+    What a client reads there (the dashboard's form) is what the service takes."""
+    document = app.openapi
+    exact = TrainConfigBody.model_json_schema()["properties"]
+    bounds = ("minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum")
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            config = document()["components"]["schemas"]["TrainConfig"]["properties"]
+            for name, spec in config.items():
+                if spec.get("type") == "integer":
+                    spec.update({k: v for k, v in exact[name].items() if k in bounds})
+            for name, most in (("episodes", settings.max_episodes), ("n_rays", settings.max_rays)):
+                config[name]["maximum"] = min(config[name]["maximum"], most)
+        return app.openapi_schema or document()
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
 
@@ -208,6 +233,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         swagger_ui_parameters={"validatorUrl": None},
     )
     app.state.settings = settings
+    with_server_limits(app, settings)
 
     problems.install(app)
     dashboard.install(app)  # GET /: the web dashboard (server/dashboard), its assets under /ui

@@ -209,6 +209,43 @@ def test_a_validation_error_shows_at_its_field(tab, shots):
     tab.check(422)
 
 
+NUMBER = re.compile(r"^(\u2013|-?\d{1,3}(,\d{3})*(\.\d+)?)$")  # 9,737 and 10,814.2, no 1.081e+4
+
+
+def test_numbers_are_written_alike_and_the_form_shows_the_services_bounds_whole(
+    tab, client, trained, shots
+):
+    wait_for(client, trained["id"])
+    tab.open()
+    tab.live()
+    tab.page.wait_for_selector(f"#jobs tr[data-job-id='{trained['id']}']")
+    written = tab.page.evaluate(
+        """async () => { const { number } = await import('./ui/static/util.js');
+             return [number(10814.3, 4), number(9737.2, 4), number(9737), number(12345678),
+                     number(1.23456, 4), number(0.000123, 3), number(-1500.5, 3)]; }"""
+    )
+    assert written == ["10,814", "9,737", "9,737", "12,345,678", "1.235", "0.000123", "-1,501"]
+    hv = tab.page.locator("#jobs tbody tr[data-status] td:nth-child(5)").all_inner_texts()
+    assert hv and all(NUMBER.match(text) for text in hv), hv
+
+    tab.page.click("#new-job summary")
+    tab.page.click("#submit-form details summary")  # every setting
+    properties = client.get("/openapi.json").json()["components"]["schemas"]["TrainConfig"]
+    hints = tab.page.locator("#submit-form .field[data-field] small.hint")
+    for hint in hints.all():
+        field = hint.evaluate("h => h.closest('.field').dataset.field")
+        # shown whole: nothing cut off below its box
+        assert hint.evaluate("h => h.scrollHeight <= h.clientHeight + 1"), field
+        if field in properties["properties"]:
+            assert hint.inner_text().startswith(properties["properties"][field]["description"])
+    hint = tab.page.locator(".field[data-field='episodes'] small.hint").inner_text()
+    assert hint.endswith("(≥ 1, ≤ 1,000,000)")  # MOFQL_MAX_EPISODES, not the core's 10,000,000
+    hint = tab.page.locator(".field[data-field='seed'] small.hint").inner_text()
+    assert hint.endswith("(≥ 0, ≤ 9,223,372,036,854,775,807)")  # 2^63 - 1 exactly
+    tab.page.locator("#submit-form").screenshot(path=str(shots / "form-hints.png"))
+    tab.check()
+
+
 def test_cancel_works_from_the_page(tab, client):
     job = submit(client, LONG, name="to cancel")
     tab.open()

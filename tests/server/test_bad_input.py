@@ -73,6 +73,20 @@ def test_every_number_of_the_config_schema_is_bounded(client):
     assert answer.json()["errors"][0]["field"] == "config.reference.2"
 
 
+def test_the_config_schema_bounds_are_what_this_server_takes(client):
+    """The document says the server's own limits where they are tighter than the core's,
+    and an integer's bound exactly (a float would turn a seed's 2^63 - 1 into 2^63)."""
+    properties = client.get("/openapi.json").json()["components"]["schemas"]["TrainConfig"]
+    properties = properties["properties"]
+    assert FIELDS["episodes"].metadata["high"] == 10_000_000
+    assert properties["episodes"]["maximum"] == 1_000_000  # MOFQL_MAX_EPISODES
+    assert properties["n_rays"]["maximum"] == 200  # MOFQL_MAX_RAYS
+    assert properties["seed"]["maximum"] == 2**63 - 1 and properties["episodes"]["minimum"] == 1
+    assert isinstance(properties["seed"]["maximum"], int)
+    over = client.post("/v1/jobs", json={"config": {"episodes": 1_000_001}})
+    assert over.status_code == 422 and over.json()["errors"][0]["field"] == "config.episodes"
+
+
 def test_nan_and_infinity_are_refused(client):
     answer = client.post(
         "/v1/jobs",

@@ -12,13 +12,25 @@ const HEADER_TITLES = { NEU: "normalised expected utility: of the planner's; hig
 // shown first in the form; every other setting is under "All settings"
 const COMMON = ["episodes", "n_rays", "seed", "tau", "gamma", "alpha", "exploration", "preference_measure", "inputs", "probe_every"];
 
+const BOUNDS = new Set(["minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum"]);
+
 let schemaPromise = null;
-// TrainConfig's JSON schema, from the OpenAPI document the service serves
+// TrainConfig's JSON schema, from the OpenAPI document the service serves (its bounds this
+// server's limits). A bound past 2^53 (a seed's, 2^63 - 1) is read as the exact integer it
+// is written as (a BigInt), which a JavaScript number would round.
 export function configSchema() {
+  const exact = (key, value, context) =>
+    BOUNDS.has(key) && Number.isInteger(value) && !Number.isSafeInteger(value) && context?.source ? BigInt(context.source) : value;
   schemaPromise ??= fetch("openapi.json")
-    .then((answer) => answer.json())
-    .then((document) => document.components.schemas.TrainConfig);
+    .then((answer) => answer.text())
+    .then((text) => JSON.parse(text, exact).components.schemas.TrainConfig);
   return schemaPromise;
+}
+
+// A bound as the service has it: an integer whole, with thousands separators.
+function bound(value) {
+  if (typeof value === "bigint") return value.toLocaleString("en-US");
+  return Number.isInteger(value) ? number(value) : String(value);
 }
 
 // The buttons of a job, each one of the API's routes; `changed(job)` after one succeeded.
@@ -92,10 +104,10 @@ function field(name, spec, required = false) {
     input = h("input", { id, name, type: "text", inputmode: kind === "number" ? "decimal" : null, placeholder: shown, autocomplete: "off", required, dataset: { kind } });
   }
   const bounds = [];
-  if (spec.minimum !== undefined) bounds.push(`≥ ${spec.minimum}`);
-  if (spec.exclusiveMinimum !== undefined) bounds.push(`> ${spec.exclusiveMinimum}`);
-  if (spec.maximum !== undefined) bounds.push(`≤ ${spec.maximum}`);
-  if (spec.exclusiveMaximum !== undefined) bounds.push(`< ${spec.exclusiveMaximum}`);
+  if (spec.minimum !== undefined) bounds.push(`≥ ${bound(spec.minimum)}`);
+  if (spec.exclusiveMinimum !== undefined) bounds.push(`> ${bound(spec.exclusiveMinimum)}`);
+  if (spec.maximum !== undefined) bounds.push(`≤ ${bound(spec.maximum)}`);
+  if (spec.exclusiveMaximum !== undefined) bounds.push(`< ${bound(spec.exclusiveMaximum)}`);
   return h(
     "div",
     { class: "field", dataset: { field: name } },

@@ -19,10 +19,20 @@ export const h = (tag, attributes, ...children) => fill(document.createElement(t
 export const s = (tag, attributes, ...children) =>
   fill(document.createElementNS("http://www.w3.org/2000/svg", tag), attributes, children);
 
+const formats = new Map();
+function format(options) {
+  const key = JSON.stringify(options);
+  if (!formats.has(key)) formats.set(key, new Intl.NumberFormat("en-US", options));
+  return formats.get(key);
+}
+
+// A number as every page writes one: thousands separated, never in scientific notation
+// (9,737 beside 10,814, not 1.081e+4); `digits` significant digits, but no digit before
+// the point dropped.
 export function number(value, digits = 3) {
   if (value === null || value === undefined || Number.isNaN(value)) return "–";
-  if (Number.isInteger(value) && Math.abs(value) < 1e6) return String(value);
-  return Number(value).toPrecision(digits);
+  if (Number.isInteger(value) || Math.abs(value) >= 10 ** digits) return format({ maximumFractionDigits: 0 }).format(value);
+  return format({ minimumSignificantDigits: digits, maximumSignificantDigits: digits }).format(value);
 }
 
 export const fixed = (value, digits) => (value === null || value === undefined ? "–" : Number(value).toFixed(digits));
@@ -48,9 +58,9 @@ export function progressBar(progress) {
   const share = progress.total ? progress.episode / progress.total : 0;
   return h(
     "div",
-    { class: "progress", title: `${progress.episode} of ${progress.total} episodes`, dataset: { episode: progress.episode, total: progress.total } },
+    { class: "progress", title: `${number(progress.episode)} of ${number(progress.total)} episodes`, dataset: { episode: progress.episode, total: progress.total } },
     h("div", { class: "bar", style: `width: ${(100 * share).toFixed(1)}%` }),
-    h("span", {}, `${progress.episode} / ${progress.total}`),
+    h("span", {}, `${number(progress.episode)} / ${number(progress.total)}`),
   );
 }
 
