@@ -7,6 +7,7 @@ refresh the committed ones) or, without it, to the test's temporary directory.""
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -20,13 +21,16 @@ from urllib.parse import urlsplit
 import httpx
 import pytest
 
+from mofql.config import TrainConfig
 from tests.service import TINY, Service, submit, wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright (the dev extra)")
+Image = pytest.importorskip("PIL.Image", reason="pillow (matplotlib's, the dev extra)")
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 H10 = {"episodes": 60, "n_rays": 10, "eval_starts": 2, "max_steps": 150, "seed": 4}
 LONG = {**TINY, "episodes": 100000}  # runs until it is cancelled
+TEXTS = "(elements) => elements.map((e) => e.textContent)"
 ALL_CELLS = (
     "(s) => [...document.querySelectorAll('#cells tbody tr')].every(r => r.dataset.status === s)"
 )
@@ -423,6 +427,87 @@ def test_the_explorer_draws_the_rollout_of_the_preference_and_the_start(
         tab.page.keyboard.press("ArrowLeft")
     tab.page.wait_for_timeout(800)
     tab.shot(shots, "explorer")
+    tab.check()
+
+
+def _inside(box: dict, outer: dict, slack: float = 0.5) -> bool:
+    return (
+        box["x"] >= outer["x"] - slack
+        and box["y"] >= outer["y"] - slack
+        and box["x"] + box["width"] <= outer["x"] + outer["width"] + slack
+        and box["y"] + box["height"] <= outer["y"] + outer["height"] + slack
+    )
+
+
+def _ink_at_the_edges(png: bytes, strip: int = 3) -> int:
+    """Pixels of text or lines (dark) within `strip` pixels of the picture's edges: what a
+    label cut by the edge leaves there."""
+    image = Image.open(io.BytesIO(png)).convert("L")
+    width, height = image.size
+    pixels = image.load()
+    edges = [(x, y) for x in range(width) for y in (*range(strip), *range(height - strip, height))]
+    edges += [(x, y) for y in range(height) for x in (*range(strip), *range(width - strip, width))]
+    return sum(pixels[x, y] < 160 for x, y in edges)
+
+
+def test_the_explorer_says_what_it_shows(tab, client, trained, shots):
+    """The preset buttons set both angles and their labels; the arena has ticks in metres;
+    the rules table says how many of the policy's rules fire; the 3-D front's axis titles
+    show whole."""
+    job = wait_for(client, trained["id"])
+    tab.open(f"#/explore/{job['id']}")
+    tab.page.wait_for_selector("#arena[data-drawn]", state="attached")
+    # evade only by the keyboard (theta pi/2, phi 0), then the target-only button
+    tab.page.focus("#theta")
+    tab.page.keyboard.press("End")
+    tab.page.focus("#phi")
+    tab.page.keyboard.press("Home")
+    tab.page.wait_for_function("() => document.getElementById('evader-path').dataset.phi === '0'")
+    tab.page.click("text=target only")
+    tab.page.wait_for_function(
+        "() => Number(document.getElementById('evader-path').dataset.phi) === Math.PI / 2"
+    )
+    shown = tab.page.locator(".slider output").all_inner_texts()
+    assert shown[:2] == ["1.571 rad (90.0°)", "1.571 rad (90.0°)"]  # theta, phi
+    assert tab.page.inner_text("#weights") == "weights: evade 0.00, target 1.00, obstacle 0.00"
+
+    # ticks every 2 m of the 10 m arena, on both axes, named, all within the picture
+    config = TrainConfig.from_stored(job["config"])
+    for axis in ("x", "y"):
+        ticks = tab.page.locator(f"#arena-axes text[data-axis='{axis}']")
+        assert ticks.evaluate_all(TEXTS) == ["0", "2", "4", "6", "8", "10"]
+    titles = tab.page.locator("#arena-axes text.axis-title")
+    assert titles.evaluate_all(TEXTS) == ["x (m)", "y (m)"]
+    arena = tab.page.locator("#arena").bounding_box()
+    for text in tab.page.locator("#arena-axes text").all():
+        assert _inside(text.bounding_box(), arena), text.text_content()
+
+    # the fired rules, counted against every rule of the policy's grid
+    state = json.loads(tab.page.get_attribute("#evader-path", "data-state"))
+    act = client.post(
+        f"/v1/policies/{job['id']}/act",
+        json={"state": state, "theta": math.pi / 2, "phi": math.pi / 2},
+    ).json()
+    tab.page.wait_for_function(
+        "(n) => document.querySelectorAll('#rules table.rules tbody tr').length === n",
+        arg=len(act["rules"]),
+    )
+    count = tab.page.inner_text("#rules-count")
+    assert count.startswith(
+        f"{len(act['rules'])} of {config.rule_count():,} rules fire at this state"
+    )
+    assert "the others have strength 0 here" in count
+
+    # the 3-D front: no axis title (nor tick label) cut by the edges of its scene, the
+    # WebGL canvas it is drawn in; the legend beside it, within the plot
+    tab.page.wait_for_selector("#front[data-chosen] .gl-container canvas", state="attached")
+    tab.page.wait_for_timeout(500)  # the WebGL frame drawn
+    tab.page.mouse.move(0, 0)  # no hover label, no mode bar
+    scene = tab.page.locator("#front .gl-container canvas")
+    assert _ink_at_the_edges(scene.screenshot()) == 0
+    front = tab.page.locator("#front").bounding_box()
+    assert _inside(tab.page.locator("#front .legend").bounding_box(), front)
+    tab.shot(shots, "explorer-labels")
     tab.check()
 
 

@@ -16,6 +16,15 @@ const INPUTS = {
 };
 const AXES = { "evade only": [HALF_PI, 0], "target only": [HALF_PI, HALF_PI], "obstacle only": [0, 0] };
 const PBI_PENALTY = 5;
+const SETS = { distance: "distance_sets", heading: "angle_sets", bearing: "bearing_sets" };
+
+// The rules of the policy's grid: the product of each input's set count, as
+// TrainConfig.rule_count (an input's kind as mofql.fuzzy.input_kind); null for inputs not
+// known here.
+export function ruleCount(config) {
+  const kind = (name) => (name.startsWith("d_") ? "distance" : name === "b_E" ? "heading" : "bearing");
+  return INPUTS[config.inputs]?.reduce((n, name) => n * config[SETS[kind(name)]], 1) ?? null;
+}
 
 export function direction(theta, phi) {
   return [Math.sin(theta) * Math.cos(phi), Math.sin(theta) * Math.sin(phi), Math.cos(theta)];
@@ -81,7 +90,12 @@ function slider(id, text, min, max, value, step) {
   };
   input.addEventListener("input", update);
   update();
-  return { input, element: h("div", { class: "slider" }, h("label", { for: id }, text), input, shown) };
+  // set by the page (a preset, the stored start): the label too, no input event
+  const set = (value) => {
+    input.value = value;
+    update();
+  };
+  return { input, set, element: h("div", { class: "slider" }, h("label", { for: id }, text), input, shown) };
 }
 
 export function explorerPage(main, { id }) {
@@ -102,13 +116,14 @@ export function explorerPage(main, { id }) {
   const timing = h("small", { id: "timing", class: "hint" });
   const svg = s("svg", { id: "arena", class: "arena", role: "img", "aria-label": "the arena" });
   const world = s("g");
-  svg.append(world);
+  const axes = s("g", { id: "arena-axes", class: "axes" });
+  svg.append(world, axes);
 
   const presets = h("div", { class: "presets" }, Object.entries(AXES).map(([name, [t, p]]) =>
     h("button", { type: "button", class: "small", onclick: () => {
-      theta.input.value = t;
-      phi.input.value = p;
-      theta.input.dispatchEvent(new Event("input"));
+      theta.set(t);
+      phi.set(p);
+      change();
     } }, name)));
 
   main.append(
@@ -129,14 +144,17 @@ export function explorerPage(main, { id }) {
     return [Math.min(c.arena_width, Math.max(0, p.x)), Math.min(c.arena_height, Math.max(0, p.y))];
   }
 
-  // The field, the target and the obstacle once; the paths and the players on each change.
+  // The field with its metre ticks, the target and the obstacle once; the paths and the
+  // players on each change.
   const layer = { paths: s("g"), players: s("g") };
   function drawField() {
     const c = job.config;
     const W = c.arena_width;
     const H = c.arena_height;
-    svg.setAttribute("viewBox", `-0.3 -0.3 ${W + 0.6} ${H + 0.6}`);
+    const size = 0.035 * Math.max(W, H); // of the tick labels, in metres
+    svg.setAttribute("viewBox", `${-3.4 * size} -0.3 ${W + 3.4 * size + 0.3} ${H + 3.6 * size + 0.3}`);
     world.setAttribute("transform", `translate(0 ${H}) scale(1 -1)`);
+    drawTicks(W, H, size);
     const grid = [];
     for (let x = 1; x < W; x++) grid.push(s("line", { x1: x, y1: 0, x2: x, y2: H, class: "grid" }));
     for (let y = 1; y < H; y++) grid.push(s("line", { x1: 0, y1: y, x2: W, y2: y, class: "grid" }));
@@ -148,6 +166,25 @@ export function explorerPage(main, { id }) {
       s("circle", { cx: c.obstacle_x, cy: c.obstacle_y, r: c.obstacle_radius, class: "obstacle" }),
       layer.paths,
       layer.players,
+    );
+  }
+
+  // Ticks in metres below the field and left of it, at most 6 steps apart, and the axes'
+  // names, outside the flipped world so that the text stands upright.
+  function drawTicks(W, H, size) {
+    const step = [1, 2, 5, 10, 20, 50, 100, 200, 500].find((d) => Math.max(W, H) / d <= 6) ?? 1000;
+    const at = (end) => Array.from({ length: Math.floor(end / step + 1e-9) + 1 }, (_, i) => i * step);
+    axes.replaceChildren(
+      ...at(W).flatMap((x) => [
+        s("line", { x1: x, y1: H, x2: x, y2: H + 0.4 * size, class: "tick" }),
+        s("text", { x, y: H + 1.5 * size, "font-size": size, "text-anchor": "middle", class: "tick", dataset: { axis: "x" } }, number(x)),
+      ]),
+      ...at(H).flatMap((y) => [
+        s("line", { x1: -0.4 * size, y1: H - y, x2: 0, y2: H - y, class: "tick" }),
+        s("text", { x: -0.7 * size, y: H - y + 0.35 * size, "font-size": size, "text-anchor": "end", class: "tick", dataset: { axis: "y" } }, number(y)),
+      ]),
+      s("text", { x: W / 2, y: H + 3 * size, "font-size": size, "text-anchor": "middle", class: "axis-title" }, "x (m)"),
+      s("text", { transform: `translate(${-2.4 * size} ${H / 2}) rotate(-90)`, "font-size": size, "text-anchor": "middle", class: "axis-title" }, "y (m)"),
     );
   }
 
@@ -196,9 +233,12 @@ export function explorerPage(main, { id }) {
   function drawRules(action) {
     const names = INPUTS[job.config.inputs] || action.observation.map((_, i) => `x${i}`);
     rules.dataset.seq = String(sequence);
+    const total = ruleCount(job.config);
+    const fired = `${number(action.rules.length)}${total === null ? "" : ` of ${number(total)}`} rules`;
     rules.replaceChildren(
       h("p", {}, "Steering ", h("strong", { id: "steering" }, `${action.steering.toFixed(4)} rad (${((action.steering * 180) / Math.PI).toFixed(1)}°)`), " = Σ strength × action steering over the fired rules."),
       h("p", { class: "hint" }, "Inputs: ", names.map((n, i) => `${n} = ${number(action.observation[i], 3)}`).join(", ")),
+      h("p", { id: "rules-count" }, h("strong", {}, fired), " fire at this state, each with its normalised firing strength and the action it picks for the preference; the others have strength 0 here and play no part."),
       h("div", { class: "scroll" }, h("table", { class: "rules" }, h("thead", {}, h("tr", {}, ["rule", "strength", "action", "action steering"].map((t) => h("th", {}, t)))),
         h("tbody", {}, action.rules.map((r) => h("tr", {}, h("td", { class: "num" }, r.rule), h("td", { class: "num" }, r.strength.toFixed(3)), h("td", { class: "num" }, r.action), h("td", { class: "num" }, `${((r.action_steering * 180) / Math.PI).toFixed(1)}°`)))))),
     );
@@ -220,8 +260,13 @@ export function explorerPage(main, { id }) {
       trace(pick((r) => !r.non_dominated && r.ray !== c.ray), "dominated", { size: 3, color: "#bbbbbb" }),
       trace([c], `picked by θ ${t.toFixed(2)}, φ ${p.toFixed(2)} (${job.config.preference_measure})`, { size: 8, color: "#d62728", symbol: "diamond" }),
     ], {
-      height: 460, margin: { t: 10, r: 0, b: 0, l: 0 }, legend: { orientation: "h", y: 0 }, uirevision: "keep",
-      scene: { xaxis: { title: { text: "Q evade (EP)" } }, yaxis: { title: { text: "Q target (ET)" } }, zaxis: { title: { text: "Q obstacle (EO)" } } },
+      // the camera back from plotly's default (1.25, 1.25, 1.25) and lower, so that the
+      // cube's axis titles stay inside the scene, which clips them at its edges
+      height: 500, margin: { t: 10, r: 0, b: 0, l: 0 }, legend: { orientation: "h", y: 0 }, uirevision: "keep",
+      scene: {
+        camera: { eye: { x: 1.6, y: 1.6, z: 0.9 } },
+        xaxis: { title: { text: "Q evade (EP)" } }, yaxis: { title: { text: "Q target (ET)" } }, zaxis: { title: { text: "Q obstacle (EO)" } },
+      },
     }, { displaylogo: false, responsive: true });
   }
 
@@ -301,8 +346,8 @@ export function explorerPage(main, { id }) {
       const p = stored.state.pursuer;
       state = { evader: { x: e.x, y: e.y, heading: e.heading }, pursuer: { x: p.x, y: p.y } };
       drawField();
-      heading.input.value = e.heading;
-      heading.input.dispatchEvent(new Event("input"));
+      heading.set(e.heading);
+      change();
     } catch (error) {
       if (error instanceof ApiError && error.status === 404) main.replaceChildren(h("p", { class: "error" }, `No job ${id}.`));
       else if (!(error instanceof ApiError && error.status === 401)) notice(error.message, "error");
