@@ -108,3 +108,10 @@ def test_the_time_counts_the_evaluations_planning_within_its_cap():
     # figures each, twice (the copy written to the plan cache); none when it plans nothing
     assert evaluation_planning_bytes(base, 200) == 2 * 30 * 200 * (80 + 88)
     assert evaluation_planning_bytes(long, 200) == 0
+    # the least time step there is (5e-324 s, which the schema allows): the controllers'
+    # lookahead has no end, so the evaluation plans nothing, and the estimate says so
+    # (it once raised OverflowError: a 500 to POST /v1/jobs)
+    tiny = base.replace(dt=5e-324)
+    assert controller_seconds(tiny, 200) == math.inf
+    assert evaluation_planning_seconds(tiny, 200) == 0.0
+    assert math.isfinite(estimate(tiny).seconds)

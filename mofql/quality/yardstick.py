@@ -212,8 +212,10 @@ def planning_seconds(config: TrainConfig, starts: int, weights: int, settings: P
 def controller_seconds(config: TrainConfig, starts: int) -> float:
     """The estimated seconds of one core of the controllers' plays from `starts` starts (what
     `PlannerSettings.controllers` adds to a plan): every episode to max_steps, and
-    evade_to_target's lookahead, each of its headings played out, at every step."""
-    lookahead = HEADINGS * math.ceil((LOOKAHEAD + CONTINUATION) / config.dt)
+    evade_to_target's lookahead, each of its headings played out, at every step (without
+    end for a time step so small that the lookahead's steps overflow a float)."""
+    steps = (LOOKAHEAD + CONTINUATION) / config.dt
+    lookahead = HEADINGS * (math.ceil(steps) if math.isfinite(steps) else math.inf)
     per_step = len(CONTROLLERS) + lookahead
     return starts * config.max_steps * per_step * PLANNER_STEP_SECONDS
 
