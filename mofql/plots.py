@@ -16,8 +16,9 @@ covers nothing.
 - `curve_figure`: global hypervolume per episode (a learning curve), and beside it the
   training-time probes of the policy (outcome rates at the axis preferences, return
   hypervolume);
-- `sweep_figure`: the final global hypervolume and the wall time against each field a
-  sweep varied (the other varied fields as series, the seeds as spread);
+- `sweep_figure`: the normalised expected utility of each cell's policy, the final global
+  hypervolume of its Q-sets and the wall time against each field a sweep varied (the other
+  varied fields as series, the seeds as spread);
 - `synthetic_figure`: the convex / plane / concave fronts with their hypervolumes.
 
 Each `*_figure` returns a matplotlib Figure; `png(figure)` renders it."""
@@ -453,6 +454,16 @@ def front_figure(
     return figure
 
 
+def moving_mean(values: Any, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mean of each `window` consecutive `values` and the index of the last value of
+    each; the values themselves (and their indices) when `window` is 1 or more than them."""
+    series = np.asarray(values, dtype=np.float64)
+    if window <= 1 or len(series) < window:
+        return np.arange(len(series)), series
+    smooth = np.convolve(series, np.ones(window) / window, mode="valid")
+    return np.arange(window - 1, len(series)), smooth
+
+
 def curve_figure(
     hypervolumes: Sequence[float],
     title: str = "",
@@ -460,34 +471,30 @@ def curve_figure(
     probe_every: int = 0,
     probe_starts: int = 0,
     stride: int = 1,
+    episodes: int | None = None,
 ) -> Any:
     """Global hypervolume per episode, with a moving average; beside it the probes of the
     policy during training (`(episode, probe)` pairs, `mofql.evaluation.probe`): the rate
     of the wanted outcome at each axis preference, and the return hypervolume on an axis of
     its own. Without probes the second panel says why there are none. With `stride` > 1
-    each value is the mean of `stride` consecutive episodes (a long job's curve)."""
+    each value is the mean of `stride` consecutive episodes (a long job's curve), and
+    `episodes` the episodes they are of (by default `stride` a value)."""
     plt = load_pyplot()
     values = np.asarray(hypervolumes, dtype=np.float64)
-    episodes = np.arange(len(values)) * stride
+    first = np.arange(len(values)) * stride  # the first episode of each value
+    episodes = len(values) * stride if episodes is None else episodes
     figure, (ax, probe_ax) = plt.subplots(1, 2, figsize=(12.5, 4.4))
     raw = "per episode" if stride == 1 else f"mean of each {stride} episodes"
-    ax.plot(episodes, values, color="tab:blue", alpha=0.4, linewidth=0.8, label=raw)
+    ax.plot(first, values, color="tab:blue", alpha=0.4, linewidth=0.8, label=raw)
     window = max(1, len(values) // 20)
-    if len(values) >= window > 1:
-        smooth = np.convolve(values, np.ones(window) / window, mode="valid")
-        ax.plot(
-            episodes[window - 1 :],
-            smooth,
-            color="tab:blue",
-            label=f"mean of {window * stride}",
-        )
+    at, smooth = moving_mean(values, window)
+    if window > 1:
+        ax.plot(first[at], smooth, color="tab:blue", label=f"mean of {window * stride}")
     ax.set_xlabel("episode")
     ax.set_ylabel("global hypervolume (m³)")
-    ax.set_title(
-        "Global hypervolume of the learned Q-sets\n"
-        + _range_text(float(values.min()), float(values.max()), "m³", "episode"),
-        fontsize=9,
-    )
+    over = "episode 0" if episodes == 1 else f"episodes 0 to {episodes - 1:,}"
+    spread = _range_text(float(values.min()), float(values.max()), "m³")
+    ax.set_title(f"Global hypervolume of the learned Q-sets\nover {over}: {spread}", fontsize=9)
     _plain(ax)
     # below the axes, as the probes' legend: the curve may run through any corner
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
@@ -573,22 +580,21 @@ COMPARED = (
 
 def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
     """Learning curves of several jobs overlaid, a colour each: the global hypervolume
-    (a moving mean of 1/20 of the episodes) and, from the probes (`(episode, probe)`
-    pairs), the target-only target rate, the obstacle-only collision rate and the return
-    hypervolume. Each run: `{"label", "hypervolumes", "probes"}`."""
+    (a moving mean over one window for every job, a twentieth of the shortest job's
+    episodes, so that equal values draw equal curves) and, from the probes (`(episode,
+    probe)` pairs), the target-only target rate, the obstacle-only collision rate and the
+    return hypervolume. Each run: `{"label", "hypervolumes", "probes"}`, a value an
+    episode."""
     plt = load_pyplot()
     figure, axes = plt.subplots(2, 2, figsize=(12.5, 8.0))
     hv_ax, *probe_axes = axes.ravel()
     colours = plt.get_cmap("tab10")
+    window = max(
+        1, min((len(r["hypervolumes"]) for r in runs if r["hypervolumes"]), default=0) // 20
+    )
     for i, run in enumerate(runs):
         colour = colours(i % 10)
-        values = np.asarray(run["hypervolumes"], dtype=np.float64)
-        window = max(1, len(values) // 20)
-        if len(values) >= window > 1:
-            smooth = np.convolve(values, np.ones(window) / window, mode="valid")
-            hv_ax.plot(np.arange(window - 1, len(values)), smooth, color=colour, label=run["label"])
-        else:
-            hv_ax.plot(values, color=colour, label=run["label"])
+        hv_ax.plot(*moving_mean(run["hypervolumes"], window), color=colour, label=run["label"])
         probes = run["probes"]
         for ax, (key, _) in zip(probe_axes, COMPARED, strict=True):
             ax.plot(
@@ -599,7 +605,8 @@ def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
                 markersize=3,
                 label=run["label"],
             )
-    hv_ax.set_title("Global hypervolume of the learned Q-sets (moving mean)", fontsize=9)
+    smoothing = f"moving mean of {window} episodes, every job's" if window > 1 else "per episode"
+    hv_ax.set_title(f"Global hypervolume of the learned Q-sets ({smoothing})", fontsize=9)
     hv_ax.set_ylabel("global hypervolume (m³)")
     for ax, (key, label) in zip(probe_axes, COMPARED, strict=True):
         ax.set_title(f"Probe: {label}", fontsize=9)
@@ -619,12 +626,12 @@ def compare_figure(runs: Sequence[Mapping[str, Any]], title: str = "") -> Any:
     return figure
 
 
-def _value_label(value: Any) -> str:
+def value_label(value: Any) -> str:
     """A swept field's value as a label: numbers in their shortest form."""
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, list | tuple):
-        return "(" + ", ".join(_value_label(v) for v in value) + ")"
+        return "(" + ", ".join(value_label(v) for v in value) + ")"
     return str(value)
 
 
@@ -633,20 +640,23 @@ def _key(value: Any) -> Any:
     return tuple(_key(v) for v in value) if isinstance(value, list | tuple) else value
 
 
-def _range_text(low: float, high: float, unit: str, of: str = "cell") -> str:
-    """The values of every `of` from `low` to `high`, with as many decimals as it takes to
-    tell them apart, and, when they are within 5% of each other, how far apart they are."""
-    if low == high:
-        return f"every {of} {low:.4g} {unit}"
+def _range_text(low: float, high: float, unit: str) -> str:
+    """From `low` to `high` in `unit`, with as many decimals as it takes to tell them apart
+    (significant digits when they are decades apart), and, when they are within 5% of each
+    other, how far apart they are: "from 9,723 to 9,814 m³, 0.93% apart"; "4.20 m³" when
+    they are equal."""
+    unit = f" {unit}" if unit else ""
     if low > 0 and high >= 10**LOG_DECADES * low:  # decades apart: significant digits
-        return f"{of}s from {low:.3g} to {high:.3g} {unit}"
+        return f"from {low:.3g} to {high:.3g}{unit}"
     magnitude = max(abs(low), abs(high))
-    decimals = max(0, 2 - math.floor(math.log10(magnitude)))
+    decimals = max(0, 2 - math.floor(math.log10(magnitude))) if magnitude > 0 else 0
+    if low == high:
+        return f"{low:,.{decimals}f}{unit}"
     while f"{low:.{decimals}f}" == f"{high:.{decimals}f}" and decimals < 12:
         decimals += 1
     close = high - low < 0.05 * abs(high)
     apart = f", {100 * (high - low) / abs(high):.2g}% apart" if close else ""
-    return f"{of}s from {low:.{decimals}f} to {high:.{decimals}f} {unit}{apart}"
+    return f"from {low:,.{decimals}f} to {high:,.{decimals}f}{unit}{apart}"
 
 
 def _time_unit(seconds: float) -> tuple[str, float]:
@@ -683,18 +693,21 @@ def _effect(cells: Sequence[Mapping[str, Any]], field: str, metrics: Sequence[st
 def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], title: str = "") -> Any:
     """The sweep over `fields` (its grid's, in order) from its `cells`: each `values` (the
     cell's value of every field), `hv` (its final global hypervolume, None unless it
-    succeeded) and `wall` (seconds of training).
+    succeeded), `wall` (seconds of training) and `neu` (the normalised expected utility of
+    its evaluation, against the planner; None or absent when it has none).
 
-    A column per swept field other than `seed`, its values on the x axis; above, the final
-    global hypervolume, below, the wall time of a job. In a column each combination of the
+    A column per swept field other than `seed`, its values on the x axis; in rows, the
+    normalised expected utility (how the policy plays; when a cell has one), the final
+    global hypervolume (what training measures of its Q-values, not how the policy plays)
+    and the wall time of a job. In a column each combination of the
     other swept fields is a series (past `MAX_SERIES` of them, each value of the other field
     that moves the panel's metric most, and its title names the fields a point is over),
     named in a legend below the panel. A point
     is the mean of its cells: over the seeds, when `seed` was swept; its bar the min to max,
     its dots the cells. A field the sweep did not vary is not drawn: every cell has the
-    same. Each y axis starts at 0, so that small differences look small (unless the values
-    span more than `LOG_DECADES` decades: then a log axis, named), and its panel states the
-    range of the values."""
+    same. Each y axis fits its values (a log axis, named, when they span more than
+    `LOG_DECADES` decades), and its panel states their range and, when they are close, how
+    far apart they are."""
     plt = load_pyplot()
     done = [c for c in cells if c.get("hv") is not None]
     if not done:
@@ -703,13 +716,36 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
     # the seeds a point is the mean over (when seed alone was swept it is the x axis)
     seeds = sorted({_key(c["values"]["seed"]) for c in done}) if columns != list(fields) else []
     wall_unit, wall_seconds = _time_unit(max(float(c["wall"]) for c in done))
-    metrics = (
-        ("hv", 1.0, "final global hypervolume (m³)", "Final global hypervolume", "m³"),
-        ("wall", wall_seconds, f"wall time per job ({wall_unit})", "Wall time", wall_unit),
-    )
+    # (key, scale, y label, heading, what it measures, unit)
+    metrics = [
+        (
+            "hv",
+            1.0,
+            "final global hypervolume (m³)",
+            "Final global hypervolume of the learned Q-sets",
+            "what training measures of the Q-values, not how the policy plays",
+            "m³",
+        ),
+        ("wall", wall_seconds, f"wall time per job ({wall_unit})", "Wall time", "", wall_unit),
+    ]
+    if any(c.get("neu") is not None for c in done):
+        metrics.insert(
+            0,
+            (
+                "neu",
+                1.0,
+                "normalised expected utility (1: the planner's)",
+                "Normalised expected utility of the policy",
+                "its evaluation against the planner: higher is better",
+                "",
+            ),
+        )
 
     figure, axes = plt.subplots(
-        2, len(columns), figsize=(max(7.0, 5.6 * len(columns)), 10.5), squeeze=False
+        len(metrics),
+        len(columns),
+        figsize=(max(7.0, 5.6 * len(columns)), 0.6 + 4.5 * len(metrics)),
+        squeeze=False,
     )
     pooled = False  # a point of some column is the mean of several cells
     for c, field in enumerate(columns):
@@ -723,21 +759,22 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
         log = numeric and min(order) > 0 and max(order) >= 20 * min(order)
         joined = numeric and field != "seed"  # a line from seed to seed would be no trend
         position = {x: float(x) if numeric else float(i) for i, x in enumerate(order)}
-        for r, (metric, scale, ylabel, heading, unit) in enumerate(metrics):
+        for r, (metric, scale, ylabel, heading, measures, unit) in enumerate(metrics):
             ax = axes[r][c]
+            have = [cell for cell in done if cell.get(metric) is not None]
             if len(combinations) <= MAX_SERIES:
                 by = others
             else:  # each panel its own: the field that moves its metric most
-                effects = {o: _effect(done, o, (metric,)) for o in others}
+                effects = {o: _effect(have, o, (metric,)) for o in others}
                 by = [max(others, key=effects.__getitem__)]
             over = [f for f in others if f not in by] + (["seeds"] if seeds else [])
             pooled = pooled or bool(over)
             series: dict[tuple, dict[Any, list[Mapping[str, Any]]]] = {}
             names: dict[tuple, str] = {}
-            for cell in done:
+            for cell in have:
                 key = tuple(_key(cell["values"][o]) for o in by)
                 series.setdefault(key, defaultdict(list))[_key(cell["values"][field])].append(cell)
-                names[key] = ", ".join(f"{o} = {_value_label(cell['values'][o])}" for o in by)
+                names[key] = ", ".join(f"{o} = {value_label(cell['values'][o])}" for o in by)
             colours = (
                 plt.get_cmap("tab10") if len(series) <= 10 else plt.get_cmap("viridis", len(series))
             )
@@ -778,23 +815,24 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
                 ax.legend(fontsize=8, loc="best")
             low, high = min(drawn), max(drawn)
             log_y = low > 0 and high >= 10**LOG_DECADES * low
-            if log_y:  # from 0 the smaller values would all lie on the axis
+            if log_y:  # on a linear axis the smaller values would all lie at its foot
                 ax.set_yscale("log")
                 ax.set_ylim(low / 1.5, high * 1.5)
-            else:
-                floor, ceiling = min(low, 0.0), max(high, 0.0)
-                span = ceiling - floor or 1.0
-                ax.set_ylim(floor - (0.04 * span if floor < 0 else 0.0), ceiling + 0.1 * span)
+            else:  # fitted to the values: the title says how far apart they are
+                ax.margins(y=0.1)
             ax.set_ylabel(ylabel + (" (log scale)" if log_y else ""))
             lines = [f"{heading} against {field}"]
+            if measures:
+                lines.append(f"({measures})")
             if over:
                 lines.append(f"each point the mean over {', '.join(over)}")
-            lines.append(_range_text(min(drawn), max(drawn), unit))
+            spread = _range_text(low, high, unit)
+            lines.append(f"every cell {spread}" if low == high else f"cells {spread}")
             ax.set_title("\n".join(lines), fontsize=9)
             if log:
                 ax.set_xscale("log")
             ax.set_xticks([position[x] for x in order])
-            ax.set_xticklabels([_value_label(xs[x]) for x in order])
+            ax.set_xticklabels([value_label(xs[x]) for x in order])
             ax.minorticks_off()
             if not numeric:
                 ax.set_xlim(-0.6, len(order) - 0.4)
@@ -805,12 +843,13 @@ def sweep_figure(fields: Sequence[str], cells: Sequence[Mapping[str, Any]], titl
                 # below the panel: the series run across it, a legend inside covers one
                 ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3)
     if pooled:
-        of = f" (seeds {', '.join(_value_label(s) for s in seeds)})" if seeds else ""
+        of = f" (seeds {', '.join(value_label(s) for s in seeds)})" if seeds else ""
         how = f"point: the mean of its cells{of}; bar: min to max; dot: one cell"
     else:
         how = "one cell per point"
     counted = f"{len(done)} of {len(cells)} cells succeeded"
-    figure.suptitle(f"{title or 'Sweep'} over {' x '.join(fields)}: {counted}\n{how}", fontsize=10)
+    # the title on a line of its own: with a sweep's id it is as wide as one column
+    figure.suptitle(f"{title or 'Sweep'}\nover {' x '.join(fields)}: {counted}\n{how}", fontsize=10)
     figure.tight_layout()
     return figure
 

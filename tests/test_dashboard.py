@@ -7,6 +7,7 @@ refresh the committed ones) or, without it, to the test's temporary directory.""
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -20,13 +21,16 @@ from urllib.parse import urlsplit
 import httpx
 import pytest
 
+from mofql.config import TrainConfig
 from tests.service import TINY, Service, submit, wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright (the dev extra)")
+Image = pytest.importorskip("PIL.Image", reason="pillow (matplotlib's, the dev extra)")
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 H10 = {"episodes": 60, "n_rays": 10, "eval_starts": 2, "max_steps": 150, "seed": 4}
 LONG = {**TINY, "episodes": 100000}  # runs until it is cancelled
+TEXTS = "(elements) => elements.map((e) => e.textContent)"
 ALL_CELLS = (
     "(s) => [...document.querySelectorAll('#cells tbody tr')].every(r => r.dataset.status === s)"
 )
@@ -209,6 +213,43 @@ def test_a_validation_error_shows_at_its_field(tab, shots):
     tab.check(422)
 
 
+NUMBER = re.compile(r"^(\u2013|-?\d{1,3}(,\d{3})*(\.\d+)?)$")  # 9,737 and 10,814.2, no 1.081e+4
+
+
+def test_numbers_are_written_alike_and_the_form_shows_the_services_bounds_whole(
+    tab, client, trained, shots
+):
+    wait_for(client, trained["id"])
+    tab.open()
+    tab.live()
+    tab.page.wait_for_selector(f"#jobs tr[data-job-id='{trained['id']}']")
+    written = tab.page.evaluate(
+        """async () => { const { number } = await import('./ui/static/util.js');
+             return [number(10814.3, 4), number(9737.2, 4), number(9737), number(12345678),
+                     number(1.23456, 4), number(0.000123, 3), number(-1500.5, 3)]; }"""
+    )
+    assert written == ["10,814", "9,737", "9,737", "12,345,678", "1.235", "0.000123", "-1,501"]
+    hv = tab.page.locator("#jobs tbody tr[data-status] td:nth-child(5)").all_inner_texts()
+    assert hv and all(NUMBER.match(text) for text in hv), hv
+
+    tab.page.click("#new-job summary")
+    tab.page.click("#submit-form details summary")  # every setting
+    properties = client.get("/openapi.json").json()["components"]["schemas"]["TrainConfig"]
+    hints = tab.page.locator("#submit-form .field[data-field] small.hint")
+    for hint in hints.all():
+        field = hint.evaluate("h => h.closest('.field').dataset.field")
+        # shown whole: nothing cut off below its box
+        assert hint.evaluate("h => h.scrollHeight <= h.clientHeight + 1"), field
+        if field in properties["properties"]:
+            assert hint.inner_text().startswith(properties["properties"][field]["description"])
+    hint = tab.page.locator(".field[data-field='episodes'] small.hint").inner_text()
+    assert hint.endswith("(≥ 1, ≤ 1,000,000)")  # MOFQL_MAX_EPISODES, not the core's 10,000,000
+    hint = tab.page.locator(".field[data-field='seed'] small.hint").inner_text()
+    assert hint.endswith("(≥ 0, ≤ 9,223,372,036,854,775,807)")  # 2^63 - 1 exactly
+    tab.page.locator("#submit-form").screenshot(path=str(shots / "form-hints.png"))
+    tab.check()
+
+
 def test_cancel_works_from_the_page(tab, client):
     job = submit(client, LONG, name="to cancel")
     tab.open()
@@ -389,6 +430,87 @@ def test_the_explorer_draws_the_rollout_of_the_preference_and_the_start(
     tab.check()
 
 
+def _inside(box: dict, outer: dict, slack: float = 0.5) -> bool:
+    return (
+        box["x"] >= outer["x"] - slack
+        and box["y"] >= outer["y"] - slack
+        and box["x"] + box["width"] <= outer["x"] + outer["width"] + slack
+        and box["y"] + box["height"] <= outer["y"] + outer["height"] + slack
+    )
+
+
+def _ink_at_the_edges(png: bytes, strip: int = 3) -> int:
+    """Pixels of text or lines (dark) within `strip` pixels of the picture's edges: what a
+    label cut by the edge leaves there."""
+    image = Image.open(io.BytesIO(png)).convert("L")
+    width, height = image.size
+    pixels = image.load()
+    edges = [(x, y) for x in range(width) for y in (*range(strip), *range(height - strip, height))]
+    edges += [(x, y) for y in range(height) for x in (*range(strip), *range(width - strip, width))]
+    return sum(pixels[x, y] < 160 for x, y in edges)
+
+
+def test_the_explorer_says_what_it_shows(tab, client, trained, shots):
+    """The preset buttons set both angles and their labels; the arena has ticks in metres;
+    the rules table says how many of the policy's rules fire; the 3-D front's axis titles
+    show whole."""
+    job = wait_for(client, trained["id"])
+    tab.open(f"#/explore/{job['id']}")
+    tab.page.wait_for_selector("#arena[data-drawn]", state="attached")
+    # evade only by the keyboard (theta pi/2, phi 0), then the target-only button
+    tab.page.focus("#theta")
+    tab.page.keyboard.press("End")
+    tab.page.focus("#phi")
+    tab.page.keyboard.press("Home")
+    tab.page.wait_for_function("() => document.getElementById('evader-path').dataset.phi === '0'")
+    tab.page.click("text=target only")
+    tab.page.wait_for_function(
+        "() => Number(document.getElementById('evader-path').dataset.phi) === Math.PI / 2"
+    )
+    shown = tab.page.locator(".slider output").all_inner_texts()
+    assert shown[:2] == ["1.571 rad (90.0°)", "1.571 rad (90.0°)"]  # theta, phi
+    assert tab.page.inner_text("#weights") == "weights: evade 0.00, target 1.00, obstacle 0.00"
+
+    # ticks every 2 m of the 10 m arena, on both axes, named, all within the picture
+    config = TrainConfig.from_stored(job["config"])
+    for axis in ("x", "y"):
+        ticks = tab.page.locator(f"#arena-axes text[data-axis='{axis}']")
+        assert ticks.evaluate_all(TEXTS) == ["0", "2", "4", "6", "8", "10"]
+    titles = tab.page.locator("#arena-axes text.axis-title")
+    assert titles.evaluate_all(TEXTS) == ["x (m)", "y (m)"]
+    arena = tab.page.locator("#arena").bounding_box()
+    for text in tab.page.locator("#arena-axes text").all():
+        assert _inside(text.bounding_box(), arena), text.text_content()
+
+    # the fired rules, counted against every rule of the policy's grid
+    state = json.loads(tab.page.get_attribute("#evader-path", "data-state"))
+    act = client.post(
+        f"/v1/policies/{job['id']}/act",
+        json={"state": state, "theta": math.pi / 2, "phi": math.pi / 2},
+    ).json()
+    tab.page.wait_for_function(
+        "(n) => document.querySelectorAll('#rules table.rules tbody tr').length === n",
+        arg=len(act["rules"]),
+    )
+    count = tab.page.inner_text("#rules-count")
+    assert count.startswith(
+        f"{len(act['rules'])} of {config.rule_count():,} rules fire at this state"
+    )
+    assert "the others have strength 0 here" in count
+
+    # the 3-D front: no axis title (nor tick label) cut by the edges of its scene, the
+    # WebGL canvas it is drawn in; the legend beside it, within the plot
+    tab.page.wait_for_selector("#front[data-chosen] .gl-container canvas", state="attached")
+    tab.page.wait_for_timeout(500)  # the WebGL frame drawn
+    tab.page.mouse.move(0, 0)  # no hover label, no mode bar
+    scene = tab.page.locator("#front .gl-container canvas")
+    assert _ink_at_the_edges(scene.screenshot()) == 0
+    front = tab.page.locator("#front").bounding_box()
+    assert _inside(tab.page.locator("#front .legend").bounding_box(), front)
+    tab.shot(shots, "explorer-labels")
+    tab.check()
+
+
 def test_a_sweep_shows_its_cells_and_figure_live_and_is_cancelled_from_the_page(tab, client, shots):
     done = client.post(
         "/v1/sweeps", json={"base": TINY, "grid": {"tau": [1.0, 5.0]}, "name": "tau"}
@@ -441,6 +563,71 @@ def test_compare_shows_the_differing_fields_and_the_curves_overlaid(tab, client,
     tab.page.wait_for_selector("#compare-curves[data-runs='2'] .main-svg")
     assert tab.page.locator("#compare-curves .cartesianlayer > .subplot").count() == 4
     tab.shot(shots, "compare")
+    tab.check()
+
+
+def test_a_sweeps_cells_show_their_quality_and_their_values_in_the_jobs_list(tab, client, shots):
+    name = "<b>tau</b>"
+    sweep = client.post(
+        "/v1/sweeps", json={"base": TINY, "grid": {"tau": [1.0, 5.0]}, "name": name}
+    ).json()
+    tab.open(f"#/sweeps/{sweep['id']}")
+    tab.live()
+    tab.page.wait_for_selector("#cells tbody tr[data-status]")
+    tab.page.wait_for_function(ALL_CELLS, arg="succeeded")
+    sweep = client.get(f"/v1/sweeps/{sweep['id']}").json()
+    for cell in sweep["cells"]:
+        row = tab.page.locator(f"#cells tr[data-job-id='{cell['job_id']}']")
+        quality = cell["quality"]
+        neu = row.locator("td[data-column='NEU']").inner_text()
+        assert neu == f"{quality['normalised_expected_utility']:.3f}"
+        target = row.locator("td[data-column='target only: target']").inner_text()
+        assert target == f"{100 * quality['target_only_target_rate']:.1f}%"
+    header = tab.page.locator("#cells th", has_text="final global HV")
+    assert "not how the policy plays" in header.get_attribute("title")
+    tab.page.wait_for_function("() => document.getElementById('sweep-figure')?.naturalWidth > 0")
+    tab.shot(shots, "sweep-quality")
+
+    # the list: the name above the id, as text
+    tab.open("#/sweeps")
+    cell = tab.page.locator(f"#sweeps tr[data-sweep-id='{sweep['id']}'] td").first
+    cell.wait_for()
+    assert cell.inner_text() == f"{name}\n{sweep['id']}"
+    # the jobs list: each cell's job named by its values, the sweep's name as text
+    tab.open()
+    tab.live()
+    for value, cell in zip(("1", "5"), sweep["cells"], strict=True):
+        link = _row(tab, cell["job_id"]).locator("td.name a").first
+        link.wait_for()
+        assert link.inner_text() == f"{name} · tau={value}"
+    assert tab.page.locator("#jobs b").count() == 0
+    tab.check()
+
+
+def test_compare_smooths_every_job_over_one_window(tab, client, shots):
+    """Two runs of one config, 40 and 100 episodes: the same values for their first 40
+    episodes, and so the same moving mean over them (a twentieth of 40: 2 episodes)."""
+    short, long = (
+        wait_for(client, submit(client, {**TINY, "episodes": n}, name=f"{n} episodes")["id"])
+        for n in (40, 100)
+    )
+    values = [
+        client.get(f"/v1/jobs/{job['id']}/curve").json()["global_hypervolume"]
+        for job in (short, long)
+    ]
+    assert values[1][:40] == values[0]
+    tab.open(f"#/compare?jobs={short['id']},{long['id']}")
+    tab.page.wait_for_selector("#compare-curves[data-runs='2'] .main-svg")
+    drawn = tab.page.evaluate(
+        """() => document.getElementById('compare-curves').data
+             .filter((t) => t.xaxis === 'x').map((t) => [t.x, t.y])"""
+    )
+    (short_x, short_y), (long_x, long_y) = drawn
+    assert short_x[0] == 1 and long_x[: len(short_x)] == short_x
+    assert long_y[: len(short_y)] == short_y
+    title = tab.page.locator("#compare-curves .annotation-text").first.text_content()
+    assert "moving mean of 2 episodes, every job's" in title
+    tab.shot(shots, "compare-window")
     tab.check()
 
 

@@ -12,12 +12,13 @@ from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
 from mofql.config import TrainConfig, closest_field
+from mofql.plots import value_label
 from server.auth import TokenIdentity
 from server.auth.repository import owned
 from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.journal import sweep_event
-from server.jobs.schemas import TrainConfigBody
+from server.jobs.schemas import Quality, TrainConfigBody
 from server.jobs.service import (
     cancel_unfinished,
     check_quota,
@@ -32,6 +33,7 @@ from server.sweeps import repository
 from server.sweeps.schemas import SweepCell, SweepCreate, SweepList, SweepRead
 
 FIELDS = {f.name for f in dataclasses.fields(TrainConfig)}
+NAME_LENGTH = 200  # the longest name of a job (`JobCreate.name`, the jobs table's column)
 
 
 def _not_a_field(name: str) -> str:
@@ -87,6 +89,14 @@ def _cells(body: SweepCreate, settings: Settings) -> list[tuple[dict, dict]]:
     return cells
 
 
+def cell_name(sweep_name: str | None, values: dict[str, Any]) -> str:
+    """The name of a cell's job: the sweep's and the cell's values, "study · n_rays=5,
+    tau=1" (the values alone for a sweep without a name), cut to `NAME_LENGTH`."""
+    swept = ", ".join(f"{field}={value_label(value)}" for field, value in values.items())
+    name = f"{sweep_name} · {swept}" if sweep_name else swept
+    return name if len(name) <= NAME_LENGTH else name[: NAME_LENGTH - 1] + "…"
+
+
 def create(
     db: Database, settings: Settings, body: SweepCreate, token_pk: int | None = None
 ) -> SweepRead:
@@ -98,7 +108,7 @@ def create(
             session, body.name, body.base.model_dump(exclude_unset=True), body.grid, token_pk
         )
         for values, config in cells:
-            jobs.add_job(session, config, body.name, sweep.pk, values, token_pk)
+            jobs.add_job(session, config, cell_name(body.name, values), sweep.pk, values, token_pk)
         return _read(session, sweep)
 
     sweep = db.transaction(work)
@@ -126,6 +136,7 @@ def _read(session: Session, sweep: Sweep) -> SweepRead:
                     job.latest_global_hypervolume if job.status == JobStatus.succeeded else None
                 ),
                 wall_time=job.wall_time,
+                quality=None if job.quality is None else Quality.model_validate(job.quality),
             )
             for job in rows
         ],
@@ -223,8 +234,9 @@ def figure_cells(
     db: Database, sweep_id: str, token: TokenIdentity
 ) -> tuple[list[str], list[dict[str, Any]], str]:
     """The arguments of `mofql.plots.sweep_figure`: the swept fields, each cell's values of
-    them, final global hypervolume (None unless it succeeded) and wall time, and a title
-    naming the sweep; 409 before a cell has succeeded."""
+    them, final global hypervolume (None unless it succeeded), wall time and normalised
+    expected utility (None unless its evaluation has one), and a title naming the sweep;
+    409 before a cell has succeeded."""
     with db.read() as session:
         sweep = _sweep_or_404(session, sweep_id, token)
         cells = [
@@ -232,6 +244,7 @@ def figure_cells(
                 "values": job.sweep_cell or {},
                 "hv": job.latest_global_hypervolume if job.status == JobStatus.succeeded else None,
                 "wall": job.wall_time,
+                "neu": (job.quality or {}).get("normalised_expected_utility"),
             }
             for job in repository.cells(session, sweep.pk)
         ]
