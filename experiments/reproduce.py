@@ -116,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
                     "seed": config["seed"],
                     "status": cell.status,
                     "final_global_hypervolume": cell.final_global_hypervolume,
+                    "normalised_expected_utility": (
+                        cell.quality.normalised_expected_utility if cell.quality else None
+                    ),
                     "wall_time_s": cell.wall_time,
                     "steps": jobs[cell.job_id].steps,
                 }
@@ -180,6 +183,7 @@ def redraw(out: Path, url: str | None) -> int:
             "values": {"n_rays": r["H"], "tau": r["tau"], "gamma": r["gamma"], "seed": r["seed"]},
             "hv": r["final_global_hypervolume"] if r["status"] == "succeeded" else None,
             "wall": r["wall_time_s"],
+            "neu": r.get("normalised_expected_utility"),  # absent from an older summary
         }
         for r in rows
     ]

@@ -74,8 +74,9 @@ def test_the_reproduction_script_writes_every_figure_and_table(service, tmp_path
     redone = _script(service, out, "--redraw")
     assert redone.returncode == 0, redone.stderr
     assert "the representative cell's policy again as job_" in redone.stdout
-    for name, before in drawn.items():
-        assert (out / name).read_bytes() == before, name
+    # (the figures' bytes compared as a flag: pytest's diff of two PNGs' bytes takes hours)
+    redrawn = [name for name, before in drawn.items() if (out / name).read_bytes() != before]
+    assert not redrawn, f"drawn differently by --redraw: {redrawn}"
     assert (out / "selection.md").read_text() == selection_before
 
 
