@@ -71,7 +71,11 @@ def table(rows: Sequence[Sequence[Any]], header: Sequence[str]) -> str:
 
 
 def _hv(value: float | None) -> str:
-    return "" if value is None else f"{value:.4f}"
+    return _fixed(value, 4)
+
+
+def _fixed(value: float | None, digits: int) -> str:
+    return "" if value is None else f"{value:.{digits}f}"
 
 
 def _job_line(job: m.Job) -> list[Any]:
@@ -414,13 +418,26 @@ def _show_sweep(sweep: m.Sweep, as_json: bool) -> None:
             *(c.values.get(f) for f in sweep.fields),
             c.status,
             c.episodes_done,
+            # the cell's evaluation, as the dashboard's sweep table: its NEU against the
+            # planner and target only's target rate; blank until the cell has succeeded
+            _fixed(c.quality and c.quality.normalised_expected_utility, 3),
+            _fixed(c.quality and c.quality.target_only_target_rate, 3),
             _hv(c.final_global_hypervolume),
             f"{c.wall_time:.1f}",
             c.job_id,
         ]
         for c in sweep.cells
     ]
-    header = [*sweep.fields, "status", "episodes", "final HV", "wall (s)", "job"]
+    header = [
+        *sweep.fields,
+        "status",
+        "episodes",
+        "NEU",
+        "target only: target",
+        "final HV",
+        "wall (s)",
+        "job",
+    ]
     print(table(rows, header))
 
 

@@ -143,6 +143,9 @@ def _row(tab: Tab, job_id: str):
     return tab.page.locator(f"#jobs tr[data-job-id='{job_id}']")
 
 
+BIG_SEED = 2**53 + 1  # the first integer a JavaScript number cannot hold
+
+
 def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, trained):
     tab.open()
     tab.live()
@@ -151,6 +154,7 @@ def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, 
     tab.page.fill("#field-name", "from the form")
     tab.page.fill("#field-episodes", "800")
     tab.page.fill("#field-n_rays", "3")
+    tab.page.fill("#field-seed", str(BIG_SEED))
     tab.page.click("#submit-form details summary")
     tab.page.fill("#field-eval_starts", "2")
     tab.page.fill("#field-max_steps", "150")
@@ -186,6 +190,7 @@ def test_a_job_submitted_through_the_form_appears_and_runs_to_success_live(tab, 
         "eval_starts": 2,
         "max_steps": 150,
     }
+    assert body["config"]["seed"] == BIG_SEED  # exactly, though past a JavaScript number's
     tab.check()
 
 
@@ -231,6 +236,22 @@ def test_numbers_are_written_alike_and_the_form_shows_the_services_bounds_whole(
     assert written == ["10,814", "9,737", "9,737", "12,345,678", "1.235", "0.000123", "-1,501"]
     hv = tab.page.locator("#jobs tbody tr[data-status] td:nth-child(5)").all_inner_texts()
     assert hv and all(NUMBER.match(text) for text in hv), hv
+    # a long job's curves: the episode ticks whole, with separators (10,000, not 10k)
+    ticks = tab.page.evaluate(
+        """async () => { const { curves } = await import('./ui/static/charts.js');
+             const element = document.createElement('div');
+             element.style.width = '900px';
+             document.body.append(element);
+             const values = Array.from({ length: 2000 }, (_, i) => 20000 + i);
+             await curves(element, [{ label: 'long', episodes: 12000, stride: 6,
+                                      hypervolumes: values, probes: [] }]);
+             const said = [...element.querySelectorAll('.xtick text, .ytick text')]
+               .map((t) => t.textContent);
+             element.remove();
+             return said; }"""
+    )
+    assert "10,000" in ticks and any(re.match(r"^2\d,\d{3}$", t) for t in ticks), ticks
+    assert all(NUMBER.match(text.replace("\u2212", "-")) for text in ticks), ticks
 
     tab.page.click("#new-job summary")
     tab.page.click("#submit-form details summary")  # every setting

@@ -197,6 +197,12 @@ def test_cancel_and_sweeps(cli):
         {"tau": 1, "seed": 1},
         {"tau": 5, "seed": 1},
     ]
+    # each succeeded cell's evaluation beside it, as the dashboard's table shows it
+    assert "NEU" in lines[1] and "target only: target" in lines[1]
+    for line, cell in zip(lines[2:], status["cells"], strict=True):
+        quality = cell["quality"]
+        neu, rate = quality["normalised_expected_utility"], quality["target_only_target_rate"]
+        assert line.split()[4:6] == [f"{neu:.3f}", f"{rate:.3f}"], line
 
 
 NOPE_ACT = ["--observation", "1", "1", "1", "0", "--theta", "0", "--phi", "0"]

@@ -623,6 +623,8 @@ def test_a_failed_job_resumes_with_fresh_tries_from_its_checkpoint(tmp_path):
             failed = wait_for(client, job["id"], timeout=60)
             assert failed["status"] == "failed"
             assert failed["error"].startswith("gave up after 1 attempts")
+            said = f"server.jobs job {job['id']} failed, name None, error {failed['error']!r}"
+            until(lambda: said in service.log.read_text(), 30, "the log's line of the failure")
             checkpoint = client.get(f"/v1/jobs/{job['id']}/checkpoint/policy")
             assert checkpoint.status_code == 200
             at = int(checkpoint.headers["checkpoint-episodes"])

@@ -93,7 +93,8 @@ export function curves(element, runs) {
       });
     });
   });
-  const axis = (title, extra = {}) => ({ title: { text: title, font: { size: 11 } }, automargin: true, ...extra });
+  // ticks as the rest of the page writes numbers: 12,000 episodes, not 12k
+  const axis = (title, extra = {}) => ({ title: { text: title, font: { size: 11 } }, automargin: true, exponentformat: "none", separatethousands: true, ...extra });
   const layout = {
     grid: { rows: 2, columns: 2, pattern: "independent", ygap: 0.32, xgap: 0.12 },
     height: 560, margin: { t: 36, r: 16, b: 40, l: 56 }, showlegend: true,

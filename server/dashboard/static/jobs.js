@@ -125,7 +125,12 @@ function value(input) {
   const text = input.value.trim();
   if (text === "") return undefined;
   if (input.tagName === "SELECT") return text;
-  if (input.dataset.kind === "number") return text !== "" && !Number.isNaN(Number(text)) ? Number(text) : text;
+  if (input.dataset.kind === "number") {
+    // an integer past 2^53 (a seed may be up to 2^63 - 1) goes as the digits typed, which
+    // a JavaScript number would round
+    if (/^-?\d+$/.test(text) && !Number.isSafeInteger(Number(text))) return JSON.rawJSON?.(text) ?? text;
+    return !Number.isNaN(Number(text)) ? Number(text) : text;
+  }
   try {
     return JSON.parse(text);
   } catch {
