@@ -22,12 +22,14 @@ train: $(STAMP)
 	$(BIN)/mofql train --episodes 300 --out policy.npz
 	$(BIN)/mofql evaluate policy.npz
 
-## test: lint, type check and the whole test suite
+## test: lint, type check and the whole test suite, in TEST_PROCESSES processes (most tests
+## wait on a service, so more than the 2 cores)
+TEST_PROCESSES ?= 3
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_PROCESSES) --dist loadgroup
 
 ## wheel: dist/mofql-0.1.0-py3-none-any.whl, the package with its migrations and dashboard
 ## (built afresh: a build/ left from an earlier build would put its stale files in)

@@ -115,6 +115,48 @@ def _tier(item: pytest.Item) -> str:
     return "unit"
 
 
+# With `-n N` (`make test`), the tests are spread over N processes (pytest-xdist's
+# `loadgroup`): the kernels are compiled once before they start, the tests that share a
+# module's fixture run in one process, and the slowest tiers are handed out first.
+_FIRST = {"slow": 0, "postgres": 1, "ray": 1, "browser": 1, "service": 2, "unit": 3}
+
+
+def _group(item: pytest.Item) -> str | None:
+    """The tests that share a fixture of their module (a browser, a service, a built wheel)
+    go together: its module and those fixtures (with their parameters)."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return None
+    names = sorted(
+        name
+        for name, definitions in info.name2fixturedefs.items()
+        if definitions and definitions[-1].scope == "module"
+    )
+    if not names:
+        return None
+    params = getattr(getattr(item, "callspec", None), "params", {})
+    shared = ",".join(f"{name}={params[name]}" if name in params else name for name in names)
+    return f"{item.module.__name__}:{shared}"
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Before the processes of `-n N` start: compile every kernel a job runs (a second or
+    two once numba's on-disk cache has them), so that they load it rather than each
+    compiling the same kernels at once on a fresh checkout."""
+    if getattr(session.config.option, "numprocesses", None) and not hasattr(
+        session.config, "workerinput"
+    ):
+        from server.worker.runner import warm_up
+
+        warm_up()
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
-        item.add_marker(_tier(item))
+        tier = _tier(item)
+        item.add_marker(tier)
+        group = _group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+    if hasattr(config, "workerinput"):  # a process of `-n N`: the longest first
+        items.sort(key=lambda item: _FIRST[_tier(item)])

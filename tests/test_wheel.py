@@ -2,7 +2,9 @@
 its `server` extra into a new virtual environment, then run from outside the checkout with
 none of it on the path, it migrates a new database, serves, and trains a job: once at the
 versions of requirements.lock (as the image installs it), once with every requirement of the
-core and the server at the lowest version pyproject.toml allows. The image itself is not
+core and the server at the lowest version pyproject.toml allows. Each install is also where
+/readyz is seen to wait for the worker's first compile of the kernels, after which a job
+compiles nothing. The image itself is not
 built here (no container engine): the Dockerfile's sources and the lock it installs from are
 checked instead."""
 
@@ -13,6 +15,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 import tomllib
 from importlib.metadata import distributions
 from pathlib import Path
@@ -168,11 +171,24 @@ def test_the_installed_wheel_migrates_serves_and_trains_a_job(install, tmp_path,
     assert f"database at revision {head} (head {head})" in upgraded.stdout
 
     # on a new database of its own, which it migrates; a fresh install compiles the kernels
-    # before the worker is ready (about a minute)
-    service = ServeProcess(tmp_path, workers=1, mofql=scripts / "mofql")
+    # before the worker is ready (one to four minutes), and its first jobs compile nothing
+    cache = tmp_path / "numba-cache"  # empty, as after an install
+    plans = tmp_path / "plans"  # no plans cached either (else the warm-up never plans)
+    settings = {"NUMBA_CACHE_DIR": str(cache), "MOFQL_PLAN_CACHE": str(plans)}
+    service = ServeProcess(tmp_path, workers=1, mofql=scripts / "mofql", env=settings)
     try:
-        service.start(timeout=600)
+        service.start(wait=False)
+        _wait_ready_seeing_the_warm_up(service)
+        compiled = _files(cache)
+        assert compiled, "the warm-up wrote no compiled kernels"
         with httpx.Client(base_url=service.url, timeout=30) as client:
+            # the defaults with probes and the evaluation, and the paper preset's other inputs
+            for preset in ("default", "paper"):
+                config = {"episodes": 4, "eval_starts": 2}
+                done = wait_for(client, submit(client, config, preset=preset)["id"], timeout=300)
+                assert done["status"] == "succeeded", done
+                assert client.get(f"/v1/jobs/{done['id']}/evaluation").status_code == 200
+            assert _files(cache) == compiled  # nothing compiled after ready
             job = wait_for(client, submit(client)["id"], timeout=300)
             assert job["status"] == "succeeded", job
             evaluation = client.get(f"/v1/jobs/{job['id']}/evaluation")
@@ -184,6 +200,35 @@ def test_the_installed_wheel_migrates_serves_and_trains_a_job(install, tmp_path,
     policy = Policy.from_bytes(download.content)
     state = game_state(evader=(1.0, 5.0, 0.0), pursuer=(3.0, 1.0))
     assert math.isfinite(policy.act(policy.observe(state), theta=math.pi / 4, phi=math.pi / 4))
+
+
+def _files(directory: Path) -> set[Path]:
+    return {p for p in directory.rglob("*") if p.is_file()}
+
+
+def _wait_ready_seeing_the_warm_up(service: ServeProcess, timeout: float = 600) -> None:
+    """Until /readyz answers 200, having said meanwhile (a 503) that the one worker is
+    warming up; /healthz answers 200 all along."""
+    warming = None
+    deadline = time.monotonic() + timeout
+    while True:
+        assert time.monotonic() < deadline, service.said()[-3000:]
+        try:
+            answer = httpx.get(f"{service.url}/readyz", timeout=2)
+        except httpx.TransportError:
+            time.sleep(0.1)
+            continue
+        if answer.status_code == 200:
+            break
+        assert answer.status_code == 503
+        if "warming up" in answer.json()["checks"]["workers"]:
+            warming = answer.json()
+        time.sleep(0.2)
+    assert warming is not None, "never seen warming up"
+    assert warming["checks"]["workers"] == "none ready, 1 warming up"
+    assert "workers: none ready, 1 warming up" in warming["detail"]
+    assert httpx.get(f"{service.url}/healthz").status_code == 200
+    assert answer.json()["checks"]["workers"] == "1 ready"
 
 
 @pytest.mark.slow  # a venv installed from the lock
