@@ -32,6 +32,8 @@ if TYPE_CHECKING:
 
     from mofql.config import TrainConfig
     from mofql.policy import Policy
+    from mofql.tracking import Tracking
+    from mofql.train import TrainResult
 
 
 class UsageError(Exception):
@@ -148,15 +150,26 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def _train(args: argparse.Namespace) -> int:
     from mofql._progress_bar import ProgressReporter
-    from mofql.train import run
+    from mofql.train import Reporters, run
 
     config = _config_from_args(args)
+    tracking = _tracking(args, config)  # None: not tracked
     progress = ProgressReporter(config.episodes, enabled=not args.quiet)
     try:
-        result = run(config, progress, threads=args.threads)
+        result = run(
+            config,
+            progress if tracking is None else Reporters(progress, tracking),
+            threads=args.threads,
+        )
+    except BaseException as error:
+        if tracking is not None:
+            tracking.end("KILLED" if isinstance(error, KeyboardInterrupt) else "FAILED")
+        raise
     finally:
         progress.close()
     result.policy.save(args.out)
+    if tracking is not None:
+        tracking.finish(Path(args.out).read_bytes(), lambda: _curve(result, tracking.run.name))
     if args.metrics:
         Path(args.metrics).write_text(
             "".join(json.dumps(m.to_dict()) + "\n" for m in result.metrics)
@@ -181,6 +194,29 @@ def _train(args: argparse.Namespace) -> int:
         print(f"final global hypervolume: {summary['final_global_hypervolume']:.4f}")
         print(f"policy written to {args.out}")
     return 0
+
+
+def _curve(result: TrainResult, name: str) -> tuple:
+    """The arguments of `mofql.plots.curve_figure` that draw `result`'s learning curve."""
+    config = result.policy.config
+    hypervolumes = [m.global_hypervolume for m in result.metrics]
+    probes = [(m.episode, m.probe) for m in result.metrics if m.probe is not None]
+    title = f"Learning curve of {name}"
+    return hypervolumes, title, probes, config.probe_every, config.probe_starts
+
+
+def _tracking(args: argparse.Namespace, config: TrainConfig) -> Tracking | None:
+    """The run's tracking (docs/tracking.md) on the `--track` targets, by default those of
+    `MOFQL_TRACKING`; None without any."""
+    from mofql.tracking import TrackedRun, Tracking, parse_targets
+
+    spec = ",".join(args.track) if args.track else os.environ.get("MOFQL_TRACKING", "")
+    targets = parse_targets(spec)
+    if not targets:
+        return None
+    return Tracking(
+        targets, config, TrackedRun(args.run_name or Path(args.out).stem, args.experiment)
+    )
 
 
 def given_preference(args: argparse.Namespace) -> tuple[float, float] | None:
@@ -474,6 +510,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="threads for each step's rule updates (default 1; the same result, sooner at large H)",
     )
     train.add_argument("--json", action="store_true", help="print the summary as JSON")
+    train.add_argument(
+        "--track",
+        action="append",
+        metavar="TARGET",
+        help="track the run (repeatable): mlflow:<tracking URI> (e.g. mlflow:sqlite:///runs.db) "
+        "or tensorboard:<log dir>; default: those of MOFQL_TRACKING (docs/tracking.md)",
+    )
+    train.add_argument(
+        "--experiment", default="mofql", help="the MLflow experiment of a tracked run (mofql)"
+    )
+    train.add_argument(
+        "--run-name", help="the tracked run's name (default: the --out file's name, policy)"
+    )
     train.set_defaults(handler=_train)
 
     evaluate = sub.add_parser("evaluate", help="evaluate a policy on the fixed starts")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -117,6 +118,30 @@ class Reporter:
     def should_stop(self) -> bool:
         """Asked after every episode; True ends the run there."""
         return False
+
+
+class Reporters(Reporter):
+    """Several reporters as one (`mofql train`'s progress bar and its tracking, a worker's
+    database and its tracking): each is told every episode, and its own checkpoints; the
+    run stops when any of them asks."""
+
+    def __init__(self, *reporters: Reporter) -> None:
+        self.reporters = reporters
+        self.checkpoint_every = math.gcd(*(max(0, r.checkpoint_every) for r in reporters))
+
+    def episode(self, metrics: EpisodeMetrics) -> None:
+        for reporter in self.reporters:
+            reporter.episode(metrics)
+
+    def checkpoint(self, checkpoint: Checkpoint) -> None:
+        for reporter in self.reporters:
+            every = reporter.checkpoint_every
+            if every > 0 and checkpoint.episodes_done % every == 0:
+                reporter.checkpoint(checkpoint)
+
+    def should_stop(self) -> bool:
+        # every one is asked (a list, not a generator): asking is how a reporter reads its flags
+        return any([reporter.should_stop() for reporter in self.reporters])
 
 
 @dataclass

@@ -197,6 +197,7 @@ def test_rollout_prints_the_outcome(policy_file, capsys):
         (["train", "--set", "colour=red"], "unknown field(s) colour"),
         (["train", "--set", "novalue"], "KEY=VALUE"),
         (["train", "--config", "/no/such.json"], "cannot read config file"),
+        (["train", "--track", "wandb:x"], "tracking target 'wandb:x' is not one: give mlflow:"),
         (["evaluate", "/no/such.npz"], "cannot read policy file"),
         (["evaluate", "POLICY", "--theta", "0.3"], "both --theta and --phi"),
         (

@@ -9,7 +9,7 @@ import pytest
 from mofql.agent import stored_tables
 from mofql.config import TrainConfig
 from mofql.policy import Policy
-from mofql.train import Checkpoint, Reporter, run
+from mofql.train import Checkpoint, Reporter, Reporters, run
 
 
 def assert_same_q_sets(a, b):
@@ -66,6 +66,22 @@ def test_reporter_hears_every_episode_with_its_metrics(small_config):
 def test_reporter_can_stop_the_run(small_config):
     result = run(small_config, Recorder(stop_after=4))
     assert result.stopped and result.episodes_done == 4 and len(result.metrics) == 4
+
+
+def test_reporters_tell_each_every_episode_its_own_checkpoints_and_stop_on_any(small_config):
+    every_episode, every_4, every_6 = (
+        Recorder(),
+        Recorder(checkpoint_every=4),
+        Recorder(stop_after=13, checkpoint_every=6),
+    )
+    result = run(small_config, Reporters(every_episode, every_4, every_6))
+    assert result.stopped and result.episodes_done == 13
+    assert every_episode.seen == every_4.seen == every_6.seen == result.metrics
+    assert every_episode.checkpoints == []
+    done = [
+        [Checkpoint.from_bytes(c).episodes_done for c in r.checkpoints] for r in (every_4, every_6)
+    ]
+    assert done == [[4, 8, 12], [6, 12]]
 
 
 def test_resumed_run_ends_with_the_q_sets_of_an_uninterrupted_one(small_config, small_result):
