@@ -87,10 +87,12 @@ def _expected_counts(result: TrainResult) -> dict[str, list[tuple[int, float]]]:
 def tracked(tmp_path_factory):
     """A small run tracked on MLflow (SQLite) and TensorBoard, finished with its artifacts."""
     folder = tmp_path_factory.mktemp("tracked")
-    tracking = Tracking(parse_targets(_targets(folder)), CONFIG, TrackedRun("tiny"))
-    result = run(CONFIG, tracking)
-    policy_file = result.policy.to_bytes()
-    tracking.finish(policy_file, _curve(result))
+    with pytest.MonkeyPatch.context() as here:
+        here.chdir(folder)  # MLflow's artifacts: ./mlruns, where MLflow puts them
+        tracking = Tracking(parse_targets(_targets(folder)), CONFIG, TrackedRun("tiny"))
+        result = run(CONFIG, tracking)
+        policy_file = result.policy.to_bytes()
+        tracking.finish(policy_file, _curve(result))
     return folder, result, policy_file
 
 
@@ -176,9 +178,10 @@ class _CrashAfter(Reporter):
         return self.done >= self.episodes
 
 
-def test_a_resumed_job_continues_its_run_and_logs_no_episode_twice(tracked, tmp_path):
+def test_a_resumed_job_continues_its_run_and_logs_no_episode_twice(tracked, tmp_path, monkeypatch):
     """An attempt that wrote 15 episodes and died after its checkpoint at 10; the next
     resumes from 10 into the same run and the same folder, and skips 10 to 14."""
+    monkeypatch.chdir(tmp_path)
     targets = parse_targets(_targets(tmp_path))
     job = TrackedRun("resumed", job_id="job_0123")
     crash = _CrashAfter(15)
@@ -229,7 +232,7 @@ def test_a_target_that_cannot_be_reached_warns_once_and_the_run_goes_on(
 
 
 def test_mofql_train_tracks_on_the_flags_or_on_mofql_tracking(tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)  # MLflow's artifacts: ./mlruns, as MLflow puts them
+    monkeypatch.chdir(tmp_path)
     common = ["train", "--episodes", "4", "--rays", "3", "--set", "eval_starts=2", "--quiet"]
     mlflow_spec = f"mlflow:sqlite:///{tmp_path / 'runs.db'}"
     argv = [*common, "--track", mlflow_spec, "--track", "tensorboard:tb", "--run-name", "flags"]
