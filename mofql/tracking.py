@@ -157,6 +157,12 @@ class Tracking(Reporter):
         self.trackers = [_TRACKERS[target.kind](target, config, run) for target in targets]
         self.last_flush = time.perf_counter()
 
+    @property
+    def logged(self) -> int:
+        """The episodes (from 0) that every target still tracking holds already."""
+        live = [tracker.logged for tracker in self.trackers if not tracker.broken]
+        return min(live) if live else self.config.episodes
+
     def episode(self, metrics: EpisodeMetrics) -> None:
         now = time.time()
         for tracker in self.trackers:
@@ -253,7 +259,7 @@ class _MLflow(_Tracker):
         from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH
 
         self.client = MlflowClient(tracking_uri=self.target.location or None)
-        experiment_id = self._experiment(run.experiment)
+        experiment_id = _experiment(self.client, run.experiment)
         found = None
         if run.job_id is not None:
             found = self.client.search_runs(
@@ -277,20 +283,6 @@ class _MLflow(_Tracker):
             for name, value in config_params(self.config).items()
         ]
         self.client.log_batch(self.run_id, params=params)  # again on a resume: the same values
-
-    def _experiment(self, name: str) -> str:
-        from mlflow.exceptions import MlflowException
-
-        experiment = self.client.get_experiment_by_name(name)
-        if experiment is not None:
-            return experiment.experiment_id
-        try:
-            return self.client.create_experiment(name)
-        except MlflowException:  # made meanwhile by another worker
-            experiment = self.client.get_experiment_by_name(name)
-            if experiment is None:
-                raise
-            return experiment.experiment_id
 
     def write(self, rows: list[tuple[int, float, dict[str, float]]]) -> None:
         from mlflow.entities import Metric, RunTag
@@ -377,6 +369,37 @@ class _TensorBoard(_Tracker):
 
     def end(self, status: Status) -> None:
         self.writer.close()
+
+
+def prepare(targets: Sequence[Target], experiment: str = EXPERIMENT) -> None:
+    """Make each MLflow target's store and `experiment` now, before the processes that
+    track on it start (`mofql serve` and `mofql worker` do): processes that make a new
+    SQLite store at once collide, and all but one would track nothing. A target that fails
+    here is said in a warning (its runs will say it again)."""
+    for target in targets:
+        if target.kind == "mlflow":
+            try:
+                from mlflow import MlflowClient
+
+                _experiment(MlflowClient(tracking_uri=target.location or None), experiment)
+            except Exception as error:
+                log.warning("tracking to %s: %s", target, _said(error))
+
+
+def _experiment(client: Any, name: str) -> str:
+    """The id of the MLflow experiment `name`, made if there is none."""
+    from mlflow.exceptions import MlflowException
+
+    experiment = client.get_experiment_by_name(name)
+    if experiment is not None:
+        return experiment.experiment_id
+    try:
+        return client.create_experiment(name)
+    except MlflowException:  # made meanwhile by another process
+        experiment = client.get_experiment_by_name(name)
+        if experiment is None:
+            raise
+        return experiment.experiment_id
 
 
 def _new_folder(base: Path, name: str) -> Path:

@@ -100,6 +100,7 @@ def _serve(args: argparse.Namespace) -> int:
     _check_schema(settings)
     logging.getLogger("alembic").setLevel(logging.WARNING)
     _check_port(settings.host, settings.port)  # before any worker starts
+    _prepare_tracking(settings)
     executor = make_executor(settings, settings.workers)
     # uvicorn re-raises the signal that stopped it once it has shut down; with a handler of
     # ours in place that re-raise is harmless, and the workers are stopped below
@@ -140,6 +141,15 @@ def _quiet_log_config() -> dict[str, Any]:
     return config
 
 
+def _prepare_tracking(settings: Settings) -> None:
+    """The tracking stores of MOFQL_TRACKING made once, before the workers that write to
+    them start (docs/tracking.md)."""
+    if settings.tracking.strip():
+        from mofql.tracking import parse_targets, prepare
+
+        prepare(parse_targets(settings.tracking), settings.tracking_experiment)
+
+
 def _check_port(host: str, port: int) -> None:
     """A port in use is one line saying how to choose another. uvicorn then binds the port
     itself: with a socket of ours handed to it, every request took 45 ms instead of 2
@@ -165,6 +175,7 @@ def _worker(args: argparse.Namespace) -> int:
     _check_schema(settings)
     if settings.workers < 1:
         raise UsageError("--workers must be at least 1")
+    _prepare_tracking(settings)
     executor = make_executor(settings, settings.workers)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -68,6 +68,16 @@ class Settings(BaseSettings):
     )
     worker_threads: int = Field(
         1, ge=1, le=256, description="threads a worker trains one job on (at most the cores)"
+    )
+    # --- experiment tracking (docs/tracking.md): the operator's alone, no job chooses it ---
+    tracking: str = Field(
+        "",
+        description="where every job is tracked, comma-separated: mlflow:<tracking URI> (mlflow "
+        "alone: MLflow's MLFLOW_TRACKING_URI), tensorboard:<log dir> (a folder per job id); "
+        "empty: nowhere",
+    )
+    tracking_experiment: str = Field(
+        "mofql", min_length=1, description="the MLflow experiment of the jobs' runs"
     )
     # --- executor ---
     executor: Literal["local", "ray"] = Field(
@@ -142,3 +152,13 @@ class Settings(BaseSettings):
     figure_niceness: int = Field(
         10, ge=0, le=19, description="added to the figure processes' nice value (Unix)"
     )
+
+    @field_validator("tracking")
+    @classmethod
+    def _tracking_targets(cls, value: str) -> str:
+        """Refused at start unless each target parses and its extra is installed."""
+        if value.strip():
+            from mofql.tracking import parse_targets  # loads the learner: only when tracking
+
+            parse_targets(value)
+        return value

@@ -199,6 +199,4 @@ async def job_curve(job_id: JobID, db: DatabaseDep, token: TokenDep, request: Re
     request.app.state.figures.check_room()  # a full queue is a 503 before anything is read
     points = request.app.state.settings.curve_points
     curve = await run_in_threadpool(service.curve, db, job_id, token, points)
-    title = f"Learning curve of {curve.name}"
-    args = (curve.hypervolumes, title, curve.probes, curve.probe_every, curve.probe_starts)
-    return await render(request, "curve_figure", *args, curve.stride, curve.episodes)
+    return await render(request, "curve_figure", *curve.figure_arguments())

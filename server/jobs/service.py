@@ -506,18 +506,37 @@ class Curve:
     stride: int = 1  # episodes a value of `hypervolumes` averages
     episodes: int = 0  # finished so far
 
+    def figure_arguments(self) -> tuple:
+        """The arguments of `mofql.plots.curve_figure` that draw it (curve.png)."""
+        title = f"Learning curve of {self.name}"
+        return (
+            self.hypervolumes,
+            title,
+            self.probes,
+            self.probe_every,
+            self.probe_starts,
+            self.stride,
+            self.episodes,
+        )
+
 
 def curve(db: Database, job_id: str, token: TokenIdentity, points: int) -> Curve:
     """The learning curve of a job so far (a running job too), in at most `points` values
     (`repository.curve_series`); 409 before its first episode."""
     with db.read() as session:
-        job = job_or_404(session, job_id, token)
-        probe_every = job.config.get("probe_every", 0)  # a job older than probes had none
-        done, stride, hypervolumes, probes = repository.curve_series(
-            session, job.pk, points, probe_every
-        )
-    if not hypervolumes:
+        found = job_curve(session, job_or_404(session, job_id, token), points)
+    if not found.hypervolumes:
         raise conflict(f"job {job_id} has no finished episode yet")
+    return found
+
+
+def job_curve(session: Session, job: Job, points: int) -> Curve:
+    """`job`'s learning curve so far in at most `points` values (none before its first
+    episode); what a tracked job's curve.png artifact draws too."""
+    probe_every = job.config.get("probe_every", 0)  # a job older than probes had none
+    done, stride, hypervolumes, probes = repository.curve_series(
+        session, job.pk, points, probe_every
+    )
     return Curve(
         job.name or job.id,
         hypervolumes,

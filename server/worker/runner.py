@@ -24,12 +24,14 @@ import sqlalchemy.exc
 
 from mofql.config import TrainConfig
 from mofql.quality.stored import evaluate_policy
-from mofql.train import Checkpoint, EpisodeMetrics, Reporter, run
+from mofql.tracking import TrackedRun, Tracking, parse_targets
+from mofql.train import Checkpoint, EpisodeMetrics, Reporter, Reporters, run
 from server import storage
 from server.db import Database
 from server.jobs import repository as jobs
 from server.jobs.journal import job_event
-from server.models import Job
+from server.jobs.service import job_curve
+from server.models import EpisodeMetric, Job
 from server.policies import repository as policies
 from server.settings import Settings
 from server.states import JobStatus
@@ -38,6 +40,7 @@ from server.worker import repository as workers
 log = logging.getLogger("server.worker")
 FLUSH_SECONDS = 0.2  # how often a running job writes its metrics (it reads its cancel flag
 # after every episode, so a cancelled job stops within one episode)
+CATCH_UP_PAGE = 1000  # episodes read at a time for a tracking target that lacks them
 
 
 def metric_row(metrics: EpisodeMetrics) -> dict[str, Any]:
@@ -52,6 +55,14 @@ def metric_row(metrics: EpisodeMetrics) -> dict[str, Any]:
         "return_eo": eo,
         "probe": metrics.probe,
     }
+
+
+def stored_episode(row: EpisodeMetric) -> EpisodeMetrics:
+    """An episode's metrics as the database keeps them (`metric_row`'s inverse)."""
+    episode_return = (row.return_ep, row.return_et, row.return_eo)
+    return EpisodeMetrics(
+        row.episode, row.steps, row.global_hypervolume, row.outcome, episode_return, row.probe
+    )
 
 
 def stored_message(error: BaseException) -> str:
@@ -341,7 +352,53 @@ class JobRunner:
         first = 0 if resume is None else resume.episodes_done
         self.db.transaction(lambda s: workers.begin_attempt(s, job, self.worker_id, first))
         reporter = DatabaseReporter(self.db, self.settings, job, self.worker_id, self.stop)
-        result = run(config, reporter, resume, threads=self.settings.worker_threads)
+        tracking = self._tracking(job, config)  # None: MOFQL_TRACKING is unset
+        try:
+            if tracking is not None:
+                self._catch_up(job, tracking, first)
+            self._train_reported(job, config, resume, reporter, tracking)
+        except workers.LeaseLost:
+            if tracking is not None:
+                tracking.end(None)  # the job, and its run, are another worker's now
+            raise
+        except BaseException:
+            if tracking is not None:
+                tracking.end("FAILED")  # until an attempt that resumes the job opens it again
+            raise
+
+    def _tracking(self, job: Job, config: TrainConfig) -> Tracking | None:
+        """The job's tracking on `MOFQL_TRACKING`'s targets (docs/tracking.md): a run named
+        by the job, tagged with its id, which an attempt that resumes the job continues."""
+        targets = parse_targets(self.settings.tracking)
+        if not targets:
+            return None
+        run = TrackedRun(job.name or job.id, self.settings.tracking_experiment, job.id)
+        return Tracking(targets, config, run)
+
+    def _catch_up(self, job: Job, tracking: Tracking, first: int) -> None:
+        """Give the tracking the episodes before the checkpoint that a target lacks (an
+        earlier attempt died before its last writes reached it, or its store was down), from
+        the database, which holds them all; the run from the checkpoint on replays the rest."""
+        start = tracking.logged
+        while start < first:
+            with self.db.read() as session:
+                rows = jobs.metrics(session, job.pk, start, min(CATCH_UP_PAGE, first - start))
+            if not rows:
+                return
+            for row in rows:
+                tracking.episode(stored_episode(row))
+            start = rows[-1].episode + 1
+
+    def _train_reported(
+        self,
+        job: Job,
+        config: TrainConfig,
+        resume: Checkpoint | None,
+        reporter: DatabaseReporter,
+        tracking: Tracking | None,
+    ) -> None:
+        both = reporter if tracking is None else Reporters(reporter, tracking)
+        result = run(config, both, resume, threads=self.settings.worker_threads)
         if result.stopped:
             # cancelled (kept, to be resumed or downloaded), or this worker is shutting down
             # (handed back): either way checkpointed where it stopped, in the transaction
@@ -362,6 +419,8 @@ class JobRunner:
             reporter.commit(stop)
             event = "cancelled" if reporter.cancel else "stopped with its worker, queued again"
             job_event(job.id, event, job.name)
+            if tracking is not None:  # a job handed back stays open, to be resumed
+                tracking.end("KILLED" if reporter.cancel else None)
         else:
             policy = result.policy
             data = policy.to_bytes()
@@ -370,6 +429,11 @@ class JobRunner:
             # measured before the transaction that records success, stored in it: a job is
             # never succeeded without its evaluation (the lease keeper holds the job meanwhile)
             evaluation = evaluate_policy(policy)
+            if tracking is not None:
+                # finished before the job is: a run whose job succeeded has its artifacts
+                # (and a resumed attempt that finishes it again logs the same ones)
+                reporter.commit()  # the last episodes, which the curve is drawn from
+                tracking.finish(data, lambda: self._curve(job))
 
             def succeed(session) -> None:
                 policies.store_policy(
@@ -385,3 +449,10 @@ class JobRunner:
 
             reporter.commit(succeed)
             job_event(job.id, "succeeded", job.name)
+
+    def _curve(self, job: Job) -> tuple:
+        """The arguments of `mofql.plots.curve_figure` that draw the job's curve.png, from
+        all its episodes (those of earlier attempts too)."""
+        points = self.settings.curve_points
+        with self.db.read() as session:
+            return job_curve(session, job, points).figure_arguments()

@@ -21,6 +21,11 @@ from tests.service import Service
             "invalid setting MOFQL_WORKER_THREADS: threads must be an integer from 1 to",
         ),
         (["worker", "--workers", "x"], {}, "argument --workers: invalid int value"),
+        (
+            ["serve"],
+            {"MOFQL_TRACKING": "mlflow:sqlite:///runs.db,wandb:project"},
+            "invalid setting MOFQL_TRACKING: Value error, tracking target 'wandb:project' is not",
+        ),
         (["db"], {}, "the following arguments are required"),
         (
             ["db", "backup"],
