@@ -208,15 +208,14 @@ def _curve(result: TrainResult, name: str) -> tuple:
 def _tracking(args: argparse.Namespace, config: TrainConfig) -> Tracking | None:
     """The run's tracking (docs/tracking.md) on the `--track` targets, by default those of
     `MOFQL_TRACKING`; None without any."""
-    from mofql.tracking import TrackedRun, Tracking, parse_targets
+    from mofql.tracking import EXPERIMENT, TrackedRun, Tracking, parse_targets
 
     spec = ",".join(args.track) if args.track else os.environ.get("MOFQL_TRACKING", "")
     targets = parse_targets(spec)
     if not targets:
         return None
-    return Tracking(
-        targets, config, TrackedRun(args.run_name or Path(args.out).stem, args.experiment)
-    )
+    run = TrackedRun(args.run_name or Path(args.out).stem, args.experiment or EXPERIMENT)
+    return Tracking(targets, config, run)
 
 
 def given_preference(args: argparse.Namespace) -> tuple[float, float] | None:
@@ -518,7 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
         "or tensorboard:<log dir>; default: those of MOFQL_TRACKING (docs/tracking.md)",
     )
     train.add_argument(
-        "--experiment", default="mofql", help="the MLflow experiment of a tracked run (mofql)"
+        "--experiment", help="the MLflow experiment of a tracked run (default mofql)"
     )
     train.add_argument(
         "--run-name", help="the tracked run's name (default: the --out file's name, policy)"

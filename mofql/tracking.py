@@ -7,8 +7,8 @@ A target is written `mlflow:<tracking URI>` (`mlflow` alone: MLflow's own
 `parse_targets("mlflow:sqlite:///runs.db,tensorboard:tb")`. `Tracking` is a `Reporter` that
 logs to each: the config as parameters (each field's value as `--set` takes it), each
 episode's numbers at step = the episode's index (its steps, global hypervolume, return, the
-running count of each outcome, the probe when there is one), written in batches about once a
-second; at the end the policy file, the config and the learning-curve figure. Both
+probe when there is one), written in batches about once a second with the count of each
+outcome so far; at the end the policy file, the config and the learning-curve figure. Both
 `mofql train --track` and the service's workers use it.
 
 A run of a service job carries the job's id: an attempt that resumes the job from a
@@ -112,8 +112,8 @@ def config_params(config: TrainConfig) -> dict[str, str]:
     }
 
 
-def episode_values(metrics: EpisodeMetrics, counts: Mapping[str, int]) -> dict[str, float]:
-    """What is logged of one episode: `counts` the outcomes of the episodes up to it."""
+def episode_values(metrics: EpisodeMetrics) -> dict[str, float]:
+    """What is logged of one episode: its numbers, and its probe when it has one."""
     evade, target, obstacle = metrics.episode_return
     values = {
         "steps": float(metrics.steps),
@@ -121,11 +121,15 @@ def episode_values(metrics: EpisodeMetrics, counts: Mapping[str, int]) -> dict[s
         "return_ep": evade,
         "return_et": target,
         "return_eo": obstacle,
-        **{f"outcomes/{name}": float(count) for name, count in counts.items()},
     }
     for key, value in (metrics.probe or {}).items():
         values[f"probe/{key}"] = value
     return values
+
+
+def count_values(counts: Mapping[str, int]) -> dict[str, float]:
+    """The outcome counts as logged: how many episodes so far ended in each outcome."""
+    return {f"outcomes/{name}": float(count) for name, count in counts.items()}
 
 
 def curve_png(curve: Callable[[], Sequence[Any]]) -> bytes | None:
@@ -228,11 +232,14 @@ class _Tracker:
         if self.broken or metrics.episode < self.logged:
             return
         self.counts[metrics.outcome] += 1
-        self.pending.append((metrics.episode, now, episode_values(metrics, self.counts)))
+        self.pending.append((metrics.episode, now, episode_values(metrics)))
 
     def flush(self) -> None:
+        """Write the pending episodes, the outcome counts with the last of them (once a
+        flush, not every episode: what a store costs grows with the values it takes)."""
         if self.pending:
             rows, self.pending = self.pending, []
+            rows[-1][2].update(count_values(self.counts))
             self.guard(self.write, rows)
 
     # what each kind of target does
@@ -413,16 +420,18 @@ def _new_folder(base: Path, name: str) -> Path:
 
 def _logged_events(folder: Path, counts: dict[str, int]) -> tuple[int, dict[str, int]]:
     """How many episodes (from 0) the event files in `folder` hold, and the outcome counts
-    of the last (a file cut short by a crash is read up to its last whole event). Read as
-    written (the legacy loader: the newer one moves scalars into tensors)."""
+    written with the last of them (a file cut short by a crash is read up to its last whole
+    event). Read as written (the legacy loader: the newer one moves scalars into tensors)."""
     from tensorboard.backend.event_processing.event_file_loader import LegacyEventFileLoader
 
-    logged = 0
+    logged, counted = 0, -1
     for path in sorted(folder.glob("events.out.tfevents.*")):
         for event in LegacyEventFileLoader(str(path)).Load():
             values = {v.tag: v.simple_value for v in event.summary.value}
-            if "global_hypervolume" in values and event.step + 1 > logged:
-                logged = event.step + 1
+            if "global_hypervolume" in values:
+                logged = max(logged, event.step + 1)
+            if "outcomes/target" in values and event.step > counted:
+                counted = event.step
                 counts = {name: int(values[f"outcomes/{name}"]) for name in COUNTED}
     return logged, counts
 

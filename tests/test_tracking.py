@@ -73,14 +73,24 @@ def _tensorboard(folder) -> EventAccumulator:
     return events
 
 
-def _expected_counts(result: TrainResult) -> dict[str, list[tuple[int, float]]]:
-    counts = dict.fromkeys(COUNTED, 0)
-    series: dict[str, list[tuple[int, float]]] = {name: [] for name in COUNTED}
-    for m in result.metrics:
-        counts[m.outcome] += 1
-        for name in COUNTED:
-            series[name].append((m.episode, float(counts[name])))
-    return series
+def _assert_counts(series: dict[str, list[tuple[int, float]]], result: TrainResult) -> None:
+    """`series` (outcome: (step, value) pairs, as read back) counts each outcome of the
+    episodes up to each step, and ends at the last episode with the run's counts."""
+    for name in COUNTED:
+        points = series[name]
+        assert points and points[-1] == (result.metrics[-1].episode, result.outcome_counts[name])
+        for step, value in points:
+            assert value == sum(m.outcome == name for m in result.metrics[: step + 1]), name
+
+
+def _mlflow_counts(client, run_id: str) -> dict[str, list[tuple[int, float]]]:
+    return {name: _history(client, run_id, f"outcomes/{name}") for name in COUNTED}
+
+
+def _tensorboard_counts(events) -> dict[str, list[tuple[int, float]]]:
+    return {
+        name: [(e.step, e.value) for e in events.Scalars(f"outcomes/{name}")] for name in COUNTED
+    }
 
 
 @pytest.fixture(scope="module")
@@ -112,9 +122,7 @@ def test_mlflow_holds_every_episode_once_with_its_numbers(tracked):
     for key in PER_EPISODE:
         expected = [(m.episode, _number(m, key)) for m in result.metrics]
         assert _history(client, run_id, key) == expected, key
-    for name, series in _expected_counts(result).items():
-        assert _history(client, run_id, f"outcomes/{name}") == series, name
-        assert found.data.metrics[f"outcomes/{name}"] == result.outcome_counts[name]
+    _assert_counts(_mlflow_counts(client, run_id), result)
     probed = [m for m in result.metrics if m.probe is not None]
     assert [m.episode for m in probed] == [9, 19, 29]
     for key in probed[0].probe:
@@ -144,8 +152,7 @@ def test_tensorboard_holds_every_episode_the_config_and_the_curve(tracked):
     assert hypervolumes == [
         (m.episode, float(np.float32(m.global_hypervolume))) for m in result.metrics
     ]
-    for name, series in _expected_counts(result).items():
-        assert [(e.step, e.value) for e in events.Scalars(f"outcomes/{name}")] == series
+    _assert_counts(_tensorboard_counts(events), result)
     probes = [(e.step, e.value) for e in events.Scalars("probe/return_hypervolume")]
     assert probes == [
         (m.episode, float(np.float32(m.probe["return_hypervolume"])))
@@ -179,14 +186,16 @@ class _CrashAfter(Reporter):
 
 
 def test_a_resumed_job_continues_its_run_and_logs_no_episode_twice(tracked, tmp_path, monkeypatch):
-    """An attempt that wrote 15 episodes and died after its checkpoint at 10; the next
-    resumes from 10 into the same run and the same folder, and skips 10 to 14."""
+    """An attempt that wrote 15 episodes and stopped there, its last checkpoint at 10 (a
+    worker killed then); the next resumes from 10 into the same run and the same folder,
+    and skips 10 to 14."""
     monkeypatch.chdir(tmp_path)
     targets = parse_targets(_targets(tmp_path))
     job = TrackedRun("resumed", job_id="job_0123")
     crash = _CrashAfter(15)
-    first = Tracking(targets, CONFIG, job, flush_seconds=0)  # every episode written at once
-    run(CONFIG, Reporters(crash, first))  # and then the attempt dies: `first` is never ended
+    first = Tracking(targets, CONFIG, job)
+    run(CONFIG, Reporters(crash, first))
+    first.end(None)  # all 15 written, the run left open (as a killed worker leaves it)
     checkpoint = Checkpoint.from_bytes(crash.last)
     assert checkpoint.episodes_done == 10
 
@@ -199,12 +208,10 @@ def test_a_resumed_job_continues_its_run_and_logs_no_episode_twice(tracked, tmp_
     assert found.data.tags[JOB_TAG] == "job_0123" and found.info.status == "FINISHED"
     expected = [(m.episode, m.global_hypervolume) for m in whole.metrics]
     assert _history(client, found.info.run_id, "global_hypervolume") == expected
-    for name, series in _expected_counts(whole).items():
-        assert _history(client, found.info.run_id, f"outcomes/{name}") == series, name
+    _assert_counts(_mlflow_counts(client, found.info.run_id), whole)
     events = _tensorboard(tmp_path / "tb" / "job_0123")
     assert [e.step for e in events.Scalars("global_hypervolume")] == list(range(30))
-    for name, series in _expected_counts(whole).items():
-        assert [(e.step, e.value) for e in events.Scalars(f"outcomes/{name}")] == series
+    _assert_counts(_tensorboard_counts(events), whole)
 
 
 def _closed_port() -> int:
