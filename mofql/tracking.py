@@ -148,7 +148,10 @@ def curve_png(curve: Callable[[], Sequence[Any]]) -> bytes | None:
 
 class Tracking(Reporter):
     """A training run tracked on each of `targets`: a `Reporter` (beside the others, in a
-    `mofql.train.Reporters`), then `finish` when the run has succeeded, or `end`."""
+    `mofql.train.Reporters`), then `finish` when the run has succeeded, or `end`.
+
+    It writes between episodes, on the training thread: a writing thread of its own made
+    training take twice as long (docs/tracking.md, "What it costs")."""
 
     def __init__(
         self,
