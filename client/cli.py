@@ -420,8 +420,8 @@ def _show_sweep(sweep: m.Sweep, as_json: bool) -> None:
             c.episodes_done,
             # the cell's evaluation, as the dashboard's sweep table: its NEU against the
             # planner and target only's target rate; blank until the cell has succeeded
-            _fixed(c.quality and c.quality.normalised_expected_utility, 3),
-            _fixed(c.quality and c.quality.target_only_target_rate, 3),
+            _fixed(c.quality.normalised_expected_utility if c.quality else None, 3),
+            _fixed(c.quality.target_only_target_rate if c.quality else None, 3),
             _hv(c.final_global_hypervolume),
             f"{c.wall_time:.1f}",
             c.job_id,
