@@ -4,9 +4,8 @@ none of it on the path, it migrates a new database, serves, and trains a job: on
 versions of requirements.lock (as the image installs it), once with every requirement of the
 core and the server at the lowest version pyproject.toml allows. Each install is also where
 /readyz is seen to wait for the worker's first compile of the kernels, after which a job
-compiles nothing. The image itself is not
-built here (no container engine): the Dockerfile's sources and the lock it installs from are
-checked instead."""
+compiles nothing. The image itself is not built here (no container engine): the
+Dockerfile's sources and the lock it installs from are checked instead."""
 
 from __future__ import annotations
 
