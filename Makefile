@@ -22,8 +22,8 @@ train: $(STAMP)
 	$(BIN)/mofql train --episodes 300 --out policy.npz
 	$(BIN)/mofql evaluate policy.npz
 
-## test: lint, type check and the whole test suite, in TEST_PROCESSES processes (3: 24.5 min
-## on a 2-core machine, 44 in one process; README, Development)
+## test: lint, type check and the whole test suite, in TEST_PROCESSES processes (3: 22-25
+## min on a 2-core machine, 44 in one process; README, Development)
 TEST_PROCESSES ?= 3
 test: $(STAMP)
 	$(BIN)/ruff check .
