@@ -21,6 +21,8 @@ from server.testing import MOFQL, ServeProcess
 
 # a job that trains in well under a second once the kernels are loaded
 TINY = {"episodes": 20, "n_rays": 3, "eval_starts": 2, "max_steps": 150}
+# a job long enough to lose its worker mid-way (checkpoints every 10 episodes)
+LONG = {**TINY, "episodes": 150, "n_rays": 5, "max_steps": 400}
 
 
 # the PostgreSQL server of the tests: a URL whose role may create databases (`.ci/run` sets it)
@@ -154,3 +156,15 @@ def kill_worker_of(service: Service, job_id: str) -> int:
     )[0]
     os.kill(pid, signal.SIGKILL)
     return pid
+
+
+def resumed_after_a_kill(service: Service, client: httpx.Client, config: dict, name: str) -> dict:
+    """A job of `config` whose worker is SIGKILLed once it has done 25 episodes, once it has
+    succeeded in its second attempt on another worker."""
+    job = submit(client, config, name=name)
+    wait_episode(client, job["id"], 25)
+    kill_worker_of(service, job["id"])
+    done = wait_for(client, job["id"], timeout=180)
+    assert done["status"] == "succeeded", done["error"]
+    assert done["attempts"] == 2
+    return done

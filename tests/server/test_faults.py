@@ -20,16 +20,16 @@ from mofql.agent import stored_tables
 from mofql.policy import Policy
 from server.testing import free_port
 from tests.service import (
+    LONG,
     MOFQL,
     TINY,
     Service,
     kill_worker_of,
+    resumed_after_a_kill,
     submit,
     wait_episode,
     wait_for,
 )
-
-LONG = {**TINY, "episodes": 150, "n_rays": 5, "max_steps": 400}
 
 
 def _episodes(client, job_id: str) -> list[int]:
@@ -39,12 +39,7 @@ def _episodes(client, job_id: str) -> list[int]:
 def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_service):
     service = backend_service
     with service.client() as client:
-        job = submit(client, LONG, name="killed")
-        wait_episode(client, job["id"], 25)
-        kill_worker_of(service, job["id"])
-        done = wait_for(client, job["id"], timeout=180)
-        assert done["status"] == "succeeded", done["error"]
-        assert done["attempts"] == 2
+        job = resumed_after_a_kill(service, client, LONG, "killed")
         assert _episodes(client, job["id"]) == list(range(150))  # contiguous: none lost, none twice
         # GET /v1/jobs/{id}/attempts: the killed worker's claim lost, another's from the
         # last checkpoint succeeded
@@ -57,7 +52,7 @@ def test_a_killed_worker_job_resumes_and_ends_as_if_never_interrupted(backend_se
 
         downloaded = client.get(f"/v1/policies/{job['id']}/download").content
         served = Policy.from_bytes(downloaded)
-        uninterrupted = mofql.run(mofql.TrainConfig.from_dict(done["config"]))
+        uninterrupted = mofql.run(mofql.TrainConfig.from_dict(job["config"]))
         assert downloaded == uninterrupted.policy.to_bytes()  # the same file, byte for byte
         np.testing.assert_array_equal(served.tables.counts, uninterrupted.policy.tables.counts)
         np.testing.assert_array_equal(

@@ -12,8 +12,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from mofql.config import TrainConfig
 from mofql.tracking import JOB_TAG, config_params
-from tests.server.test_faults import LONG
-from tests.service import Service, kill_worker_of, submit, wait_episode, wait_for
+from tests.service import LONG, Service, resumed_after_a_kill, submit, wait_for
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -73,12 +72,7 @@ def test_a_job_is_a_run_tagged_with_its_id_with_every_episode_and_its_policy(tra
 
 def test_a_job_whose_worker_was_killed_goes_on_in_the_same_run_with_no_episode_twice(tracked):
     with tracked.client() as http:
-        job = submit(http, LONG, name="killed")
-        wait_episode(http, job["id"], 25)
-        kill_worker_of(tracked, job["id"])
-        done = wait_for(http, job["id"], timeout=180)
-        assert done["status"] == "succeeded", done["error"]
-        assert done["attempts"] == 2
+        job = resumed_after_a_kill(tracked, http, LONG, "killed")
         served = _served_metrics(http, job["id"])
     assert [m["episode"] for m in served] == list(range(LONG["episodes"]))
     client, found = _run_of(tracked, job["id"])  # one run of the two attempts
